@@ -1,0 +1,55 @@
+"""The ``kiwi`` command line: ``kiwi limits``, ``kiwi benchmark``, ``kiwi train``, ...
+
+Each subcommand lives in its own module, which provides ``add_parser(subparsers)``
+registering an ``argparse`` parser whose ``func`` default runs it. Errors in
+user input (:class:`kiwi_env.ConfigError`) are printed as one line, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from kiwi_env.config import ConfigError
+
+#: subcommand modules, in the order ``kiwi --help`` lists them.
+SUBCOMMANDS: tuple[str, ...] = (
+    "agents.limits",
+    "agents.benchmark",
+    "agents.train",
+    "agents.evaluate",
+    "agents.perf",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``kiwi`` parser with every subcommand whose module is importable."""
+    parser = argparse.ArgumentParser(prog="kiwi", description="kiwi-reserve: shielded control of omniwheel robots")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for mod_name in SUBCOMMANDS:
+        try:
+            mod = importlib.import_module(mod_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == mod_name:
+                continue  # subcommand not built yet
+            raise
+        mod.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``kiwi`` console script; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"kiwi {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"kiwi {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,243 @@
+"""Constant per-axis limits (what Nav2, DWB and MPPI "Omni" users configure) and the raw base.
+
+:class:`ConstantLimitShield` follows Nav2's velocity smoother: each body axis
+has its own ``max_velocity``, ``max_accel`` and ``max_decel`` and is clipped on
+its own (or, with ``scale_velocities``, all axes are scaled together so the
+direction is kept). Two presets are derived from any spec:
+
+* :func:`safe_box`: the largest box, one scale s on both the velocity shape
+  (the per-axis top speeds) and the acceleration shape (the per-axis
+  acceleration limits at rest), such that every twist and every acceleration
+  inside it is feasible at every twist inside it. Method: velocity corners are
+  checked exactly (the velocity set is a convex polytope, so its corners
+  suffice); accelerations are checked at the 8 corners of the acceleration box
+  (for a fixed twist the feasible accelerations are a convex polytope too) at
+  every twist of a ``grid``³ lattice over the velocity box, corners included;
+  s is found by bisection and then shrunk by ``margin`` for what lies between
+  lattice points.
+* :func:`datasheet_box`: top speed r Ω_max along the best axis for both linear
+  axes, acceleration from the motors' peak torque alone (weight shared
+  equally, no slip check, no load transfer). Fast, and on a tall robot it
+  slips and tips.
+
+Every shield ends with what the base's firmware does: each wheel setpoint is
+clipped to ±Ω_max on its own.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from kiwi_env import mechanics
+from kiwi_env.config import require
+from kiwi_env.spec import RobotSpec
+from shields.base import BINDING_NAMES, ShieldResult, finish, sanitize_state
+from shields.reserve import acceleration_reserve, constraint_values, velocity_reserve
+
+__all__ = ["ConstantLimitShield", "LimitBox", "NoShield", "axis_maxima", "datasheet_box", "safe_box"]
+
+_BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_speed")
+_AXES = np.eye(3)
+
+
+@dataclass(frozen=True)
+class LimitBox:
+    """Per-axis constant limits, Nav2 style, as positive magnitudes.
+
+    Attributes:
+        max_velocity: (v_x, v_y, ω) [m/s, m/s, rad/s].
+        max_accel: speeding up (v̇_x, v̇_y, α) [m/s^2, m/s^2, rad/s^2].
+        max_decel: slowing down, same units.
+    """
+
+    max_velocity: tuple[float, float, float]
+    max_accel: tuple[float, float, float]
+    max_decel: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        for name in ("max_velocity", "max_accel", "max_decel"):
+            vals = getattr(self, name)
+            require(len(vals) == 3, name, f"needs 3 values [x, y, theta], got {len(vals)}")
+            require(all(v > 0 for v in vals), name, f"every value must be > 0, got {list(vals)}")
+
+    def scaled(self, s: float) -> LimitBox:
+        """The same box with every limit times ``s``."""
+        return LimitBox(
+            tuple(s * v for v in self.max_velocity),  # type: ignore[arg-type]
+            tuple(s * v for v in self.max_accel),  # type: ignore[arg-type]
+            tuple(s * v for v in self.max_decel),  # type: ignore[arg-type]
+        )
+
+
+def axis_maxima(spec: RobotSpec) -> np.ndarray:
+    """Top speed along each body axis alone, λ(e_k) [m/s, m/s, rad/s]."""
+    return np.asarray(velocity_reserve(spec, _AXES), dtype=float)
+
+
+def _rest_accel_shape(spec: RobotSpec) -> np.ndarray:
+    """Per-axis acceleration limit at rest, the weaker of the two signs."""
+    zeros = np.zeros((6, 3))
+    dirs = np.vstack([_AXES, -_AXES])
+    sig = np.asarray(acceleration_reserve(spec, zeros, dirs), dtype=float)
+    return np.minimum(sig[:3], sig[3:])
+
+
+def _corners(box: np.ndarray) -> np.ndarray:
+    return np.array(list(itertools.product(*[(-b, b) for b in box])), dtype=float)
+
+
+def _worst_sigma(spec: RobotSpec, vbox: np.ndarray, abox: np.ndarray, grid: int) -> float:
+    """min σ(q, ξ) over a grid of twists in ``vbox`` and the corners ξ of ``abox``."""
+    axis = np.linspace(-1.0, 1.0, grid)
+    q = np.array(list(itertools.product(axis, axis, axis))) * vbox
+    xi = _corners(abox)
+    qq = np.repeat(q, len(xi), axis=0)
+    xx = np.tile(xi, (len(q), 1))
+    return float(np.min(acceleration_reserve(spec, qq, xx)))
+
+
+def safe_box(spec: RobotSpec, grid: int = 9, margin: float = 0.98) -> LimitBox:
+    """The largest uniformly scaled box that never slips, tips or overloads (see module doc)."""
+    cache = spec.__dict__.setdefault("_safe_boxes", {})
+    key = (grid, margin)
+    if key in cache:
+        return cache[key]
+    vshape, ashape = axis_maxima(spec), _rest_accel_shape(spec)
+    s_hi = float(np.min(velocity_reserve(spec, _corners(vshape))))
+    if _worst_sigma(spec, s_hi * vshape, s_hi * ashape, grid) >= 1.0:
+        s = s_hi
+    else:
+        lo, hi = 0.0, s_hi
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if _worst_sigma(spec, mid * vshape, mid * ashape, grid) >= 1.0:
+                lo = mid
+            else:
+                hi = mid
+        s = lo
+    s *= margin
+    v, a = (float(x) for x in s * vshape), [float(x) for x in s * ashape]
+    box = LimitBox(tuple(v), tuple(a), tuple(a))  # type: ignore[arg-type]
+    cache[key] = box
+    return box
+
+
+def datasheet_box(spec: RobotSpec) -> LimitBox:
+    """Data-sheet limits: best-axis top speed, peak-torque acceleration, equal loads, no slip check."""
+    vmax = axis_maxima(spec)
+    v_lin = float(max(vmax[0], vmax[1]))
+    n = spec.n_wheels
+    g0, g1 = constraint_values(spec, np.zeros((6, 3)), np.vstack([_AXES, -_AXES]))
+    torque = slice(3 * n, 5 * n)  # only the torque rows: no slip, no tipover
+    with np.errstate(divide="ignore"):
+        ratio = np.where(g1[:, torque] > 0, -g0[:, torque] / np.where(g1[:, torque] > 0, g1[:, torque], 1), np.inf)
+    acc = ratio.min(axis=1)
+    acc = np.minimum(acc[:3], acc[3:])
+    a_lin, a_yaw = float(max(acc[0], acc[1])), float(acc[2])
+    return LimitBox((v_lin, v_lin, float(vmax[2])), (a_lin, a_lin, a_yaw), (a_lin, a_lin, a_yaw))
+
+
+def _clip_wheels(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The base firmware: each wheel setpoint clipped to ±Ω_max; returns (twist, clipped?)."""
+    w = mechanics.wheel_speeds(spec, q)
+    lim = spec.motor.max_speed
+    clipped = (np.abs(w) > lim).any(axis=-1)
+    if not np.any(clipped):
+        return q, clipped
+    return mechanics.twist_from_wheel_speeds(spec, np.clip(w, -lim, lim)), clipped
+
+
+def _report_reserves(spec: RobotSpec, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float) -> tuple:
+    """λ and σ of the raw command, for the report only (these shields do not use them)."""
+    lam = np.asarray(velocity_reserve(spec, qc))
+    q_t = qc * np.minimum(1.0, lam)[..., None]
+    sigma = np.asarray(acceleration_reserve(spec, q, (q_t - q) / dt, wheel_speeds=w))
+    return lam, sigma
+
+
+class ConstantLimitShield:
+    """Nav2-style per-axis limits (see module doc).
+
+    Args:
+        spec: the robot (for wheel setpoints and the firmware's wheel clip).
+        box: the limits.
+        scale_velocities: scale all axes together (keeps the direction) instead
+            of clipping each axis on its own.
+        name: shown in reports.
+    """
+
+    def __init__(self, spec: RobotSpec, box: LimitBox, scale_velocities: bool = False, name: str = "constant") -> None:
+        self.spec = spec
+        self.box = box
+        self.scale_velocities = scale_velocities
+        self.name = name
+        self._vmax = np.asarray(box.max_velocity)
+        self._amax = np.asarray(box.max_accel)
+        self._dmax = np.asarray(box.max_decel)
+
+    def __repr__(self) -> str:
+        return f"ConstantLimitShield({self.name}, {self.box}, scale_velocities={self.scale_velocities})"
+
+    def filter(
+        self,
+        twist: np.ndarray,
+        wheel_speeds: np.ndarray | None,
+        command: np.ndarray,
+        dt: float,
+    ) -> ShieldResult:
+        """One smoother step; see :class:`shields.base.Shield`."""
+        spec = self.spec
+        q, w, qc, bad = sanitize_state(spec, twist, wheel_speeds, command)
+        lam, sigma = _report_reserves(spec, q, w, qc, dt)
+        if self.scale_velocities:
+            over = np.max(np.abs(qc) / self._vmax, axis=-1, keepdims=True)
+            target = qc / np.maximum(1.0, over)
+        else:
+            target = np.clip(qc, -self._vmax, self._vmax)
+        dv = target - q
+        speeding_up = (q * target >= 0) & (np.abs(target) >= np.abs(q))
+        allowed = np.where(speeding_up, self._amax, self._dmax) * dt
+        if self.scale_velocities:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                eta = np.min(np.where(np.abs(dv) > allowed, allowed / np.abs(dv), 1.0), axis=-1, keepdims=True)
+            dv = dv * eta
+        else:
+            dv = np.clip(dv, -allowed, allowed)
+        q_next, clipped = _clip_wheels(spec, q + dv)
+        boxed = np.any(np.abs(target - qc) > 1e-12, axis=-1) | np.any(np.abs(dv - (target - q)) > 1e-12, axis=-1)
+        binding = np.where(clipped, _WHEEL_SPEED, np.where(boxed, _BOX, 0))
+        wheel = np.where(clipped, np.argmax(np.abs(mechanics.wheel_speeds(spec, q + dv)), axis=-1), -1)
+        infeasible = np.zeros(q.shape[:-1], dtype=bool)
+        return finish(spec, qc, q_next, bad, lam, sigma, binding, wheel, infeasible)
+
+
+class NoShield:
+    """What a raw base does: the command goes to the wheels, each clipped at ±Ω_max."""
+
+    name = "none"
+
+    def __init__(self, spec: RobotSpec) -> None:
+        self.spec = spec
+
+    def __repr__(self) -> str:
+        return f"NoShield({self.spec.name or 'robot'})"
+
+    def filter(
+        self,
+        twist: np.ndarray,
+        wheel_speeds: np.ndarray | None,
+        command: np.ndarray,
+        dt: float,
+    ) -> ShieldResult:
+        """Pass the command through the firmware's wheel clip; see :class:`shields.base.Shield`."""
+        spec = self.spec
+        q, w, qc, bad = sanitize_state(spec, twist, wheel_speeds, command)
+        lam, sigma = _report_reserves(spec, q, w, qc, dt)
+        q_next, clipped = _clip_wheels(spec, qc)
+        wheel = np.where(clipped, np.argmax(np.abs(mechanics.wheel_speeds(spec, qc)), axis=-1), -1)
+        binding = np.where(clipped, _WHEEL_SPEED, 0)
+        infeasible = np.zeros(q.shape[:-1], dtype=bool)
+        return finish(spec, qc, q_next, bad, lam, sigma, binding, wheel, infeasible)

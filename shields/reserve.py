@@ -1,0 +1,255 @@
+"""The velocity and acceleration reserve multipliers λ and σ, and the reserve shield.
+
+λ(q) = min_i Ω_max / |ω_i| says how far a twist can be scaled before a wheel
+hits its speed limit; σ(q, ξ) says how far an acceleration can be scaled
+before a wheel slips (with load transfer), a motor leaves its torque envelope
+or a wheel lifts (tipover). Both are closed forms over the linear pieces in
+:mod:`kiwi_env.mechanics`; both take a single state or a batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kiwi_env import mechanics
+from kiwi_env.config import require
+from kiwi_env.spec import RobotSpec
+from shields.base import BINDING_NAMES, ShieldResult, finish, sanitize_state
+
+__all__ = [
+    "Margins",
+    "ReserveShield",
+    "acceleration_reserve",
+    "acceleration_reserve_detail",
+    "constraint_values",
+    "velocity_reserve",
+]
+
+_SLIP, _TIP, _TORQUE, _WHEEL_SPEED = (BINDING_NAMES.index(k) for k in ("slip", "tipover", "torque", "wheel_speed"))
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Safety margins of the reserve shield; 1 is the exact model boundary.
+
+    Attributes:
+        k_mu: use μ_s · k_mu as the grip (0 < k_mu <= 1).
+        k_n: require N_i >= (1 − k_n) m g / n instead of N_i >= 0 (0 <= k_n <= 1).
+        k_tau: scale the motor envelope by k_tau (0 < k_tau <= 1).
+    """
+
+    k_mu: float = 1.0
+    k_n: float = 1.0
+    k_tau: float = 1.0
+
+    def __post_init__(self) -> None:
+        require(0 < self.k_mu <= 1, "k_mu", f"must be in (0, 1], got {self.k_mu}")
+        require(0 <= self.k_n <= 1, "k_n", f"must be in [0, 1], got {self.k_n}")
+        require(0 < self.k_tau <= 1, "k_tau", f"must be in (0, 1], got {self.k_tau}")
+
+
+_NOMINAL = Margins()
+
+
+@dataclass(frozen=True)
+class _Table:
+    """Constraint rows g = g0 + t g1 <= 0, stacked [slip+, slip−, tipover, τ_hi, τ_lo] × n."""
+
+    g0_a0: np.ndarray  # (5n, 2): dependence of g0 on the velocity acceleration a0
+    g0_const: np.ndarray  # (5n,)
+    g1_xi: np.ndarray  # (5n, 3)
+    kind: np.ndarray  # (5n,) binding code
+    wheel: np.ndarray  # (5n,) wheel index
+
+
+def _table(spec: RobotSpec, margins: Margins) -> _Table:
+    cache = spec.__dict__.setdefault("_reserve_tables", {})
+    table = cache.get(margins)
+    if table is not None:
+        return table
+    mp = mechanics.linear_maps(spec)
+    n = spec.n_wheels
+    mu = spec.ground.mu_static * margins.k_mu
+    n_min = (1.0 - margins.k_n) * spec.weight / n
+    g0_a0 = np.vstack(
+        [
+            mp.force_a0 - mu * mp.load_a0,  # F − μN <= 0
+            -mp.force_a0 - mu * mp.load_a0,  # −F − μN <= 0
+            -mp.load_a0,  # N_min − N <= 0
+            mp.torque_a0,  # τ − τ_hi <= 0 (τ_hi added per state)
+            -mp.torque_a0,  # τ_lo − τ <= 0
+        ]
+    )
+    g0_const = np.concatenate(
+        [-mu * mp.load_const, -mu * mp.load_const, n_min - mp.load_const, np.zeros(n), np.zeros(n)]
+    )
+    g1_xi = np.vstack(
+        [
+            mp.force_xi - mu * mp.load_xi,
+            -mp.force_xi - mu * mp.load_xi,
+            -mp.load_xi,
+            mp.torque_xi,
+            -mp.torque_xi,
+        ]
+    )
+    kind = np.repeat([_SLIP, _SLIP, _TIP, _TORQUE, _TORQUE], n)
+    wheel = np.tile(np.arange(n), 5)
+    table = _Table(g0_a0, g0_const, g1_xi, kind, wheel)
+    cache[margins] = table
+    return table
+
+
+def constraint_values(
+    spec: RobotSpec,
+    q: np.ndarray,
+    xi: np.ndarray,
+    margins: Margins | None = None,
+    wheel_speeds: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every limit as g0 + t g1 <= 0 for a scale t on ξ, each of shape (..., 5n).
+
+    Rows are [slip+, slip−, tipover, τ_hi, τ_lo] for wheels 0..n−1 in turn.
+    The torque envelope is taken at ``wheel_speeds`` (default: those of ``q``).
+    """
+    tab = _table(spec, margins or _NOMINAL)
+    q = np.asarray(q, dtype=float)
+    w = mechanics.wheel_speeds(spec, q) if wheel_speeds is None else np.asarray(wheel_speeds, dtype=float)
+    lo, hi = mechanics.torque_bounds(spec, w, (margins or _NOMINAL).k_tau)
+    zeros = np.zeros_like(hi)
+    g0 = mechanics.velocity_accel(spec, q) @ tab.g0_a0.T + tab.g0_const
+    g0 = g0 + np.concatenate([zeros, zeros, zeros, -hi, lo], axis=-1)
+    g1 = np.asarray(xi, dtype=float) @ tab.g1_xi.T
+    return g0, g1
+
+
+def _ratios(g0: np.ndarray, g1: np.ndarray) -> np.ndarray:
+    """−g0/g1 where g1 > 0 (the scale at which each row becomes tight), else +inf."""
+    rising = g1 > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(rising, -g0 / np.where(rising, g1, 1.0), np.inf)
+    return np.maximum(r, 0.0)
+
+
+def acceleration_reserve_detail(
+    spec: RobotSpec,
+    q: np.ndarray,
+    xi: np.ndarray,
+    margins: Margins | None = None,
+    wheel_speeds: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """σ together with what binds.
+
+    Returns:
+        (sigma, binding, wheel, infeasible): σ (..., ); the binding code (an
+        index into :data:`shields.base.BINDING_NAMES`, 0 when nothing binds);
+        the wheel (-1 when none); whether the state already violates a limit.
+    """
+    g0, g1 = constraint_values(spec, q, xi, margins, wheel_speeds)
+    tab = _table(spec, margins or _NOMINAL)
+    finite = np.isfinite(g0).all(axis=-1) & np.isfinite(g1).all(axis=-1)
+    infeasible = (g0 > 0).any(axis=-1) | ~finite
+    r = _ratios(g0, g1)
+    k = np.argmin(r, axis=-1)
+    sigma = np.take_along_axis(r, k[..., None], axis=-1)[..., 0]
+    # Already infeasible: report the worst-violated row, and σ = 0.
+    k = np.where(infeasible, np.argmax(np.nan_to_num(g0, nan=np.inf), axis=-1), k)
+    sigma = np.where(infeasible, 0.0, sigma)
+    binds = infeasible | np.isfinite(sigma)
+    binding = np.where(binds, tab.kind[k], 0)
+    wheel = np.where(binds, tab.wheel[k], -1)
+    return sigma, binding, wheel, infeasible
+
+
+def acceleration_reserve(
+    spec: RobotSpec,
+    q: np.ndarray,
+    xi: np.ndarray,
+    margins: Margins | None = None,
+    wheel_speeds: np.ndarray | None = None,
+) -> np.ndarray | float:
+    """The acceleration reserve multiplier σ(q, ξ).
+
+    σ >= 1: ξ is feasible at q with reserve; σ < 1: only σ ξ is. +inf when no
+    constraint binds (ξ = 0 at a feasible state), 0 when the state is already
+    infeasible at zero acceleration, or any input is not finite.
+
+    Args:
+        spec: the robot.
+        q: current twist, (3,) or (N, 3).
+        xi: requested body acceleration, same shape.
+        margins: optional :class:`Margins` (default: exact boundary).
+        wheel_speeds: measured wheel speeds for the torque envelope (default: from q).
+    """
+    sigma = acceleration_reserve_detail(spec, q, xi, margins, wheel_speeds)[0]
+    return sigma.item() if sigma.ndim == 0 else sigma
+
+
+def velocity_reserve(spec: RobotSpec, q: np.ndarray) -> np.ndarray | float:
+    """The velocity reserve multiplier λ(q) = min_i Ω_max / |ω_i| (+inf at q = 0, 0 if not finite)."""
+    w = np.abs(mechanics.wheel_speeds(spec, q))
+    peak = np.max(w, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(peak > 0, spec.motor.max_speed / np.where(peak > 0, peak, 1.0), np.inf)
+    lam = np.where(np.isfinite(peak), lam, 0.0)
+    return lam.item() if lam.ndim == 0 else lam
+
+
+class ReserveShield:
+    """MODEL.md's shield step: scale the command by λ, then the acceleration by σ.
+
+    1. q_t = min(1, λ(q_c)) q_c; 2. ξ = (q_t − q)/T; 3. ξ' = min(1, σ(q, ξ)) ξ;
+    4. q_next = q + T ξ', ω_set = J q_next / r.
+
+    Where the state is already infeasible (σ = 0), the shield brakes toward
+    rest as hard as the limits that still hold allow, rather than holding an
+    infeasible twist. A non-finite state commands a stop.
+
+    Args:
+        spec: the robot.
+        margins: optional :class:`Margins` (k_mu, k_n, k_tau).
+    """
+
+    name = "reserve"
+
+    def __init__(self, spec: RobotSpec, margins: Margins | None = None) -> None:
+        self.spec = spec
+        self.margins = margins or _NOMINAL
+
+    def __repr__(self) -> str:
+        return f"ReserveShield({self.spec.name or 'robot'}, {self.margins})"
+
+    def filter(
+        self,
+        twist: np.ndarray,
+        wheel_speeds: np.ndarray | None,
+        command: np.ndarray,
+        dt: float,
+    ) -> ShieldResult:
+        """One shield step; see :class:`shields.base.Shield`."""
+        spec = self.spec
+        q, w, qc, bad = sanitize_state(spec, twist, wheel_speeds, command)
+        lam = np.asarray(velocity_reserve(spec, qc))
+        q_t = qc * np.minimum(1.0, lam)[..., None]
+        sigma, binding, wheel, infeasible = acceleration_reserve_detail(spec, q, (q_t - q) / dt, self.margins, w)
+        scale = np.minimum(1.0, sigma)
+        q_next = q + scale[..., None] * (q_t - q)
+        if np.any(infeasible):
+            q_next = np.where(infeasible[..., None], self._brake(q, w, dt), q_next)
+        # The velocity limit is hard: an odometry twist outside the polytope is pulled back in.
+        lam_next = np.asarray(velocity_reserve(spec, q_next))
+        q_next = q_next * np.minimum(1.0, lam_next)[..., None]
+        speed_bound = (sigma >= 1.0) & (lam < 1.0)
+        if np.any(speed_bound):
+            top = np.argmax(np.abs(mechanics.wheel_speeds(spec, qc)), axis=-1)
+            binding = np.where(speed_bound, _WHEEL_SPEED, binding)
+            wheel = np.where(speed_bound, top, wheel)
+        return finish(spec, qc, q_next, bad, lam, sigma, binding, wheel, infeasible)
+
+    def _brake(self, q: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
+        """Toward rest, scaled so the limits that still hold keep holding."""
+        g0, g1 = constraint_values(self.spec, q, -q / dt, self.margins, w)
+        r = np.where(g0 <= 0, _ratios(g0, g1), np.inf)
+        t = np.minimum(1.0, np.min(r, axis=-1))
+        return q * (1.0 - t)[..., None]
