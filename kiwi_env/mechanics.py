@@ -27,9 +27,10 @@ __all__ = [
     "affine_terms",
     "cog_acceleration",
     "linear_maps",
-    "velocity_accel",
+    "matvec",
     "torque_bounds",
     "twist_from_wheel_speeds",
+    "velocity_accel",
     "wheel_forces",
     "wheel_loads",
     "wheel_speeds",
@@ -37,14 +38,28 @@ __all__ = [
 ]
 
 
+def matvec(mat: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``x @ mat.T`` over any leading axes, summed in a fixed order.
+
+    BLAS picks different kernels for one row and for many, which changes the
+    last bits; summing the (at most three) columns explicitly keeps a batch
+    bit-identical to the same states taken one at a time.
+    """
+    x = np.asarray(x, dtype=float)
+    out = x[..., 0, None] * mat[:, 0]
+    for k in range(1, mat.shape[1]):
+        out = out + x[..., k, None] * mat[:, k]
+    return out
+
+
 def wheel_speeds(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
     """Wheel angular speeds ω_i = J_i q / r [rad/s], shape (..., n)."""
-    return np.asarray(q, dtype=float) @ spec.jacobian.T / spec.wheel_radius
+    return matvec(spec.jacobian, q) / spec.wheel_radius
 
 
 def twist_from_wheel_speeds(spec: RobotSpec, w: np.ndarray) -> np.ndarray:
     """Twist from wheel speeds (least squares for n > 3), shape (..., 3)."""
-    return (np.asarray(w, dtype=float) * spec.wheel_radius) @ spec.jacobian_pinv.T
+    return matvec(spec.jacobian_pinv, np.asarray(w, dtype=float) * spec.wheel_radius)
 
 
 def velocity_accel(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
@@ -61,7 +76,7 @@ def velocity_accel(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
 
 def cog_acceleration(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """Inertial acceleration of the CoG in body coordinates [m/s^2], shape (..., 2)."""
-    return velocity_accel(spec, q) + np.asarray(xi, dtype=float) @ linear_maps(spec).accel_xi.T
+    return velocity_accel(spec, q) + matvec(linear_maps(spec).accel_xi, xi)
 
 
 class LinearMaps(NamedTuple):
@@ -148,12 +163,12 @@ def affine_terms(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> AffineTerms:
     a0 = velocity_accel(spec, q)
     xi = np.asarray(xi, dtype=float)
     return AffineTerms(
-        a0 @ mp.force_a0.T,
-        xi @ mp.force_xi.T,
-        mp.load_const + a0 @ mp.load_a0.T,
-        xi @ mp.load_xi.T,
-        a0 @ mp.torque_a0.T,
-        xi @ mp.torque_xi.T,
+        matvec(mp.force_a0, a0),
+        matvec(mp.force_xi, xi),
+        mp.load_const + matvec(mp.load_a0, a0),
+        matvec(mp.load_xi, xi),
+        matvec(mp.torque_a0, a0),
+        matvec(mp.torque_xi, xi),
     )
 
 

@@ -46,14 +46,18 @@ def _reserve(spec: RobotSpec, **params: Any) -> Shield:
     if margins is None or isinstance(margins, dict):
         margins = build(Margins, {**(margins or {}), **params}, "make_shield('reserve')")
     elif params:
-        raise ConfigError("make_shield('reserve')", next(iter(params)), "give margins either as Margins or as k_mu/k_n/k_tau")
+        raise ConfigError(
+            "make_shield('reserve')", next(iter(params)), "give margins either as Margins or as k_mu/k_n/k_tau"
+        )
     return ReserveShield(spec, margins)
 
 
 def _constant(preset: str) -> Callable[..., Shield]:
     def factory(spec: RobotSpec, scale_velocities: bool = False, **params: Any) -> Shield:
         if params:
-            raise ConfigError(f"make_shield('constant-{preset}')", next(iter(params)), "unknown parameter; valid: scale_velocities")
+            raise ConfigError(
+                f"make_shield('constant-{preset}')", next(iter(params)), "unknown parameter; valid: scale_velocities"
+            )
         box = safe_box(spec) if preset == "safe" else datasheet_box(spec)
         return ConstantLimitShield(spec, box, scale_velocities, name=f"constant-{preset}")
 

@@ -115,8 +115,8 @@ def sanitize_state(
         w = mechanics.wheel_speeds(spec, np.nan_to_num(q, nan=0.0, posinf=0.0, neginf=0.0))
     else:
         w = np.array(wheel_speeds, dtype=float)
-        if w.shape != q.shape[:-1] + (spec.n_wheels,):
-            raise ValueError(f"wheel_speeds must have shape {q.shape[:-1] + (spec.n_wheels,)}; got {w.shape}")
+        if w.shape != (*q.shape[:-1], spec.n_wheels):
+            raise ValueError(f"wheel_speeds must have shape {(*q.shape[:-1], spec.n_wheels)}; got {w.shape}")
     bad = ~(np.isfinite(q).all(axis=-1) & np.isfinite(w).all(axis=-1))
     if np.any(bad):
         q = np.where(bad[..., None], 0.0, q)

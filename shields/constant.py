@@ -147,7 +147,8 @@ def _clip_wheels(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarray
     clipped = (np.abs(w) > lim).any(axis=-1)
     if not np.any(clipped):
         return q, clipped
-    return mechanics.twist_from_wheel_speeds(spec, np.clip(w, -lim, lim)), clipped
+    # Row-wise choice, so a batch matches the same robots taken one at a time.
+    return np.where(clipped[..., None], mechanics.twist_from_wheel_speeds(spec, np.clip(w, -lim, lim)), q), clipped
 
 
 def _report_reserves(spec: RobotSpec, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float) -> tuple:

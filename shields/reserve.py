@@ -55,13 +55,14 @@ _NOMINAL = Margins()
 
 @dataclass(frozen=True)
 class _Table:
-    """Constraint rows g = g0 + t g1 <= 0, stacked [slip+, slip−, tipover, τ_hi, τ_lo] × n."""
+    """Constraint rows g = g0 + t g1 <= 0, stacked [tipover, slip+, slip−, τ_hi, τ_lo] × n."""
 
     g0_a0: np.ndarray  # (5n, 2): dependence of g0 on the velocity acceleration a0
     g0_const: np.ndarray  # (5n,)
     g1_xi: np.ndarray  # (5n, 3)
     kind: np.ndarray  # (5n,) binding code
     wheel: np.ndarray  # (5n,) wheel index
+    tie_break: np.ndarray  # (5n,) ordering of near-equal rows
 
 
 def _table(spec: RobotSpec, margins: Margins) -> _Table:
@@ -75,28 +76,31 @@ def _table(spec: RobotSpec, margins: Margins) -> _Table:
     n_min = (1.0 - margins.k_n) * spec.weight / n
     g0_a0 = np.vstack(
         [
+            -mp.load_a0,  # N_min − N <= 0 (first: a lifting wheel also ties with its slip rows)
             mp.force_a0 - mu * mp.load_a0,  # F − μN <= 0
             -mp.force_a0 - mu * mp.load_a0,  # −F − μN <= 0
-            -mp.load_a0,  # N_min − N <= 0
             mp.torque_a0,  # τ − τ_hi <= 0 (τ_hi added per state)
             -mp.torque_a0,  # τ_lo − τ <= 0
         ]
     )
     g0_const = np.concatenate(
-        [-mu * mp.load_const, -mu * mp.load_const, n_min - mp.load_const, np.zeros(n), np.zeros(n)]
+        [n_min - mp.load_const, -mu * mp.load_const, -mu * mp.load_const, np.zeros(n), np.zeros(n)]
     )
     g1_xi = np.vstack(
         [
+            -mp.load_xi,
             mp.force_xi - mu * mp.load_xi,
             -mp.force_xi - mu * mp.load_xi,
-            -mp.load_xi,
             mp.torque_xi,
             -mp.torque_xi,
         ]
     )
-    kind = np.repeat([_SLIP, _SLIP, _TIP, _TORQUE, _TORQUE], n)
+    kind = np.repeat([_TIP, _SLIP, _SLIP, _TORQUE, _TORQUE], n)
     wheel = np.tile(np.arange(n), 5)
-    table = _Table(g0_a0, g0_const, g1_xi, kind, wheel)
+    # Ties (a lifting wheel is also at its slip limit, μ·0) name the more severe
+    # constraint: a relative nudge that only orders near-equal rows.
+    tie_break = 1.0 + 1e-9 * np.repeat([0.0, 1.0, 1.0, 2.0, 2.0], n)
+    table = _Table(g0_a0, g0_const, g1_xi, kind, wheel, tie_break)
     cache[margins] = table
     return table
 
@@ -110,7 +114,7 @@ def constraint_values(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every limit as g0 + t g1 <= 0 for a scale t on ξ, each of shape (..., 5n).
 
-    Rows are [slip+, slip−, tipover, τ_hi, τ_lo] for wheels 0..n−1 in turn.
+    Rows are [tipover, slip+, slip−, τ_hi, τ_lo] for wheels 0..n−1 in turn.
     The torque envelope is taken at ``wheel_speeds`` (default: those of ``q``).
     """
     tab = _table(spec, margins or _NOMINAL)
@@ -118,16 +122,16 @@ def constraint_values(
     w = mechanics.wheel_speeds(spec, q) if wheel_speeds is None else np.asarray(wheel_speeds, dtype=float)
     lo, hi = mechanics.torque_bounds(spec, w, (margins or _NOMINAL).k_tau)
     zeros = np.zeros_like(hi)
-    g0 = mechanics.velocity_accel(spec, q) @ tab.g0_a0.T + tab.g0_const
+    g0 = mechanics.matvec(tab.g0_a0, mechanics.velocity_accel(spec, q)) + tab.g0_const
     g0 = g0 + np.concatenate([zeros, zeros, zeros, -hi, lo], axis=-1)
-    g1 = np.asarray(xi, dtype=float) @ tab.g1_xi.T
+    g1 = mechanics.matvec(tab.g1_xi, xi)
     return g0, g1
 
 
 def _ratios(g0: np.ndarray, g1: np.ndarray) -> np.ndarray:
     """−g0/g1 where g1 > 0 (the scale at which each row becomes tight), else +inf."""
     rising = g1 > 0
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r = np.where(rising, -g0 / np.where(rising, g1, 1.0), np.inf)
     return np.maximum(r, 0.0)
 
@@ -151,8 +155,8 @@ def acceleration_reserve_detail(
     finite = np.isfinite(g0).all(axis=-1) & np.isfinite(g1).all(axis=-1)
     infeasible = (g0 > 0).any(axis=-1) | ~finite
     r = _ratios(g0, g1)
-    k = np.argmin(r, axis=-1)
-    sigma = np.take_along_axis(r, k[..., None], axis=-1)[..., 0]
+    sigma = np.min(r, axis=-1)
+    k = np.argmin(r * tab.tie_break, axis=-1)
     # Already infeasible: report the worst-violated row, and σ = 0.
     k = np.where(infeasible, np.argmax(np.nan_to_num(g0, nan=np.inf), axis=-1), k)
     sigma = np.where(infeasible, 0.0, sigma)

@@ -1,0 +1,27 @@
+"""Shared fixtures: robots, and a headless display for pygame."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+from kiwi_env import load_robot
+
+
+@pytest.fixture(scope="session")
+def kiwi():
+    return load_robot("kiwi")
+
+
+@pytest.fixture(scope="session")
+def kiwi_tall():
+    return load_robot("kiwi_tall")
+
+
+@pytest.fixture(scope="session")
+def omni4():
+    return load_robot("omni4")
