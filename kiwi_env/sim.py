@@ -1,0 +1,834 @@
+"""The pymunk simulator: the ground truth the shields are judged on (MODEL.md, "The simulator").
+
+The chassis is a pymunk body (mass m, moment I_z about the CoG, CoG offset c)
+in a walled arena with optional static obstacles. Each wheel has a speed
+state ω_i driven by a PI speed controller whose torque is clipped to the motor
+envelope, J_w ω̇_i = τ_i − r F_i. Traction along the drive direction d_i is
+Coulomb friction resolved at velocity level every substep:
+
+* the impulses P_i = F_i dt that make every rim speed r ω_i equal the ground
+  speed of its contact point along d_i are solved jointly, through the
+  chassis' inverse mass matrix and each wheel's effective inertia (the PI's
+  proportional term is integrated implicitly, so it adds Kp dt to the wheel
+  inertia). That matrix is constant in the body frame, so its inverse is
+  precomputed, once per combination of wheel modes;
+* a wheel whose impulse would exceed μ_s N_i dt (μ_k N_i dt if it was already
+  sliding) slides with μ_k N_i dt against the slip and the rest are re-solved;
+* a motor whose PI torque leaves the envelope is held at the envelope (its
+  wheel then has its bare inertia J_w) and the rest are re-solved.
+
+Across the roller axis each wheel rolls freely, with a small viscous force.
+Normal loads come from MODEL.md's load-transfer equations with the chassis'
+actual acceleration in that substep (the traction and roller forces over m);
+any N_i < 0 is a tipover. Wheel odometry integrates the twist the wheel speeds
+imply (as a robot's base driver would), so slip shows up as drift.
+
+The hot loop works on plain floats and tuples (numpy on 3-element arrays costs
+more than the physics); numpy arrays are built only for the :class:`StepReport`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pymunk
+
+from kiwi_env import mechanics
+from kiwi_env.config import ConfigError, build, require
+from kiwi_env.spec import RobotSpec
+
+__all__ = [
+    "BoxObstacle",
+    "CircleObstacle",
+    "GripPatch",
+    "SimConfig",
+    "Simulator",
+    "StepReport",
+    "load_sim_config",
+]
+
+# pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call and
+# cost ~1 µs each; the hot loop reads and writes the chassis state ~6 times a substep.
+_cp = pymunk.cp
+_ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
+_ROBOT_CATEGORY = 0b10
+_SCENERY = pymunk.ShapeFilter(categories=0b01)
+_RAYS = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ _ROBOT_CATEGORY)
+_MAX_MODE_ITERS = 12
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulator settings (SI units); validated on construction and by :func:`load_sim_config`.
+
+    Attributes:
+        control_dt: control period T [s] (50 Hz, like ``cmd_vel``).
+        sim_dt: physics substep [s]; ``control_dt`` must be an integer multiple of it.
+        arena_size: (width, height) of the walled rectangle centred on the world origin [m].
+        chassis_radius: radius of the collision circle [m]; 0 derives it as the
+            largest wheel distance + 0.03 m.
+        roller_damping: viscous resistance across each wheel's roller axis [N s/m].
+        model_matching: validation mode: μ_k = μ_s and no roller resistance, so the
+            simulator has exactly the model's limits.
+        speed_kp: proportional gain of the wheel speed controller [N m per rad/s].
+        speed_ki: integral gain of the wheel speed controller [N m per rad]
+            (torque per radian of accumulated speed error).
+        wall_friction: Coulomb friction between the chassis bumper and walls or obstacles.
+    """
+
+    control_dt: float = 0.02
+    sim_dt: float = 0.002
+    arena_size: tuple[float, float] = (6.0, 6.0)
+    chassis_radius: float = 0.0
+    roller_damping: float = 0.5
+    model_matching: bool = False
+    speed_kp: float = 40.0
+    speed_ki: float = 500.0
+    wall_friction: float = 0.3
+
+    def __post_init__(self) -> None:
+        require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
+        require(
+            0 < self.sim_dt <= self.control_dt,
+            "sim_dt",
+            f"must be in (0, control_dt = {self.control_dt}] s, got {self.sim_dt}",
+        )
+        ratio = self.control_dt / self.sim_dt
+        require(
+            abs(ratio - round(ratio)) < 1e-9 * ratio,
+            "sim_dt",
+            f"control_dt ({self.control_dt} s) must be an integer multiple of sim_dt, got {self.sim_dt} s "
+            f"(ratio {ratio:.6g})",
+        )
+        w, h = self.arena_size
+        require(w > 0 and h > 0, "arena_size", f"both sides must be > 0 m, got {self.arena_size}")
+        require(self.chassis_radius >= 0, "chassis_radius", f"must be >= 0 m (0 = derived), got {self.chassis_radius}")
+        require(self.roller_damping >= 0, "roller_damping", f"must be >= 0 N s/m, got {self.roller_damping}")
+        require(self.speed_kp > 0, "speed_kp", f"must be > 0 N m s/rad, got {self.speed_kp}")
+        require(self.speed_ki >= 0, "speed_ki", f"must be >= 0 N m/rad, got {self.speed_ki}")
+        require(self.wall_friction >= 0, "wall_friction", f"must be >= 0, got {self.wall_friction}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics substeps per control period."""
+        return round(self.control_dt / self.sim_dt)
+
+
+def load_sim_config(data: dict[str, Any], source: str = "") -> SimConfig:
+    """Build a :class:`SimConfig` from a YAML-style mapping, strictly (unknown keys refused).
+
+    Raises:
+        ConfigError: naming ``source`` and the field.
+    """
+    return build(SimConfig, data, source)
+
+
+@dataclass(frozen=True)
+class CircleObstacle:
+    """A static round obstacle: centre (x, y) and radius [m], world frame."""
+
+    x: float
+    y: float
+    radius: float
+
+    def __post_init__(self) -> None:
+        require(self.radius > 0, "radius", f"must be > 0 m, got {self.radius}")
+
+
+@dataclass(frozen=True)
+class BoxObstacle:
+    """A static box obstacle: centre (x, y), size [m] and rotation ``angle`` [rad], world frame."""
+
+    x: float
+    y: float
+    width: float
+    height: float
+    angle: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(self.width > 0, "width", f"must be > 0 m, got {self.width}")
+        require(self.height > 0, "height", f"must be > 0 m, got {self.height}")
+
+
+@dataclass(frozen=True)
+class GripPatch:
+    """A floor region where both friction coefficients are scaled (low-grip fault).
+
+    Attributes:
+        x, y: centre [m], world frame.
+        radius: [m].
+        mu_scale: factor on μ_s and μ_k inside the patch (>= 0).
+    """
+
+    x: float
+    y: float
+    radius: float
+    mu_scale: float
+
+    def __post_init__(self) -> None:
+        require(self.radius > 0, "radius", f"must be > 0 m, got {self.radius}")
+        require(self.mu_scale >= 0, "mu_scale", f"must be >= 0, got {self.mu_scale}")
+
+
+@dataclass(frozen=True, slots=True)
+class StepReport:
+    """What happened over one control step (true state beside what the robot's sensors see).
+
+    Attributes:
+        time: simulated time at the end of the step [s].
+        pose: true (x, y, θ) of the body origin O, world frame [m, m, rad].
+        twist: true (v_x, v_y, ω) of O in the body frame [m/s, m/s, rad/s].
+        wheel_speeds: ω_i [rad/s], (n,).
+        sliding: the wheel slid in any substep of this step, (n,) bool.
+        loads: normal loads N_i in the last substep [N], (n,).
+        forces: traction F_i along d_i in the last substep [N], (n,).
+        torques: motor torques τ_i in the last substep [N m], (n,).
+        min_load: smallest N_i over the step's substeps [N], (n,).
+        tipped: some N_i < 0 in this step (the robot tips over).
+        collided: the chassis touched a wall or an obstacle in this step.
+        collided_with: ``"wall"``, ``"obstacle"`` (if both, ``"obstacle"``) or None.
+        odom_pose: wheel-odometry pose (x, y, θ), integrated from wheel speeds.
+        odom_twist: the twist the wheel speeds imply (what odometry reports).
+        accel: measured body acceleration ξ = (twist_end − twist_start) / control_dt.
+    """
+
+    time: float
+    pose: np.ndarray
+    twist: np.ndarray
+    wheel_speeds: np.ndarray
+    sliding: np.ndarray
+    loads: np.ndarray
+    forces: np.ndarray
+    torques: np.ndarray
+    min_load: np.ndarray
+    tipped: bool
+    collided: bool
+    collided_with: str | None
+    odom_pose: np.ndarray
+    odom_twist: np.ndarray
+    accel: np.ndarray
+
+
+Obstacle = CircleObstacle | BoxObstacle
+
+
+def _as_patch(p: GripPatch | Sequence[float]) -> GripPatch:
+    if isinstance(p, GripPatch):
+        return p
+    try:
+        x, y, radius, scale = (float(v) for v in p)
+    except (TypeError, ValueError):
+        raise ConfigError("grip patch", "", f"expected (x, y, radius, mu_scale), got {p!r}") from None
+    return GripPatch(x, y, radius, scale)
+
+
+class Simulator:
+    """A kiwi-drive (any n-omniwheel) base in a pymunk world.
+
+    Args:
+        spec: the robot (the simulator's truth; a fault can change it mid-episode).
+        config: :class:`SimConfig`.
+        obstacles: static :class:`CircleObstacle` and :class:`BoxObstacle` shapes.
+
+    Robot faults (:meth:`set_payload`, :meth:`set_motor_scale`) last until the next
+    :meth:`reset`; the world (obstacles, :meth:`set_grip_patches`) persists across resets.
+    """
+
+    def __init__(
+        self,
+        spec: RobotSpec,
+        config: SimConfig = SimConfig(),
+        obstacles: Sequence[Obstacle] = (),
+    ) -> None:
+        if not isinstance(config, SimConfig):
+            raise TypeError(f"config must be a SimConfig, got {type(config).__name__}")
+        self.nominal_spec = spec
+        self.config = config
+        self._obstacles: tuple[Obstacle, ...] = self._check_obstacles(obstacles)
+        self._patches: tuple[GripPatch, ...] = ()
+        radius = config.chassis_radius or float(np.max(np.hypot(*spec.positions.T))) + 0.03
+        self.chassis_radius = radius
+        self.reset()
+
+    # ------------------------------------------------------------ public state
+    @property
+    def spec(self) -> RobotSpec:
+        """The robot as currently simulated (the nominal spec unless a payload fault changed it)."""
+        return self._spec
+
+    @property
+    def pose(self) -> np.ndarray:
+        """True (x, y, θ) of the body origin O in the world [m, m, rad]."""
+        p = _cp.cpBodyGetPosition(self._body._body)
+        return np.array([p.x, p.y, _cp.cpBodyGetAngle(self._body._body)])
+
+    @property
+    def twist(self) -> np.ndarray:
+        """True (v_x, v_y, ω) of O in the body frame."""
+        return np.array(self._twist_tuple())
+
+    @property
+    def wheel_speeds(self) -> np.ndarray:
+        """Wheel speeds ω_i [rad/s] (what the encoders read)."""
+        return np.array(self._w)
+
+    @property
+    def odom_pose(self) -> np.ndarray:
+        """Wheel-odometry pose (x, y, θ)."""
+        return np.array(self._odom)
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the last reset [s]."""
+        return self._steps * self.config.control_dt
+
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """The static obstacles."""
+        return self._obstacles
+
+    # ------------------------------------------------------------ world setup
+    @staticmethod
+    def _check_obstacles(obstacles: Sequence[Obstacle]) -> tuple[Obstacle, ...]:
+        obs = tuple(obstacles)
+        for o in obs:
+            if not isinstance(o, CircleObstacle | BoxObstacle):
+                raise TypeError(f"obstacles must be CircleObstacle or BoxObstacle, got {type(o).__name__}")
+        return obs
+
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        """Replace the static obstacles now (and for later resets)."""
+        self._obstacles = self._check_obstacles(obstacles)
+        space = self._space
+        space.remove(*self._obstacle_shapes)
+        self._obstacle_shapes = [self._obstacle_shape(o) for o in self._obstacles]
+        space.add(*self._obstacle_shapes)
+
+    def set_grip_patches(self, patches: Sequence[GripPatch | Sequence[float]]) -> None:
+        """Low-grip regions: each (x, y, radius, mu_scale) scales μ_s and μ_k for wheels inside it.
+
+        Where patches overlap, the smallest scale applies. Persists across resets.
+        """
+        self._patches = tuple(_as_patch(p) for p in patches)
+
+    def set_payload(
+        self,
+        mass: float | None = None,
+        cog_height: float | None = None,
+        yaw_inertia: float | None = None,
+        cog: tuple[float, float] | None = None,
+    ) -> None:
+        """Change the robot's mass properties now (a payload fault), keeping its motion.
+
+        Raises:
+            ConfigError: a value out of range (names the field).
+        """
+        changes = {
+            k: v
+            for k, v in (("mass", mass), ("cog_height", cog_height), ("yaw_inertia", yaw_inertia), ("cog", cog))
+            if v is not None
+        }
+        q = self._twist_tuple()
+        data = {f.name: getattr(self._spec, f.name) for f in dataclasses.fields(self._spec) if f.init}
+        data.update(changes)
+        self._spec = build(RobotSpec, data, "set_payload")
+        body = self._body
+        body.mass = self._spec.mass
+        body.moment = self._spec.yaw_inertia
+        body.center_of_gravity = tuple(self._spec.cog)
+        self._set_twist(q)
+        self._prepare()
+        self._payload_changed = True
+
+    def set_motor_scale(self, wheel: int, scale: float) -> None:
+        """Scale one motor's peak torque (current limit) by ``scale`` >= 0 (a weak-motor fault)."""
+        if not 0 <= wheel < self._n:
+            raise ValueError(f"wheel must be in 0..{self._n - 1}, got {wheel}")
+        if not (math.isfinite(scale) and scale >= 0):
+            raise ValueError(f"scale must be a finite number >= 0, got {scale}")
+        peak = list(self._peak)
+        peak[wheel] = self._spec.motor.peak_torque * scale
+        self._peak = tuple(peak)
+
+    def _obstacle_shape(self, o: Obstacle) -> pymunk.Shape:
+        static = self._space.static_body
+        if isinstance(o, CircleObstacle):
+            shape: pymunk.Shape = pymunk.Circle(static, o.radius, (o.x, o.y))
+        else:
+            c, s = math.cos(o.angle), math.sin(o.angle)
+            hw, hh = o.width / 2, o.height / 2
+            corners = [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
+            shape = pymunk.Poly(static, [(o.x + c * x - s * y, o.y + s * x + c * y) for x, y in corners])
+        shape.collision_type = _OBSTACLE
+        shape.friction = self.config.wall_friction
+        shape.elasticity = 0.0
+        shape.filter = _SCENERY
+        return shape
+
+    def _build_space(self) -> None:
+        """A fresh pymunk Space: arena walls, obstacles and the chassis (nothing survives a reset)."""
+        cfg, spec = self.config, self._spec
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        self._space = space
+        hw, hh = cfg.arena_size[0] / 2, cfg.arena_size[1] / 2
+        t = 0.05  # wall half-thickness: the segment is moved out so its inner face is the arena edge
+        corners = [(-hw - t, -hh - t), (hw + t, -hh - t), (hw + t, hh + t), (-hw - t, hh + t)]
+        walls = []
+        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+            seg = pymunk.Segment(space.static_body, a, b, t)
+            seg.collision_type = _WALL
+            seg.friction = cfg.wall_friction
+            seg.elasticity = 0.0
+            seg.filter = _SCENERY
+            walls.append(seg)
+        space.add(*walls)
+        self._obstacle_shapes = [self._obstacle_shape(o) for o in self._obstacles]
+        space.add(*self._obstacle_shapes)
+        body = pymunk.Body(spec.mass, spec.yaw_inertia)
+        body.center_of_gravity = tuple(spec.cog)
+        chassis = pymunk.Circle(body, self.chassis_radius)
+        chassis.collision_type = _ROBOT
+        chassis.friction = cfg.wall_friction
+        chassis.elasticity = 0.0
+        chassis.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
+        space.add(body, chassis)
+        self._body = body
+        space.on_collision(_ROBOT, _WALL, pre_solve=self._on_contact, data="wall")
+        space.on_collision(_ROBOT, _OBSTACLE, pre_solve=self._on_contact, data="obstacle")
+
+    def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: str) -> None:
+        if self._hit != "obstacle":
+            self._hit = data
+
+    # ------------------------------------------------------------ precomputation
+    def _prepare(self) -> None:
+        """Everything the substep loop needs, as floats and tuples (after a reset or a payload fault)."""
+        spec, cfg = self._spec, self.config
+        n, r, dt = spec.n_wheels, spec.wheel_radius, cfg.sim_dt
+        self._n = n
+        A = spec.force_matrix  # columns (d_x, d_y, (p − c) × d): contact speed = A_iᵀ u
+        rel = spec.positions - np.asarray(spec.cog)
+        e = np.column_stack([-spec.directions[:, 1], spec.directions[:, 0]])  # roller axes ẑ × d
+        self._A = tuple((float(A[0, i]), float(A[1, i]), float(A[2, i])) for i in range(n))
+        self._B = tuple(
+            (float(e[i, 0]), float(e[i, 1]), float(rel[i, 0] * e[i, 1] - rel[i, 1] * e[i, 0])) for i in range(n)
+        )
+        self._inv_m, self._inv_I = 1.0 / spec.mass, 1.0 / spec.yaw_inertia
+        minv = np.diag([self._inv_m, self._inv_m, self._inv_I])
+        self._W = A.T @ minv @ A  # contact-speed change per unit impulse (chassis part)
+        jw = spec.wheel_inertia
+        self._jw = max(jw, 1e-9)  # J_w = 0 is allowed: keep a tiny inertia so the solve stays finite
+        self._j_unsat = jw + cfg.speed_kp * dt  # implicit P: Kp dt joins the wheel's inertia
+        self._solves: dict[tuple, tuple] = {}
+        mp = mechanics.linear_maps(spec)
+        self._Nc = tuple(float(v) for v in mp.load_const)
+        # N = load_const + load_a0 · a, with a the CoG's inertial acceleration in body axes.
+        self._L = tuple((float(mp.load_a0[i, 0]), float(mp.load_a0[i, 1])) for i in range(n))
+        mu_s = spec.ground.mu_static
+        self._mu_s = mu_s
+        self._mu_k = mu_s if cfg.model_matching else spec.ground.mu_kinetic
+        self._damp = 0.0 if cfg.model_matching else cfg.roller_damping
+        jp = spec.jacobian_pinv * r
+        self._odo = tuple(tuple(float(v) for v in row) for row in jp)
+        self._cog = (float(spec.cog[0]), float(spec.cog[1]))
+        self._pos = tuple((float(x), float(y)) for x, y in spec.positions)
+        self._r = r
+
+    # ------------------------------------------------------------ reset / step
+    def reset(self, pose: Sequence[float] = (0.0, 0.0, 0.0), twist: Sequence[float] = (0.0, 0.0, 0.0)) -> StepReport:
+        """Rebuild the world from scratch with the robot at ``pose`` moving at ``twist``.
+
+        The wheels spin to match the twist, and the speed controllers start holding
+        it (their integrators preloaded with the model's steady torques), so a
+        cruise starts in steady state. Robot faults are cleared.
+
+        Args:
+            pose: (x, y, θ) of the body origin in the world [m, m, rad].
+            twist: (v_x, v_y, ω) of the body origin in the body frame.
+        """
+        pose_t = tuple(float(v) for v in pose)
+        q = tuple(float(v) for v in twist)
+        if len(pose_t) != 3 or len(q) != 3 or not all(map(math.isfinite, pose_t + q)):
+            raise ValueError(f"pose and twist must be 3 finite numbers each, got {pose!r} and {twist!r}")
+        if self.__dict__.get("_spec") is not self.nominal_spec or self.__dict__.get("_payload_changed", True):
+            self._spec = self.nominal_spec
+            self._prepare()
+            self._payload_changed = False
+        self._peak = (self._spec.motor.peak_torque,) * self._n
+        self._build_space()
+        body = self._body
+        body.position = pose_t[:2]
+        body.angle = pose_t[2]
+        self._set_twist(q)
+        qa = np.array(q)
+        w = mechanics.wheel_speeds(self._spec, qa)
+        self._w = [float(v) for v in w]
+        self._set_prev = tuple(self._w)
+        torque0 = mechanics.wheel_torques(self._spec, qa, np.zeros(3))
+        lo, hi = mechanics.torque_bounds(self._spec, w)
+        self._integ = [float(v) for v in np.clip(torque0, lo, hi)]
+        self._sat_side = [0] * self._n
+        self._was_sliding = [False] * self._n
+        self._odom = list(pose_t)
+        self._steps = 0
+        self._hit = None
+        self._space.step(1e-9)  # settle pymunk's bookkeeping (shape index, body checks) once
+        loads = mechanics.wheel_loads(self._spec, qa, np.zeros(3))
+        return StepReport(
+            time=0.0,
+            pose=self.pose,
+            twist=np.array(self._twist_tuple()),
+            wheel_speeds=w,
+            sliding=np.zeros(self._n, dtype=bool),
+            loads=loads,
+            forces=mechanics.wheel_forces(self._spec, qa, np.zeros(3)),
+            torques=np.array(self._integ),
+            min_load=loads.copy(),
+            tipped=bool(np.any(loads < 0)),
+            collided=False,
+            collided_with=None,
+            odom_pose=np.array(self._odom),
+            odom_twist=mechanics.twist_from_wheel_speeds(self._spec, w),
+            accel=np.zeros(3),
+        )
+
+    def _twist_tuple(self) -> tuple[float, float, float]:
+        b = self._body._body
+        v = _cp.cpBodyGetVelocity(b)
+        w = _cp.cpBodyGetAngularVelocity(b)
+        th = _cp.cpBodyGetAngle(b)
+        c, s = math.cos(th), math.sin(th)
+        cx, cy = self._cog
+        # v_O = v_CoG − ω ẑ × c, in body axes.
+        return (c * v.x + s * v.y + w * cy, -s * v.x + c * v.y - w * cx, w)
+
+    def _set_twist(self, q: Sequence[float]) -> None:
+        vx, vy, w = q
+        cx, cy = self._spec.cog
+        ux, uy = vx - w * cy, vy + w * cx  # v_CoG = v_O + ω ẑ × c, body axes
+        th = self._body.angle
+        c, s = math.cos(th), math.sin(th)
+        self._body.velocity = (c * ux - s * uy, s * ux + c * uy)
+        self._body.angular_velocity = w
+
+    def step(self, wheel_setpoints: np.ndarray) -> StepReport:
+        """Advance one control period with new wheel-speed setpoints [rad/s].
+
+        Each drive ramps its setpoint linearly from the previous one across the
+        period (setpoint interpolation) and clips it to ±Ω_max.
+
+        Raises:
+            ValueError: wrong shape or a non-finite setpoint.
+        """
+        n = self._n
+        sp = np.asarray(wheel_setpoints, dtype=float)
+        if sp.shape != (n,):
+            raise ValueError(f"wheel_setpoints must have shape ({n},), got {sp.shape}")
+        if not np.all(np.isfinite(sp)):
+            raise ValueError(f"wheel_setpoints must be finite, got {sp}")
+        lim = self._spec.motor.max_speed
+        target = tuple(min(lim, max(-lim, float(v))) for v in sp)
+        q0 = self._twist_tuple()
+        self._hit = None
+        out = self._simulate(target)
+        self._set_prev = target
+        self._steps += 1
+        q1 = self._twist_tuple()
+        inv_t = 1.0 / self.config.control_dt
+        sliding, loads, forces, torques, min_load, tipped = out
+        w = np.array(self._w)
+        return StepReport(
+            time=self._steps * self.config.control_dt,
+            pose=self.pose,
+            twist=np.array(q1),
+            wheel_speeds=w,
+            sliding=np.array(sliding),
+            loads=np.array(loads),
+            forces=np.array(forces),
+            torques=np.array(torques),
+            min_load=np.array(min_load),
+            tipped=tipped,
+            collided=self._hit is not None,
+            collided_with=self._hit,
+            odom_pose=np.array(self._odom),
+            odom_twist=np.array(self._odom_twist()),
+            accel=np.array([(q1[0] - q0[0]) * inv_t, (q1[1] - q0[1]) * inv_t, (q1[2] - q0[2]) * inv_t]),
+        )
+
+    def _odom_twist(self) -> tuple[float, float, float]:
+        w = self._w
+        return tuple(sum(c * wi for c, wi in zip(row, w, strict=True)) for row in self._odo)  # type: ignore[return-value]
+
+    def _grip(self, ct: float, st: float) -> list[float]:
+        """Friction scale per wheel from the grip patches under its contact point."""
+        p = _cp.cpBodyGetPosition(self._body._body)
+        scales = []
+        for px, py in self._pos:
+            x, y = p.x + ct * px - st * py, p.y + st * px + ct * py
+            s = 1.0
+            for patch in self._patches:
+                if (x - patch.x) ** 2 + (y - patch.y) ** 2 <= patch.radius**2:
+                    s = min(s, patch.mu_scale)
+            scales.append(s)
+        return scales
+
+    def _solver(self, key: tuple) -> tuple[tuple[float, ...], ...]:
+        """Inverse of the substep's impulse system for one combination of wheel modes.
+
+        ``key`` = (codes, mus): per wheel 0 = rolling, 1 = rolling with its motor at
+        the envelope, 2 / 3 = sliding forward / backward (P = ±μ N dt, N itself
+        depending on every P through the chassis' acceleration), 4 = unloaded (P = 0).
+        Rolling rows: (W + diag(r²/J_eff)) P = b; the matrix is constant in the body
+        frame, so each combination is inverted once and cached.
+        """
+        hit = self._solves.get(key)
+        if hit is not None:
+            return hit
+        codes, mus = key
+        n, r2, m = self._n, self._r**2, self._spec.mass
+        A = np.array(self._A)  # (n, 3)
+        L = np.array(self._L)  # (n, 2)
+        M = np.zeros((n, n))
+        for i, code in enumerate(codes):
+            if code <= 1:
+                M[i] = self._W[i]
+                M[i, i] += r2 / (self._j_unsat if code == 0 else self._jw)
+            elif code <= 3:
+                sign = 1.0 if code == 2 else -1.0
+                M[i] = -sign * mus[i] * (L[i] @ A[:, :2].T) / m
+                M[i, i] += 1.0
+            else:
+                M[i, i] = 1.0
+        inv = np.linalg.inv(M)
+        entry = tuple(tuple(float(v) for v in row) for row in inv)
+        self._solves[key] = entry
+        return entry
+
+    def _simulate(self, target: tuple[float, ...]) -> tuple:
+        """The substep loop (see the module docstring); returns per-step wheel data."""
+        cfg = self.config
+        n, nsub, dt = self._n, cfg.substeps, cfg.sim_dt
+        rng = range(n)
+        body = self._body._body
+        space = self._space._space
+        getv, getw, geta = _cp.cpBodyGetVelocity, _cp.cpBodyGetAngularVelocity, _cp.cpBodyGetAngle
+        setv, setw, cpstep = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity, _cp.cpSpaceStep
+        cos, sin = math.cos, math.sin
+        A, Bm, Nc, L = self._A, self._B, self._Nc, self._L
+        inv_m, inv_I, r = self._inv_m, self._inv_I, self._r
+        jw, j_unsat = self._jw, self._j_unsat
+        kp, ki = cfg.speed_kp, cfg.speed_ki
+        kidt = ki * dt
+        damp_dt = self._damp * dt
+        mu_s0, mu_k0 = self._mu_s, self._mu_k
+        mot = self._spec.motor
+        tau_s, inv_w0 = mot.stall_torque, 1.0 / mot.no_load_speed
+        peak = self._peak
+        r0, r1, r2 = self._odo
+        inv_mdt = inv_m / dt
+        w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
+        s0 = self._set_prev
+        ds = [t - a for t, a in zip(target, s0, strict=True)]
+        sliding = [False] * n
+        min_load = [math.inf] * n
+        tipped = False
+        odom = self._odom
+        patches = bool(self._patches)
+        solves, solver = self._solves, self._solver
+        mus_k = (mu_k0,) * n
+        P = [0.0] * n
+        N = [0.0] * n
+        tau = [0.0] * n
+        lo = [0.0] * n
+        hi = [0.0] * n
+        wfree = [0.0] * n
+        jeff = [0.0] * n
+        rhs = [0.0] * n
+        for k in range(nsub):
+            v = getv(body)
+            vxw, vyw = v.x, v.y
+            wz = getw(body)
+            th = geta(body)
+            ct, st = cos(th), sin(th)
+            ux = ct * vxw + st * vyw
+            uy = -st * vxw + ct * vyw
+            gx = gy = 0.0
+            if damp_dt:
+                # Roller axis: free rolling with a small viscous force (explicit; c dt / m is ~1e-4).
+                gz = 0.0
+                for ex, ey, ek in Bm:
+                    f = -damp_dt * (ex * ux + ey * uy + ek * wz)
+                    gx += f * ex
+                    gy += f * ey
+                    gz += f * ek
+                ux += gx * inv_m
+                uy += gy * inv_m
+                wz += gz * inv_I
+            if patches:
+                grip = self._grip(ct, st)
+                mus_k = tuple(mu_k0 * g for g in grip)
+                mus_s = tuple(mu_s0 * g for g in grip)
+            else:
+                mus_s = None
+            frac = (k + 1) / nsub
+            sets = [s0[i] + ds[i] * frac for i in rng]
+            for i in rng:
+                # Motor envelope at the substep's start speed (mechanics.torque_bounds, inlined).
+                wi = w[i]
+                pk = peak[i]
+                line = tau_s * (1.0 - abs(wi) * inv_w0)
+                if line > pk:
+                    line = pk
+                if wi >= 0:
+                    hi[i], lo[i] = line, -pk
+                else:
+                    hi[i], lo[i] = pk, -line
+            s = [a[0] * ux + a[1] * uy + a[2] * wz for a in A]
+            # The motors' saturation from the last substep is the first guess; slip is decided afresh.
+            code = [0 if sd == 0 else 1 for sd in sat_side]
+            side = list(sat_side)
+            for _ in range(_MAX_MODE_ITERS):
+                for i in rng:
+                    c = code[i]
+                    sd = side[i]
+                    if sd == 0:
+                        wf = (jw * w[i] + dt * (kp * sets[i] + integ[i])) / j_unsat
+                        jeff[i] = j_unsat
+                    else:
+                        wf = w[i] + (hi[i] if sd > 0 else lo[i]) * dt / jw
+                        jeff[i] = jw
+                    wfree[i] = wf
+                    if c <= 1:
+                        rhs[i] = r * wf - s[i]
+                    elif c <= 3:
+                        mu = mus_k[i]
+                        rhs[i] = (mu if c == 2 else -mu) * (dt * Nc[i] + (L[i][0] * gx + L[i][1] * gy) * inv_m)
+                    else:
+                        rhs[i] = 0.0
+                key = (tuple(code), mus_k)
+                inv = solves.get(key) or solver(key)
+                fx, fy = gx, gy
+                for i in rng:
+                    row = inv[i]
+                    acc = 0.0
+                    for j in rng:
+                        acc += row[j] * rhs[j]
+                    P[i] = acc
+                    fx += A[i][0] * acc
+                    fy += A[i][1] * acc
+                # Loads from the chassis' actual acceleration under these impulses.
+                ax, ay = fx * inv_mdt, fy * inv_mdt
+                changed = False
+                worst, worst_i = 1.0, -1
+                for i in rng:
+                    Ni = Nc[i] + L[i][0] * ax + L[i][1] * ay
+                    N[i] = Ni
+                    c = code[i]
+                    if c <= 1:
+                        if was[i]:  # still sliding from the last substep: kinetic friction must stop it
+                            cap = mus_k[i] * Ni * dt
+                        else:
+                            cap = (mus_s[i] if mus_s is not None else mu_s0) * Ni * dt
+                        a_p = abs(P[i])
+                        if a_p > cap:
+                            ratio = a_p / cap if cap > 0.0 else math.inf
+                            if ratio > worst or worst_i < 0:
+                                worst, worst_i = ratio, i
+                    elif c <= 3 and Ni < 0.0:
+                        code[i] = 4  # the wheel lifts: no traction
+                        changed = True
+                    # The motor: the torque the PI asks for at the new wheel speed.
+                    want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + integ[i]
+                    sd = side[i]
+                    if sd == 0:
+                        if want > hi[i] or want < lo[i]:
+                            side[i] = 1 if want > hi[i] else -1
+                            changed = True
+                    elif (want <= hi[i]) if sd > 0 else (want >= lo[i]):
+                        side[i] = 0
+                        changed = True
+                    if code[i] <= 1:
+                        code[i] = 0 if side[i] == 0 else 1
+                if worst_i >= 0:
+                    # Slide the most overloaded wheel, against the slip (the others may then hold).
+                    code[worst_i] = 2 if P[worst_i] > 0 else 3
+                    if N[worst_i] <= 0.0:
+                        code[worst_i] = 4
+                    changed = True
+                if not changed:
+                    break
+            # Apply: chassis impulses, wheel speeds, controller state.
+            fx = fy = fz = 0.0
+            for i in rng:
+                a = A[i]
+                Pi = P[i]
+                fx += a[0] * Pi
+                fy += a[1] * Pi
+                fz += a[2] * Pi
+                wn = wfree[i] - r * Pi / jeff[i]
+                sd = side[i]
+                if sd == 0:
+                    e = sets[i] - wn
+                    t = kp * e + integ[i]
+                    ii = integ[i] + kidt * e
+                    integ[i] = hi[i] if ii > hi[i] else (lo[i] if ii < lo[i] else ii)
+                else:
+                    t = hi[i] if sd > 0 else lo[i]  # conditional integration: a saturated drive does not wind up
+                tau[i] = t
+                w[i] = wn
+                sat_side[i] = sd
+                sl = code[i] >= 2
+                was[i] = sl
+                if sl:
+                    sliding[i] = True
+                Ni = N[i]
+                if Ni < min_load[i]:
+                    min_load[i] = Ni
+                if Ni < 0.0:
+                    tipped = True
+            ux += fx * inv_m
+            uy += fy * inv_m
+            wz += fz * inv_I
+            setv(body, (ct * ux - st * uy, st * ux + ct * uy))
+            setw(body, wz)
+            # Wheel odometry (midpoint heading), as the base driver integrates encoder speeds.
+            ovx = ovy = ow = 0.0
+            for i in rng:
+                wi = w[i]
+                ovx += r0[i] * wi
+                ovy += r1[i] * wi
+                ow += r2[i] * wi
+            hm = odom[2] + 0.5 * ow * dt
+            ch, sh = cos(hm), sin(hm)
+            odom[0] += (ch * ovx - sh * ovy) * dt
+            odom[1] += (sh * ovx + ch * ovy) * dt
+            odom[2] += ow * dt
+            cpstep(space, dt)
+        forces = [p / dt for p in P]
+        return sliding, list(N), forces, list(tau), min_load, tipped
+
+    # ------------------------------------------------------------ sensing
+    def ray_cast(self, angles_body: np.ndarray, max_range: float) -> np.ndarray:
+        """Ranges [m] from the body origin along body-frame angles, to walls and obstacles.
+
+        The robot's own shape is excluded; a ray that hits nothing returns ``max_range``.
+        """
+        angles = np.asarray(angles_body, dtype=float)
+        p = _cp.cpBodyGetPosition(self._body._body)
+        th = _cp.cpBodyGetAngle(self._body._body)
+        ox, oy = p.x, p.y
+        query = self._space.segment_query_first
+        out = np.empty(angles.shape)
+        flat = out.reshape(-1)
+        for k, a in enumerate(angles.reshape(-1)):
+            wa = th + float(a)
+            end = (ox + max_range * math.cos(wa), oy + max_range * math.sin(wa))
+            hit = query((ox, oy), end, 0.0, _RAYS)
+            flat[k] = max_range if hit is None else hit.alpha * max_range
+        return out
