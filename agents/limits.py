@@ -402,7 +402,8 @@ def _legend_patches(items: dict[str, Any]) -> list[Any]:
 def _wheel_color(i: int) -> tuple[float, float, float, float]:
     import matplotlib
 
-    return matplotlib.colormaps["Set2"](i % 8)
+    # Set2 without its pink, which would read as the datasheet box.
+    return matplotlib.colormaps["Set2"]((0, 1, 2, 4, 5, 6, 7)[i % 7])
 
 
 def _velocity_surface(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
@@ -533,18 +534,21 @@ def _annotate_wheels(ax: Any, spec: RobotSpec, reach: float) -> None:
 
 
 def _annotate_front_rear(ax: Any, spec: RobotSpec, q: np.ndarray) -> None:
+    """Arrows toward and away from wheel 0, labelled with σ along them (the paper's rear/front-driven cases)."""
     a = _wheel_angle(spec, 0)
     u = np.array([math.cos(a), math.sin(a), 0.0])
     texts = ((1.0, "toward wheel 0\n(wheels behind drive)"), (-1.0, "away from wheel 0\n(wheels in front drive)"))
+    arrow = {"arrowstyle": "->", "color": "black", "lw": 1.5}
     for sign, text in texts:
         s = float(acceleration_reserve(spec, q, sign * u))
         tip = s * sign * u[:2]
-        arrow = {"arrowstyle": "->", "color": "black", "lw": 1.5}
         ax.annotate("", xy=tip, xytext=(0, 0), arrowprops=arrow, annotation_clip=False)
-        ax.text(
-            0.5 * tip[0],
-            0.5 * tip[1] + 0.06 * max(abs(s), 1e-9) * (1 if sign > 0 else -1),
+        # One label above the arrow, the other below, so short arrows do not stack them.
+        ax.annotate(
             f"{text}\n{s:.2f} m/s²",
+            xy=0.5 * tip,
+            xytext=(0, 8 if sign > 0 else -8),
+            textcoords="offset points",
             fontsize=8,
             ha="center",
             va="bottom" if sign > 0 else "top",
