@@ -21,7 +21,16 @@ benchmark does not re-solve. The committed cache was made with::
     .venv/bin/python -m agents.optimal --robot kiwi --robot kiwi_tall
 
 which solves the default scenarios (:func:`default_scenarios`: from rest,
-start heading 0, goals every 15° at 1 m and 3 m) and prints a table.
+start heading 0, goals every 15° at 1 m and 3 m) and prints a table. On this
+2-core machine that took 71 s (about 0.7 s per move: seven IPOPT starts of
+~0.1 s each); mean collocation / straight-line time was 0.927 on ``kiwi`` and
+0.908 on ``kiwi_tall``, never above 1.001. Goals are relative to the start:
+a benchmark that starts elsewhere passes ``goal − start``.
+
+The limits hold at the nodes; between nodes the trapezoidal interpolant can
+overshoot them a little where the acceleration switches (σ down to about 0.86
+at interval midpoints, λ to 0.98, at 40 intervals). The time itself is
+converged: 40 and 80 intervals agree within 0.15 %.
 """
 
 from __future__ import annotations
@@ -67,6 +76,9 @@ FORMULATION_VERSION = 1
 _DEFAULT_INTERVALS = 40
 _DEFAULT_DS = 1e-3  # [m] straight-line integration step
 
+#: a goal position (x, y) in the world frame, relative to the start [m].
+GoalXY = Sequence[float] | np.ndarray
+
 
 @dataclass(frozen=True)
 class Trajectory:
@@ -99,7 +111,7 @@ class Trajectory:
 
 
 # ------------------------------------------------------------------ straight line
-def _unit_direction(goal_world_xy: Sequence[float], heading: float) -> tuple[float, np.ndarray, np.ndarray]:
+def _unit_direction(goal_world_xy: GoalXY, heading: float) -> tuple[float, np.ndarray, np.ndarray]:
     """Distance, world unit direction and body unit direction of the goal."""
     goal = np.asarray(goal_world_xy, dtype=float)
     if goal.shape != (2,) or not np.all(np.isfinite(goal)):
@@ -138,7 +150,7 @@ def _sweep(accel: np.ndarray, v_top: float, n_steps: int, ds: float) -> np.ndarr
 
 def straight_line_optimal(
     spec: RobotSpec,
-    goal_world_xy: Sequence[float],
+    goal_world_xy: GoalXY,
     heading: float = 0.0,
     ds: float = _DEFAULT_DS,
     margins: Margins | None = None,
@@ -188,10 +200,11 @@ def straight_line_optimal(
 
 
 # ------------------------------------------------------------------ collocation
-#: heading changes over the move tried as initial guesses [rad]: the straight
-#: line is a stationary point by symmetry in many directions, so turning is
-#: seeded both ways too, and the fastest local optimum is kept.
-_TURN_GUESSES = (0.0, math.pi / 6, -math.pi / 6)
+#: heading changes over the move tried as initial guesses [rad]. The straight
+#: line is a stationary point by symmetry in many directions, and turning has
+#: several local optima (on a kiwi, 30° and 60° apart), so turning is seeded
+#: both ways by up to 90° and the fastest successful solve is kept.
+_TURN_GUESSES = tuple(math.radians(d) for d in (0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0))
 
 
 def _initial_guess(
@@ -260,7 +273,7 @@ def _body_to_world(pose: Any, twist: Any) -> Any:
 
 def time_optimal(
     spec: RobotSpec,
-    goal_world_xy: Sequence[float],
+    goal_world_xy: GoalXY,
     start_heading: float = 0.0,
     n_intervals: int = _DEFAULT_INTERVALS,
     margins: Margins | None = None,
@@ -268,9 +281,11 @@ def time_optimal(
     """Minimum-time rest-to-rest move with the path and the final heading free.
 
     Trapezoidal collocation on a uniform grid of ``n_intervals`` intervals of
-    length T / n_intervals; the limits hold at every node. Starts from the
-    fixed-heading straight-line profile, so IPOPT returns a local optimum at
-    least that good (up to the discretisation).
+    length T / n_intervals; the limits hold at every node. The problem is not
+    convex (the heading enters through R(θ) and ω v), so IPOPT starts from the
+    fixed-heading straight-line profile and from the same profile turning by
+    ±30°, ±60° and ±90° on the way; the fastest successful local optimum is
+    returned (about 0.1 s per start at 40 intervals).
 
     Args:
         spec: the robot.
@@ -367,7 +382,7 @@ def _spec_fields(spec: RobotSpec) -> dict[str, Any]:
     return _plain(fields)
 
 
-def _scenario(goal_world_xy: Sequence[float], start_heading: float, method: str, n_intervals: int) -> dict[str, Any]:
+def _scenario(goal_world_xy: GoalXY, start_heading: float, method: str, n_intervals: int) -> dict[str, Any]:
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(METHODS)}")
     goal = [round(float(x), 4) for x in goal_world_xy]  # 0.1 mm
@@ -377,7 +392,7 @@ def _scenario(goal_world_xy: Sequence[float], start_heading: float, method: str,
 
 def scenario_key(
     spec: RobotSpec,
-    goal_world_xy: Sequence[float],
+    goal_world_xy: GoalXY,
     start_heading: float = 0.0,
     method: str = "collocation",
     n_intervals: int = _DEFAULT_INTERVALS,
@@ -414,6 +429,8 @@ def _write_entry(path: Path, key: str, entry: dict[str, Any]) -> None:
     body = json.dumps({"format": 1, "entries": entries}, indent=1, sort_keys=True) + "\n"
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        # mkstemp makes the file private; the cache is shared, like any config.
+        os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o644)
         with os.fdopen(fd, "w") as fh:
             fh.write(body)
             fh.flush()
@@ -438,7 +455,7 @@ def _solve(spec: RobotSpec, scenario: dict[str, Any]) -> tuple[float, str]:
 
 def reference_time(
     spec: RobotSpec | str | Path,
-    goal_world_xy: Sequence[float],
+    goal_world_xy: GoalXY,
     start_heading: float = 0.0,
     method: str = "collocation",
     n_intervals: int = _DEFAULT_INTERVALS,
