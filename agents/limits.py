@@ -504,7 +504,7 @@ def _draw_accel_slice(ax: Any, spec: RobotSpec, q: np.ndarray) -> None:
         return
     labels, palette = _binding_labels(spec, code, wheel)
     segs = np.stack([pts[:-1, :2], pts[1:, :2]], axis=1)
-    lc = LineCollection(segs, colors=[palette[lab] for lab in labels[:-1]], linewidths=4)
+    lc = LineCollection(list(segs), colors=[palette[lab] for lab in labels[:-1]], linewidths=4)
     ax.add_collection(lc)
     ax.fill(pts[:, 0], pts[:, 1], color="lightsteelblue", alpha=0.25, lw=0)
     flat = dataclasses.replace(spec, cog_height=0.0)
@@ -592,17 +592,26 @@ def _plot_accel_space(spec: RobotSpec, q: np.ndarray, path: Path) -> Path:
     return path
 
 
+def _reach_along(spec: RobotSpec, q0: np.ndarray, u: np.ndarray, iterations: int = 60) -> float:
+    """Largest t with λ(q0 + t u) >= 1 (q0 feasible), by bisection on :func:`velocity_reserve`."""
+    lo, hi = 0.0, 1.0
+    while float(velocity_reserve(spec, q0 + hi * u)) >= 1.0:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(velocity_reserve(spec, q0 + mid * u)) >= 1.0 else (lo, mid)
+    return lo
+
+
 def _slice_twists(spec: RobotSpec, twist: np.ndarray | None) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Twists for the two panels: straight ahead (+x) at growing speed, and turning at a fixed speed."""
     v_top = float(velocity_reserve(spec, np.array([1.0, 0.0, 0.0])))
     straight = [np.array([f * v_top, 0.0, 0.0]) for f in (0.0, 0.3, 0.6, 0.8, 0.95)]
     if twist is not None and np.any(twist != 0):
         straight.append(np.asarray(twist, dtype=float))
-    turning = []
-    for f in (0.0, 0.25, 0.5, 0.75, 0.95):
-        q = np.array([0.4 * v_top, 0.0, 1.0])
-        w_top = float(velocity_reserve(spec, q))  # how far this turning direction reaches
-        turning.append(np.array([0.4 * v_top, 0.0, 0.0]) + f * (w_top * q - np.array([0.4 * v_top, 0.0, 0.0])))
+    v = 0.4 * v_top
+    w_max = _reach_along(spec, np.array([v, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]))
+    turning = [np.array([v, 0.0, f * w_max]) for f in (0.0, 0.25, 0.5, 0.75, 0.95)]
     return straight, turning
 
 
@@ -610,12 +619,13 @@ def _plot_accel_slices(spec: RobotSpec, twist: np.ndarray | None, path: Path) ->
     import matplotlib.pyplot as plt
 
     straight, turning = _slice_twists(spec, twist)
+    v_turn = float(turning[0][0])
     dirs = _circle(721)[1]
     fig, axes = plt.subplots(1, 2, figsize=(15, 8.6))
     reach = 0.0
     for ax, twists, title in (
         (axes[0], straight, "driving straight along +x, faster and faster"),
-        (axes[1], turning, "driving along +x at fixed speed, turning faster and faster"),
+        (axes[1], turning, f"driving along +x at {v_turn:.2f} m/s, turning faster and faster"),
     ):
         cmap = plt.get_cmap("viridis")
         for k, q in enumerate(twists):
@@ -623,7 +633,7 @@ def _plot_accel_slices(spec: RobotSpec, twist: np.ndarray | None, path: Path) ->
             lam = float(velocity_reserve(spec, q))
             user = twist is not None and k == len(twists) - 1 and twists is straight and len(straight) > 5
             style = {"color": "black", "ls": "--"} if user else {"color": cmap(k / max(len(twists) - 1, 1))}
-            label = f"{_twist_text(q)}, {100 / lam if math.isfinite(lam) else 0:.0f}% of top speed"
+            label = f"{_twist_text(q)}, {100 / lam if math.isfinite(lam) else 0:.0f}% of the wheel-speed budget"
             if user:
                 label = "--twist: " + label
             if infeasible:
