@@ -110,6 +110,10 @@ def _coerce(value: Any, tp: Any, source: str, field: str) -> Any:
         if len(value) != len(args):
             raise ConfigError(source, field, f"expected a list of {len(args)} values, got {len(value)}")
         return tuple(_coerce(v, a, source, f"{field}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(source, field, f"expected a mapping, got {value!r}")
+        return dict(value)
     if dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value

@@ -40,6 +40,7 @@ import pymunk
 
 from kiwi_env import mechanics
 from kiwi_env.config import ConfigError, build, require
+from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
 from kiwi_env.spec import RobotSpec
 
 __all__ = [
@@ -129,33 +130,6 @@ def load_sim_config(data: dict[str, Any], source: str = "") -> SimConfig:
 
 
 @dataclass(frozen=True)
-class CircleObstacle:
-    """A static round obstacle: centre (x, y) and radius [m], world frame."""
-
-    x: float
-    y: float
-    radius: float
-
-    def __post_init__(self) -> None:
-        require(self.radius > 0, "radius", f"must be > 0 m, got {self.radius}")
-
-
-@dataclass(frozen=True)
-class BoxObstacle:
-    """A static box obstacle: centre (x, y), size [m] and rotation ``angle`` [rad], world frame."""
-
-    x: float
-    y: float
-    width: float
-    height: float
-    angle: float = 0.0
-
-    def __post_init__(self) -> None:
-        require(self.width > 0, "width", f"must be > 0 m, got {self.width}")
-        require(self.height > 0, "height", f"must be > 0 m, got {self.height}")
-
-
-@dataclass(frozen=True)
 class GripPatch:
     """A floor region where both friction coefficients are scaled (low-grip fault).
 
@@ -185,6 +159,7 @@ class StepReport:
         twist: true (v_x, v_y, ω) of O in the body frame [m/s, m/s, rad/s].
         wheel_speeds: ω_i [rad/s], (n,).
         sliding: the wheel slid in any substep of this step, (n,) bool.
+        saturated: the wheel's motor was held at its torque envelope in any substep, (n,) bool.
         loads: normal loads N_i in the last substep [N], (n,).
         forces: traction F_i along d_i in the last substep [N], (n,).
         torques: motor torques τ_i in the last substep [N m], (n,).
@@ -202,6 +177,7 @@ class StepReport:
     twist: np.ndarray
     wheel_speeds: np.ndarray
     sliding: np.ndarray
+    saturated: np.ndarray
     loads: np.ndarray
     forces: np.ndarray
     torques: np.ndarray
@@ -214,7 +190,6 @@ class StepReport:
     accel: np.ndarray
 
 
-Obstacle = CircleObstacle | BoxObstacle
 
 
 def _as_patch(p: GripPatch | Sequence[float]) -> GripPatch:
@@ -486,6 +461,7 @@ class Simulator:
             twist=np.array(self._twist_tuple()),
             wheel_speeds=w,
             sliding=np.zeros(self._n, dtype=bool),
+            saturated=np.zeros(self._n, dtype=bool),
             loads=loads,
             forces=mechanics.wheel_forces(self._spec, qa, np.zeros(3)),
             torques=np.array(self._integ),
@@ -541,7 +517,7 @@ class Simulator:
         self._steps += 1
         q1 = self._twist_tuple()
         inv_t = 1.0 / self.config.control_dt
-        sliding, loads, forces, torques, min_load, tipped = out
+        sliding, saturated, loads, forces, torques, min_load, tipped = out
         w = np.array(self._w)
         return StepReport(
             time=self._steps * self.config.control_dt,
@@ -549,6 +525,7 @@ class Simulator:
             twist=np.array(q1),
             wheel_speeds=w,
             sliding=np.array(sliding),
+            saturated=np.array(saturated),
             loads=np.array(loads),
             forces=np.array(forces),
             torques=np.array(torques),
@@ -636,6 +613,7 @@ class Simulator:
         s0 = self._set_prev
         ds = [t - a for t, a in zip(target, s0, strict=True)]
         sliding = [False] * n
+        saturated = [False] * n
         min_load = [math.inf] * n
         tipped = False
         odom = self._odom
@@ -731,10 +709,9 @@ class Simulator:
                     N[i] = Ni
                     c = code[i]
                     if c <= 1:
-                        if was[i]:  # still sliding from the last substep: kinetic friction must stop it
-                            cap = mus_k[i] * Ni * dt
-                        else:
-                            cap = (mus_s[i] if mus_s is not None else mu_s0) * Ni * dt
+                        # Still sliding from the last substep: kinetic friction must stop it.
+                        mu = mus_k[i] if was[i] else (mus_s[i] if mus_s is not None else mu_s0)
+                        cap = mu * Ni * dt
                         a_p = abs(P[i])
                         if a_p > cap:
                             ratio = a_p / cap if cap > 0.0 else math.inf
@@ -783,6 +760,8 @@ class Simulator:
                 tau[i] = t
                 w[i] = wn
                 sat_side[i] = sd
+                if sd:
+                    saturated[i] = True
                 sl = code[i] >= 2
                 was[i] = sl
                 if sl:
@@ -811,7 +790,7 @@ class Simulator:
             odom[2] += ow * dt
             cpstep(space, dt)
         forces = [p / dt for p in P]
-        return sliding, list(N), forces, list(tau), min_load, tipped
+        return sliding, saturated, list(N), forces, list(tau), min_load, tipped
 
     # ------------------------------------------------------------ sensing
     def ray_cast(self, angles_body: np.ndarray, max_range: float) -> np.ndarray:

@@ -9,6 +9,7 @@ or a wheel lifts (tipover). Both are closed forms over the linear pieces in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +17,7 @@ import numpy as np
 from kiwi_env import mechanics
 from kiwi_env.config import require
 from kiwi_env.spec import RobotSpec
-from shields.base import BINDING_NAMES, ShieldResult, finish, sanitize_state
+from shields.base import BINDING_NAMES, ShieldReport, ShieldResult, finish, sanitize_state
 
 __all__ = [
     "Margins",
@@ -232,6 +233,24 @@ class ReserveShield:
         dt: float,
     ) -> ShieldResult:
         """One shield step; see :class:`shields.base.Shield`."""
+        if np.ndim(twist) == 1 and np.ndim(command) == 1:
+            return self._scalar.filter(twist, wheel_speeds, command, dt)
+        return self._filter_batch(twist, wheel_speeds, command, dt)
+
+    @property
+    def _scalar(self) -> _ScalarReserve:
+        fast = self.__dict__.get("_fast")
+        if fast is None:
+            fast = self.__dict__["_fast"] = _ScalarReserve(self.spec, self.margins)
+        return fast
+
+    def _filter_batch(
+        self,
+        twist: np.ndarray,
+        wheel_speeds: np.ndarray | None,
+        command: np.ndarray,
+        dt: float,
+    ) -> ShieldResult:
         spec = self.spec
         q, w, qc, bad = sanitize_state(spec, twist, wheel_speeds, command)
         lam = np.asarray(velocity_reserve(spec, qc))
@@ -257,3 +276,139 @@ class ReserveShield:
         r = np.where(g0 <= 0, _ratios(g0, g1), np.inf)
         t = np.minimum(1.0, np.min(r, axis=-1))
         return q * (1.0 - t)[..., None]
+
+
+class _ScalarReserve:
+    """The same shield step for one robot in plain floats (numpy costs ~1 µs an op on 3-vectors).
+
+    Every sum runs in the order :func:`kiwi_env.mechanics.matvec` uses, so the
+    result is bit-identical to the batched path (a property test checks it).
+    """
+
+    def __init__(self, spec: RobotSpec, margins: Margins) -> None:
+        tab = _table(spec, margins)
+        self.spec = spec
+        self.jac = [tuple(map(float, row)) for row in spec.jacobian]
+        self.r = spec.wheel_radius
+        self.w_max = spec.motor.max_speed
+        self.tau_p, self.tau_s, self.w0 = spec.motor.peak_torque, spec.motor.stall_torque, spec.motor.no_load_speed
+        self.k_tau = margins.k_tau
+        self.cx, self.cy = spec.cog
+        n = spec.n_wheels
+        self.n = n
+        self.rows = [
+            (
+                float(tab.g0_a0[k, 0]),
+                float(tab.g0_a0[k, 1]),
+                float(tab.g0_const[k]),
+                float(tab.g1_xi[k, 0]),
+                float(tab.g1_xi[k, 1]),
+                float(tab.g1_xi[k, 2]),
+                float(tab.tie_break[k]),
+            )
+            for k in range(5 * n)
+        ]
+        self.kind = [int(v) for v in tab.kind]
+        self.wheel = [int(v) for v in tab.wheel]
+
+    def _speeds(self, q: tuple[float, float, float]) -> list[float]:
+        r = self.r
+        return [(q[0] * j0 + q[1] * j1 + q[2] * j2) / r for j0, j1, j2 in self.jac]
+
+    def _lam(self, w: list[float]) -> float:
+        peak = max(abs(v) for v in w)
+        if not math.isfinite(peak):
+            return 0.0
+        return self.w_max / peak if peak > 0 else math.inf
+
+    def _g(self, q: tuple[float, float, float], w: list[float], xi: tuple[float, float, float]) -> tuple[list, list]:
+        vx, vy, om = q
+        a0x, a0y = -om * vy - om * om * self.cx, om * vx - om * om * self.cy
+        n, kt = self.n, self.k_tau
+        extra = [0.0] * (3 * n)
+        hi_lo = [0.0] * (2 * n)
+        for i, wi in enumerate(w):
+            line = min(self.tau_p, self.tau_s * (1.0 - abs(wi) / self.w0))
+            hi = (line if wi >= 0 else self.tau_p) * kt
+            lo = (-self.tau_p if wi >= 0 else -line) * kt
+            hi_lo[i], hi_lo[n + i] = -hi, lo
+        extra += hi_lo
+        g0, g1 = [], []
+        for (c0, c1, cc, d0, d1, d2, _), e in zip(self.rows, extra, strict=True):
+            g0.append((a0x * c0 + a0y * c1 + cc) + e)
+            g1.append(xi[0] * d0 + xi[1] * d1 + xi[2] * d2)
+        return g0, g1
+
+    def filter(
+        self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
+    ) -> ShieldResult:
+        """One shield step for a single robot."""
+        qa, qca = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
+        if qa.shape != (3,) or qca.shape != (3,):
+            raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {qa.shape} and {qca.shape}")
+        q = (float(qa[0]), float(qa[1]), float(qa[2]))
+        qc = (float(qca[0]), float(qca[1]), float(qca[2]))
+        if wheel_speeds is None:
+            w = self._speeds(q) if all(map(math.isfinite, q)) else [0.0] * self.n
+        else:
+            wa = np.asarray(wheel_speeds, dtype=float)
+            if wa.shape != (self.n,):
+                raise ValueError(f"wheel_speeds must have shape ({self.n},); got {wa.shape}")
+            w = [float(v) for v in wa]
+        bad = not (all(map(math.isfinite, q)) and all(map(math.isfinite, w)))
+        if bad:
+            q, w = (0.0, 0.0, 0.0), [0.0] * self.n
+        if not all(map(math.isfinite, qc)):
+            qc = (0.0, 0.0, 0.0)
+        wc = self._speeds(qc)
+        lam = self._lam(wc)
+        s = min(1.0, lam)
+        qt = (qc[0] * s, qc[1] * s, qc[2] * s)
+        xi = ((qt[0] - q[0]) / dt, (qt[1] - q[1]) / dt, (qt[2] - q[2]) / dt)
+        g0, g1 = self._g(q, w, xi)
+        infeasible = False
+        sigma, k_best, best = math.inf, 0, math.inf
+        worst_k, worst = 0, -math.inf
+        for k, (a, b) in enumerate(zip(g0, g1, strict=True)):
+            if a > 0 or not math.isfinite(a) or not math.isfinite(b):
+                infeasible = True
+            if a > worst:
+                worst_k, worst = k, a
+            if b > 0:
+                rk = max(-a / b, 0.0)
+                sigma = min(sigma, rk)
+                if rk * self.rows[k][6] < best:
+                    k_best, best = k, rk * self.rows[k][6]
+        if infeasible:
+            sigma, k_best = 0.0, worst_k
+        if infeasible or math.isfinite(sigma):
+            binding, wheel = self.kind[k_best], self.wheel[k_best]
+        else:
+            binding, wheel = 0, -1
+        sc = min(1.0, sigma)
+        q_next = (q[0] + sc * (qt[0] - q[0]), q[1] + sc * (qt[1] - q[1]), q[2] + sc * (qt[2] - q[2]))
+        if infeasible:
+            q_next = self._brake(q, w, dt)
+        ln = min(1.0, self._lam(self._speeds(q_next)))
+        q_next = (q_next[0] * ln, q_next[1] * ln, q_next[2] * ln)
+        if sigma >= 1.0 and lam < 1.0:
+            binding = _WHEEL_SPEED
+            wheel = max(range(self.n), key=lambda i: (abs(wc[i]), -i))
+        if bad:
+            q_next = (0.0, 0.0, 0.0)
+            infeasible = True
+        d0, d1, d2 = qc[0] - q_next[0], qc[1] - q_next[1], qc[2] - q_next[2]
+        correction = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        intervened = correction > 1e-12
+        if not (intervened or infeasible):
+            binding, wheel = 0, -1
+        report = ShieldReport(lam, sigma, intervened, correction, binding, wheel, infeasible)
+        return ShieldResult(np.array(q_next), np.array(self._speeds(q_next)), report)
+
+    def _brake(self, q: tuple[float, float, float], w: list[float], dt: float) -> tuple[float, float, float]:
+        g0, g1 = self._g(q, w, (-q[0] / dt, -q[1] / dt, -q[2] / dt))
+        t = 1.0
+        for a, b in zip(g0, g1, strict=True):
+            if a <= 0 and b > 0:
+                t = min(t, max(-a / b, 0.0))
+        return (q[0] * (1.0 - t), q[1] * (1.0 - t), q[2] * (1.0 - t))

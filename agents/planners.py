@@ -1,0 +1,235 @@
+"""Scripted planners: policies over the env's action space that use the shield's own limits.
+
+* :class:`GotoPlanner` drives straight at the goal at a fixed heading and
+  brakes in time. Its braking deceleration comes from the shield it runs
+  under: with the reserve shield it asks :func:`shields.acceleration_reserve`
+  for the deceleration available in the current direction at the current
+  speed (direction-aware); with a constant box it uses the box's
+  ``max_decel`` along that direction.
+* :class:`PathPlanner` is its obstacle-aware variant for
+  ``KiwiDriveObstacles-v0``: grid A* over the same inflated occupancy grid
+  the env uses to guarantee a path exists (:mod:`kiwi_env.layout`), then pure
+  pursuit along it, with the speed limited by the braking distance to the
+  path's end and by the path's turns. A* + pure pursuit is simple, honest and
+  well understood; the obstacles are static and known, so a global plan is
+  the right tool and the shield handles dynamics.
+
+Both read only the observation (goal in the body frame, heading, odometry
+twist) plus what the robot knows about itself (spec, shield, limits).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from kiwi_env.layout import OccupancyGrid
+from kiwi_env.spec import RobotSpec
+from shields import ConstantLimitShield, LimitBox, ReserveShield, acceleration_reserve, datasheet_box, velocity_reserve
+from shields.constant import axis_maxima
+
+__all__ = ["GotoPlanner", "PathPlanner", "make_planner"]
+
+
+def _box_along(limits: tuple[float, float, float], u: np.ndarray) -> float:
+    """The largest magnitude a such that a·u stays inside the per-axis box ``limits``."""
+    with np.errstate(divide="ignore"):
+        ratios = np.where(np.abs(u) > 1e-12, np.asarray(limits) / np.abs(u), np.inf)
+    return float(np.min(ratios))
+
+
+class GotoPlanner:
+    """Straight at the goal, fastest feasible cruise, brake in time (see module doc).
+
+    Args:
+        spec: the robot.
+        shield: the shield the env runs (decides where braking limits come from).
+        diag: the env's observation scale for the goal (arena diagonal) [m].
+        dt: control period [s].
+        n_wheels: observation layout (wheel count).
+        brake_margin: fraction of the available deceleration planned with.
+        final_gain: proportional gain on the last centimetres [1/s].
+    """
+
+    def __init__(
+        self,
+        spec: RobotSpec,
+        shield: Any,
+        diag: float,
+        dt: float,
+        brake_margin: float = 0.85,
+        final_gain: float = 4.0,
+        heading_gain: float = 3.0,
+    ) -> None:
+        self.spec = spec
+        self.shield = shield
+        self.diag = diag
+        self.dt = dt
+        self.brake_margin = brake_margin
+        self.final_gain = final_gain
+        self.heading_gain = heading_gain
+        self.axis_max = axis_maxima(spec)
+        self.box: LimitBox | None = None
+        if isinstance(shield, ConstantLimitShield):
+            self.box = shield.box
+        elif not isinstance(shield, ReserveShield):
+            # A raw base (or an unknown shield): plan with what a data sheet says.
+            self.box = datasheet_box(spec)
+        self._heading0: float | None = None
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> GotoPlanner:
+        """Build for a (possibly wrapped) ``KiwiDrive`` env."""
+        e = env.unwrapped
+        return cls(e.robot, e.shield, math.hypot(*e.cfg.arena_size), e.cfg.control_dt, **kwargs)
+
+    def reset(self) -> None:
+        """Forget the episode (the heading to hold is taken from the next observation)."""
+        self._heading0 = None
+
+    # --------------------------------------------------------------- limits
+    def top_speed(self, u: np.ndarray) -> float:
+        """Fastest speed along body direction ``u`` (unit, ω = 0) under this shield [m/s]."""
+        u3 = np.array([u[0], u[1], 0.0])
+        lam = float(velocity_reserve(self.spec, u3))
+        if self.box is not None:
+            lam = min(lam, _box_along(self.box.max_velocity, u3))
+        return lam
+
+    def decel(self, q: np.ndarray, u: np.ndarray) -> float:
+        """Deceleration available against motion along ``u`` at twist ``q`` [m/s^2]."""
+        u3 = np.array([u[0], u[1], 0.0])
+        if self.box is not None:
+            return _box_along(self.box.max_decel, u3)
+        sigma = float(acceleration_reserve(self.spec, q, -u3))
+        # An infeasible state (σ = 0) would stall the plan: fall back to rest's reserve.
+        return sigma if sigma > 0 else float(acceleration_reserve(self.spec, np.zeros(3), -u3))
+
+    # --------------------------------------------------------------- policy
+    def _decode(self, obs: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        goal = np.asarray(obs[0:2], dtype=float) * self.diag
+        heading = math.atan2(float(obs[3]), float(obs[2]))
+        twist = np.asarray(obs[4:7], dtype=float) * self.axis_max
+        return goal, heading, twist
+
+    def _speed_toward(self, twist: np.ndarray, u: np.ndarray, remaining: float) -> float:
+        a = self.brake_margin * self.decel(twist, u)
+        v = min(self.top_speed(u), math.sqrt(2.0 * a * max(remaining, 0.0)), self.final_gain * remaining)
+        return max(v, 0.0)
+
+    def _action(self, v_body: np.ndarray, heading: float) -> np.ndarray:
+        if self._heading0 is None:
+            self._heading0 = heading
+        err = math.atan2(math.sin(heading - self._heading0), math.cos(heading - self._heading0))
+        cmd = np.array([v_body[0], v_body[1], -self.heading_gain * err])
+        return np.clip(cmd / self.axis_max, -1.0, 1.0).astype(np.float32)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The action for this observation."""
+        goal, heading, twist = self._decode(obs)
+        d = float(np.hypot(*goal))
+        if d < 1e-9:
+            return self._action(np.zeros(2), heading)
+        u = goal / d
+        return self._action(self._speed_toward(twist, u, d) * u, heading)
+
+    act = __call__
+
+
+class PathPlanner(GotoPlanner):
+    """A* over the inflated occupancy grid, then pure pursuit (see module doc).
+
+    Args:
+        env: the (possibly wrapped) obstacles env, for its layout and arena.
+        lookahead: pure-pursuit lookahead distance [m].
+        inflate_margin: clearance beyond the chassis radius kept from surfaces [m].
+        **kwargs: as :class:`GotoPlanner`.
+    """
+
+    def __init__(self, env: Any, lookahead: float = 0.35, inflate_margin: float = 0.08, **kwargs: Any) -> None:
+        e = env.unwrapped
+        super().__init__(e.robot, e.shield, math.hypot(*e.cfg.arena_size), e.cfg.control_dt, **kwargs)
+        self.env = e
+        self.lookahead = lookahead
+        self.inflate_margin = inflate_margin
+        self.path: np.ndarray | None = None
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> PathPlanner:
+        """Build for a (possibly wrapped) ``KiwiDriveObstacles`` env."""
+        return cls(env, **kwargs)
+
+    def reset(self) -> None:
+        """Plan the path for the env's current layout, start and goal."""
+        super().reset()
+        e = self.env
+        grid = OccupancyGrid(e.cfg.arena_size, e.obstacles, e.sim.chassis_radius + self.inflate_margin)
+        start = (float(e.sim.pose[0]), float(e.sim.pose[1]))
+        goal = (float(e.goal[0]), float(e.goal[1]))
+        pts = grid.astar(start, goal)
+        if pts is None:  # the env guarantees a path for the bare chassis; try tighter
+            pts = OccupancyGrid(e.cfg.arena_size, e.obstacles, e.sim.chassis_radius + 0.01).astar(start, goal)
+        pts = [start, *(pts or [])[1:-1], goal]
+        self.path = np.asarray(pts, dtype=float)
+
+    def _remaining(self, pos: np.ndarray) -> tuple[float, np.ndarray, float]:
+        """(distance left along the path, lookahead point, sharpest turn ahead [rad])."""
+        path = self.path
+        assert path is not None, "call reset() after env.reset()"
+        seg = path[1:] - path[:-1]
+        lens = np.hypot(seg[:, 0], seg[:, 1])
+        rel = pos - path[:-1]
+        t = np.clip(np.einsum("ij,ij->i", rel, seg) / np.maximum(lens**2, 1e-12), 0.0, 1.0)
+        proj = path[:-1] + t[:, None] * seg
+        k = int(np.argmin(np.hypot(*(proj - pos).T)))
+        left = float(lens[k] * (1 - t[k]) + lens[k + 1 :].sum())
+        # Walk forward `lookahead` metres from the projection.
+        s, point, j = self.lookahead, path[-1], k
+        cur = proj[k]
+        while j < len(seg):
+            step = float(np.hypot(*(path[j + 1] - cur)))
+            if step >= s:
+                point = cur + (path[j + 1] - cur) * (s / max(step, 1e-12))
+                break
+            s -= step
+            cur = path[j + 1]
+            j += 1
+        turn = 0.0
+        for i in range(k, min(k + 8, len(seg) - 1)):
+            a, b = seg[i], seg[i + 1]
+            turn = max(turn, abs(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b)))
+        return left, point, turn
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The action for this observation."""
+        _, heading, twist = self._decode(obs)
+        pos = np.asarray(self.env.sim.pose[:2], dtype=float)  # the env's true pose, as the goal in obs
+        left, point, turn = self._remaining(pos)
+        to = point - pos
+        dist = float(np.hypot(*to))
+        if dist < 1e-9:
+            return self._action(np.zeros(2), heading)
+        c, s = math.cos(heading), math.sin(heading)
+        u_body = np.array([c * to[0] + s * to[1], -s * to[0] + c * to[1]]) / dist
+        v = self._speed_toward(twist, u_body, left)
+        v = min(v, max(0.3, self.top_speed(u_body) * (1.0 - min(turn, 1.5) / 1.5)))
+        if left < self.lookahead:  # final approach straight at the goal
+            v = self._speed_toward(twist, u_body, dist)
+        return self._action(v * u_body, heading)
+
+    act = __call__
+
+
+def make_planner(name: str, env: Any) -> GotoPlanner:
+    """A scripted planner by name (``goto`` or ``path``) for ``env``.
+
+    Raises:
+        ValueError: unknown name (the message lists the valid ones).
+    """
+    if name == "goto":
+        return GotoPlanner.from_env(env)
+    if name == "path":
+        return PathPlanner.from_env(env)
+    raise ValueError(f"unknown planner {name!r}; choose one of: goto, path")

@@ -1,0 +1,490 @@
+"""Gymnasium environments: drive a kiwi-drive robot to a goal through a shield.
+
+``KiwiDrive-v0`` is the open walled arena; ``KiwiDriveObstacles-v0`` adds a
+seeded obstacle layout and a ring of range readings. Every action passes
+through the shield (``reserve`` by default) before the wheel setpoints reach
+the pymunk simulator; the shield sees only what the robot's controller would
+know (odometry twist and wheel speeds).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from kiwi_env.config import ConfigError, build, load_yaml, require, resolve_config
+from kiwi_env.layout import Obstacle, random_layout
+from kiwi_env.sim import SimConfig, Simulator, StepReport
+from kiwi_env.spec import RobotSpec, load_robot
+from shields import BINDING_NAMES, Shield, make_shield
+from shields.constant import axis_maxima
+
+__all__ = ["EnvConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", "RewardWeights"]
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Reward terms (see the env docstring's table).
+
+    Attributes:
+        progress: per metre of distance to the goal gained (potential-based).
+        time: per control step (negative: a time penalty).
+        success: once, on success.
+        slip: per sliding wheel per step (negative).
+        tipover: once, on tipover (negative).
+        collision: once, on collision (negative).
+    """
+
+    progress: float = 1.0
+    time: float = -0.01
+    success: float = 10.0
+    slip: float = -0.05
+    tipover: float = -10.0
+    collision: float = -10.0
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Options of both environments (keyword arguments of ``gym.make``).
+
+    Attributes:
+        control_dt: control period T [s].
+        sim_dt: physics substep [s]; must divide ``control_dt``.
+        arena_size: walled arena (width, height) [m].
+        goal_distance: (min, max) start-to-goal distance drawn each episode [m].
+        goal_tolerance: success radius [m].
+        stop_speed: success requires the speed below this [m/s].
+        time_limit: truncation time [s].
+        observe_reserves: append the shield's λ and σ to the observation.
+        model_matching: the simulator's validation mode (μ_k = μ_s, no roller drag).
+        roller_damping: viscous resistance across the rollers [N s/m].
+        obstacles: (min, max) obstacle count (obstacles variant only).
+        n_rays: range readings in the ring (obstacles variant only).
+        ray_range: range sensor reach [m].
+        reward: the reward weights.
+    """
+
+    control_dt: float = 0.02
+    sim_dt: float = 0.002
+    arena_size: tuple[float, float] = (6.0, 6.0)
+    goal_distance: tuple[float, float] = (0.5, 4.0)
+    goal_tolerance: float = 0.05
+    stop_speed: float = 0.1
+    time_limit: float = 20.0
+    observe_reserves: bool = False
+    model_matching: bool = False
+    roller_damping: float = 0.5
+    obstacles: tuple[int, int] = (4, 8)
+    n_rays: int = 24
+    ray_range: float = 3.0
+    reward: RewardWeights = field(default_factory=RewardWeights)
+
+    def __post_init__(self) -> None:
+        require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
+        require(self.sim_dt > 0, "sim_dt", f"must be > 0 s, got {self.sim_dt}")
+        ratio = self.control_dt / self.sim_dt
+        require(
+            abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
+            "sim_dt",
+            f"must divide control_dt ({self.control_dt} s) a whole number of times, got {self.sim_dt}",
+        )
+        require(all(s > 1.0 for s in self.arena_size), "arena_size", f"each side must be > 1 m, got {self.arena_size}")
+        lo, hi = self.goal_distance
+        require(0 < lo <= hi, "goal_distance", f"need 0 < min <= max, got {self.goal_distance}")
+        require(self.goal_tolerance > 0, "goal_tolerance", f"must be > 0 m, got {self.goal_tolerance}")
+        require(self.stop_speed > 0, "stop_speed", f"must be > 0 m/s, got {self.stop_speed}")
+        require(self.time_limit > 0, "time_limit", f"must be > 0 s, got {self.time_limit}")
+        require(self.roller_damping >= 0, "roller_damping", f"must be >= 0 N s/m, got {self.roller_damping}")
+        require(0 <= self.obstacles[0] <= self.obstacles[1], "obstacles", f"need 0 <= min <= max, got {self.obstacles}")
+        require(self.n_rays >= 1, "n_rays", f"must be >= 1, got {self.n_rays}")
+        require(self.ray_range > 0, "ray_range", f"must be > 0 m, got {self.ray_range}")
+
+    @property
+    def sim_config(self) -> SimConfig:
+        """The simulator settings these options imply."""
+        return SimConfig(
+            control_dt=self.control_dt,
+            sim_dt=self.sim_dt,
+            arena_size=self.arena_size,
+            model_matching=self.model_matching,
+            roller_damping=self.roller_damping,
+        )
+
+    @classmethod
+    def load(cls, config: EnvConfig | Mapping[str, Any] | str | Path | None, **overrides: Any) -> EnvConfig:
+        """From an EnvConfig, a mapping, a preset name/YAML path (``configs/envs/``) or None, plus overrides."""
+        source = "gym.make"
+        if config is None:
+            data: dict[str, Any] = {}
+        elif isinstance(config, EnvConfig):
+            data = {f: getattr(config, f) for f in config.__dataclass_fields__}
+        elif isinstance(config, Mapping):
+            data = dict(config)
+        else:
+            path = resolve_config("envs", config)
+            source, data = str(path), load_yaml(path)
+        if isinstance(data.get("reward"), RewardWeights):
+            data["reward"] = {f: getattr(data["reward"], f) for f in RewardWeights.__dataclass_fields__}
+        reward_over = overrides.pop("reward", None)
+        data.update(overrides)
+        if reward_over is not None:
+            base = dict(data.get("reward") or {})
+            base.update(reward_over if isinstance(reward_over, Mapping) else vars(reward_over))
+            data["reward"] = base
+        return build(cls, data, source)
+
+
+def _clip01(x: float, top: float = 10.0) -> float:
+    """A reserve (0..inf) mapped to [0, 1] for the observation."""
+    if not math.isfinite(x):
+        return 1.0 if x > 0 else 0.0
+    return min(max(x, 0.0), top) / top
+
+
+class KiwiDriveEnv(gym.Env):
+    """Drive a kiwi-drive robot to a goal in a walled arena, through a shield.
+
+    Each episode draws a start pose and a goal ``goal_distance`` away from
+    ``self.np_random``. The action is a twist command, the shield turns it
+    into wheel setpoints, pymunk integrates the robot with wheel slip, load
+    transfer and tipover.
+
+    **Action** (``Box(-1, 1, (3,), float32)``): the commanded twist
+    (v_x, v_y, ω) in the body frame, as fractions of the robot's per-axis top
+    speeds (λ along each axis alone). The box's corners ask for more than any
+    robot can do: the shield decides what is feasible. Out-of-box actions are
+    clipped; NaN or infinite actions raise ``ValueError``.
+
+    **Observation** (``Box``, float32, every entry bounded):
+
+    ========  ==========================================================  ==========
+    index     meaning                                                       range
+    ========  ==========================================================  ==========
+    0-1       goal in the body frame / arena diagonal                       [-1, 1]
+    2-3       heading (cos θ, sin θ)                                        [-1, 1]
+    4-6       odometry twist / per-axis top speed                           [-2, 2]
+    7-7+n     encoder wheel speeds / Ω_max                                  [-2, 2]
+    next 3    previous action                                               [-1, 1]
+    next 2    λ and σ, min(x, 10)/10 (only if ``observe_reserves``)         [0, 1]
+    last k    ranges / ray_range (obstacles variant, ``n_rays`` readings)   [0, 1]
+    ========  ==========================================================  ==========
+
+    The goal uses the true pose (localisation is assumed); twist and wheel
+    speeds are what the robot's own encoders know (slip makes them wrong).
+
+    **Reward** (weights in :class:`RewardWeights`):
+
+    =============  =====================================================
+    term           per step
+    =============  =====================================================
+    progress       ``progress`` × (d_prev − d_now), d = distance to goal
+    time           ``time`` (a constant penalty)
+    success        ``success`` once, on success
+    slip           ``slip`` × number of sliding wheels
+    tipover        ``tipover`` once
+    collision      ``collision`` once
+    =============  =====================================================
+
+    **Termination**: success (within ``goal_tolerance`` and slower than
+    ``stop_speed``), tipover, or collision. **Truncation**: ``time_limit``
+    (20 s = 1000 steps at the default 50 Hz; registered ``max_episode_steps``
+    is 1000, so pass ``max_episode_steps`` to ``gym.make`` with another
+    ``control_dt``).
+
+    **info** every step: ``cost`` (1.0 on a step with a sliding wheel, a
+    tipover or a collision, else 0.0), ``lambda``, ``sigma``,
+    ``shield_intervened``, ``correction``, ``binding`` (constraint name),
+    ``binding_wheel``, ``slipping`` (per wheel), ``normal_loads``, ``tipped``,
+    ``collided``, ``collided_with``, ``is_success``, ``odometry_error`` [m],
+    ``time`` [s], ``distance`` [m], ``speed`` [m/s].
+
+    ``reset(options=...)`` accepts ``start`` (x, y, θ), ``goal`` (x, y) and,
+    for the obstacles variant, ``obstacles`` (a sequence of obstacles) to
+    place a scenario exactly.
+
+    Args:
+        robot: preset name, YAML path or :class:`RobotSpec`.
+        shield: a :func:`shields.make_shield` name or a shield object.
+        render_mode: ``"rgb_array"`` or ``"human"``.
+        config: an :class:`EnvConfig`, a mapping, or a ``configs/envs`` preset/path.
+        shield_params: parameters for :func:`shields.make_shield` (e.g. margins).
+        **options: any :class:`EnvConfig` field, overriding ``config``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    _with_obstacles = False
+
+    def __init__(
+        self,
+        robot: str | Path | RobotSpec = "kiwi_tall",
+        shield: str | Shield = "reserve",
+        render_mode: str | None = None,
+        config: EnvConfig | Mapping[str, Any] | str | Path | None = None,
+        shield_params: Mapping[str, Any] | None = None,
+        **options: Any,
+    ) -> None:
+        self.cfg = EnvConfig.load(config, **options)
+        self.spec_robot: RobotSpec = load_robot(robot)
+        self.shield = self._make_shield(shield, shield_params or {})
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError("gym.make", "render_mode", f"got {render_mode!r}; choose one of: human, rgb_array")
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.cfg.control_dt)}
+        self.sim = Simulator(self.spec_robot, self.cfg.sim_config)
+        self._axis_max = axis_maxima(self.spec_robot)
+        self._diag = math.hypot(*self.cfg.arena_size)
+        n = self.spec_robot.n_wheels
+        self._n_obs = 2 + 2 + 3 + n + 3 + (2 if self.cfg.observe_reserves else 0)
+        if self._with_obstacles:
+            self._n_obs += self.cfg.n_rays
+            self._ray_angles = np.linspace(0.0, 2 * math.pi, self.cfg.n_rays, endpoint=False)
+        lo, hi = self._obs_bounds()
+        self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.obstacles: tuple[Obstacle, ...] = ()
+        self._renderer: Any = None
+        self._report: StepReport | None = None
+        self.goal = np.zeros(2)
+
+    # ----------------------------------------------------------------- set-up
+    def _make_shield(self, shield: str | Shield, params: Mapping[str, Any]) -> Shield:
+        if isinstance(shield, str):
+            return make_shield(shield, self.spec_robot, **params)
+        if not hasattr(shield, "filter"):
+            raise ConfigError("gym.make", "shield", f"expected a shield name or an object with .filter, got {shield!r}")
+        return shield
+
+    def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.spec_robot.n_wheels
+        hi = np.concatenate([np.ones(4), np.full(3 + n, 2.0), np.ones(3)])
+        lo = -hi
+        if self.cfg.observe_reserves:
+            lo, hi = np.concatenate([lo, np.zeros(2)]), np.concatenate([hi, np.ones(2)])
+        if self._with_obstacles:
+            lo, hi = np.concatenate([lo, np.zeros(self.cfg.n_rays)]), np.concatenate([hi, np.ones(self.cfg.n_rays)])
+        return lo.astype(np.float32), hi.astype(np.float32)
+
+    @property
+    def robot(self) -> RobotSpec:
+        """The robot spec (``self.spec`` is Gymnasium's EnvSpec)."""
+        return self.spec_robot
+
+    # ------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode: a new start, goal (and layout), the simulator rebuilt."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        start, goal = self._draw_scenario(options)
+        self.goal = np.asarray(goal, dtype=float)
+        if self._with_obstacles:
+            obs_opt = options.get("obstacles")
+            self.obstacles = tuple(obs_opt) if obs_opt is not None else self._draw_obstacles(start, goal)
+        self.sim.set_obstacles(self.obstacles)
+        self._report = self.sim.reset(pose=start)
+        self._prev_action = np.zeros(3)
+        self._last = {"lam": math.inf, "sigma": math.inf}
+        self._distance = self._goal_distance()
+        self._trail: list[tuple[float, float]] = [(start[0], start[1])]
+        return self._observation(), self._info(None, success=False)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Shield the action, simulate one control period, score it."""
+        result = self._apply_action(action)
+        report = self._simulate(result.wheel_setpoints)
+        success = self._succeeded(report)
+        reward = self._reward(report, success)
+        terminated = success or report.tipped or report.collided
+        truncated = report.time >= self.cfg.time_limit - 1e-9 and not terminated
+        info = self._info(result, success)
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, truncated, info
+
+    # -------------------------------------------------------- step pieces
+    def _apply_action(self, action: np.ndarray) -> Any:
+        a = np.asarray(action, dtype=float)
+        if a.shape != (3,):
+            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a.tolist()} (NaN or inf)")
+        a = np.clip(a, -1.0, 1.0)
+        self._prev_action = a
+        rep = self._report
+        assert rep is not None, "call reset() before step()"
+        result = self.shield.filter(rep.odom_twist, rep.wheel_speeds, a * self._axis_max, self.cfg.control_dt)
+        self._last = {"lam": float(result.report.lam), "sigma": float(result.report.sigma)}
+        return result
+
+    def _simulate(self, setpoints: np.ndarray) -> StepReport:
+        self._report = self.sim.step(setpoints)
+        self._trail.append((float(self._report.pose[0]), float(self._report.pose[1])))
+        return self._report
+
+    def _goal_distance(self) -> float:
+        rep = self._report
+        assert rep is not None
+        return math.hypot(self.goal[0] - rep.pose[0], self.goal[1] - rep.pose[1])
+
+    def _succeeded(self, report: StepReport) -> bool:
+        speed = math.hypot(report.twist[0], report.twist[1])
+        return self._goal_distance() < self.cfg.goal_tolerance and speed < self.cfg.stop_speed and not report.tipped
+
+    def _reward(self, report: StepReport, success: bool) -> float:
+        w = self.cfg.reward
+        d = self._goal_distance()
+        r = w.progress * (self._distance - d) + w.time
+        self._distance = d
+        r += w.slip * float(np.count_nonzero(report.sliding))
+        if success:
+            r += w.success
+        if report.tipped:
+            r += w.tipover
+        if report.collided:
+            r += w.collision
+        return float(r)
+
+    def _observation(self) -> np.ndarray:
+        rep = self._report
+        assert rep is not None
+        x, y, th = rep.pose
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = self.goal[0] - x, self.goal[1] - y
+        parts = [
+            np.array([(c * dx + s * dy) / self._diag, (-s * dx + c * dy) / self._diag, c, s]),
+            rep.odom_twist / self._axis_max,
+            rep.wheel_speeds / self.spec_robot.motor.max_speed,
+            self._prev_action,
+        ]
+        if self.cfg.observe_reserves:
+            parts.append(np.array([_clip01(self._last["lam"]), _clip01(self._last["sigma"])]))
+        if self._with_obstacles:
+            parts.append(self.sim.ray_cast(self._ray_angles, self.cfg.ray_range) / self.cfg.ray_range)
+        obs = np.concatenate(parts)
+        return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
+
+    def _info(self, result: Any, success: bool) -> dict[str, Any]:
+        rep = self._report
+        assert rep is not None
+        slipping = np.asarray(rep.sliding, dtype=bool)
+        violation = bool(slipping.any() or rep.tipped or rep.collided)
+        odo = rep.odom_pose
+        info: dict[str, Any] = {
+            "cost": 1.0 if violation else 0.0,
+            "lambda": self._last["lam"],
+            "sigma": self._last["sigma"],
+            "shield_intervened": bool(result.report.intervened) if result else False,
+            "correction": float(result.report.correction) if result else 0.0,
+            "binding": BINDING_NAMES[int(result.report.binding)] if result else "none",
+            "binding_wheel": int(result.report.binding_wheel) if result else -1,
+            "slipping": slipping.copy(),
+            "normal_loads": np.array(rep.loads, dtype=float),
+            "tipped": bool(rep.tipped),
+            "collided": bool(rep.collided),
+            "collided_with": rep.collided_with,
+            "is_success": bool(success),
+            "odometry_error": math.hypot(odo[0] - rep.pose[0], odo[1] - rep.pose[1]),
+            "time": float(rep.time),
+            "distance": self._goal_distance(),
+            "speed": math.hypot(rep.twist[0], rep.twist[1]),
+        }
+        return info
+
+    # ------------------------------------------------------------ scenarios
+    def _margin(self) -> float:
+        return self.sim.chassis_radius + 0.2
+
+    def _draw_scenario(self, options: Mapping[str, Any]) -> tuple[tuple[float, float, float], tuple[float, float]]:
+        w, h = self.cfg.arena_size
+        m = self._margin()
+        rng = self.np_random
+        if "start" in options:
+            sx, sy, sth = (float(v) for v in options["start"])
+        else:
+            sx, sy = float(rng.uniform(-w / 2 + m, w / 2 - m)), float(rng.uniform(-h / 2 + m, h / 2 - m))
+            sth = float(rng.uniform(-math.pi, math.pi))
+        if "goal" in options:
+            gx, gy = (float(v) for v in options["goal"])
+            return (sx, sy, sth), (gx, gy)
+        lo, hi = self.cfg.goal_distance
+        for _ in range(1000):
+            d, a = float(rng.uniform(lo, hi)), float(rng.uniform(-math.pi, math.pi))
+            gx, gy = sx + d * math.cos(a), sy + d * math.sin(a)
+            if abs(gx) <= w / 2 - m and abs(gy) <= h / 2 - m:
+                return (sx, sy, sth), (gx, gy)
+        # A start in a corner with a long goal distance: aim at the centre instead.
+        d = min(hi, math.hypot(sx, sy))
+        a = math.atan2(-sy, -sx)
+        return (sx, sy, sth), (sx + d * math.cos(a), sy + d * math.sin(a))
+
+    def _draw_obstacles(self, start: tuple[float, float, float], goal: tuple[float, float]) -> tuple[Obstacle, ...]:
+        return random_layout(
+            self.np_random,
+            self.cfg.arena_size,
+            (start[0], start[1]),
+            goal,
+            self.sim.chassis_radius,
+            count=self.cfg.obstacles,
+        )
+
+    # ------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """Draw the arena, robot (sliding wheels in red, loads as bars), goal, trail and λ/σ gauges."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from kiwi_env.render import Renderer, RenderFrame  # pygame only when rendering
+
+        if self._renderer is None:
+            self._renderer = Renderer(
+                self.spec_robot,
+                self.cfg.arena_size,
+                self.obstacles,
+                chassis_radius=self.sim.chassis_radius,
+                render_mode=self.render_mode,
+                fps=self.metadata["render_fps"],
+            )
+        self._renderer.obstacles = self.obstacles
+        rep = self._report
+        assert rep is not None
+        frame = RenderFrame(
+            pose=tuple(float(v) for v in rep.pose),  # type: ignore[arg-type]
+            goal=(float(self.goal[0]), float(self.goal[1])),
+            trail=self._trail,
+            sliding=[bool(s) for s in rep.sliding],
+            loads=[float(v) for v in rep.loads],
+            nominal_load=self.spec_robot.weight / self.spec_robot.n_wheels,
+            lam=self._last["lam"],
+            sigma=self._last["sigma"],
+            time=float(rep.time),
+            odom_pose=tuple(float(v) for v in rep.odom_pose),  # type: ignore[arg-type]
+            text=f"{self.spec_robot.name} | shield: {getattr(self.shield, 'name', type(self.shield).__name__)}",
+        )
+        return self._renderer.render(frame)
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class KiwiDriveObstaclesEnv(KiwiDriveEnv):
+    """``KiwiDrive-v0`` with a seeded random layout of static obstacles and a ring of range readings.
+
+    Each reset draws ``obstacles`` (min, max) circles and boxes from
+    ``self.np_random`` that never cover the start or goal and always leave an
+    A* path for the robot (:func:`kiwi_env.layout.random_layout`). The
+    observation gains ``n_rays`` range readings (pymunk segment queries from
+    the chassis centre, evenly spaced in the body frame from straight ahead,
+    counter-clockwise), each divided by ``ray_range``. See
+    :class:`KiwiDriveEnv` for everything else.
+    """
+
+    _with_obstacles = True
