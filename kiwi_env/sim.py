@@ -190,8 +190,6 @@ class StepReport:
     accel: np.ndarray
 
 
-
-
 def _as_patch(p: GripPatch | Sequence[float]) -> GripPatch:
     if isinstance(p, GripPatch):
         return p
@@ -449,6 +447,7 @@ class Simulator:
         lo, hi = mechanics.torque_bounds(self._spec, w)
         self._integ = [float(v) for v in np.clip(torque0, lo, hi)]
         self._sat_side = [0] * self._n
+        self._dw_prev = 0.0
         self._was_sliding = [False] * self._n
         self._odom = list(pose_t)
         self._steps = 0
@@ -628,11 +627,15 @@ class Simulator:
         wfree = [0.0] * n
         jeff = [0.0] * n
         rhs = [0.0] * n
+        dw_prev = self._dw_prev
         for k in range(nsub):
             v = getv(body)
             vxw, vyw = v.x, v.y
             wz = getw(body)
-            th = geta(body)
+            # Body axes at the END of the substep (pymunk turns the body by ω_new dt after we
+            # set the velocity): rolling then holds in the frame the next substep sees, and the
+            # centripetal ω × v force is a traction impulse like any other.
+            th = geta(body) + (wz + dw_prev) * dt
             ct, st = cos(th), sin(th)
             ux = ct * vxw + st * vyw
             uy = -st * vxw + ct * vyw
@@ -773,7 +776,8 @@ class Simulator:
                     tipped = True
             ux += fx * inv_m
             uy += fy * inv_m
-            wz += fz * inv_I
+            dw_prev = fz * inv_I
+            wz += dw_prev
             setv(body, (ct * ux - st * uy, st * ux + ct * uy))
             setw(body, wz)
             # Wheel odometry (midpoint heading), as the base driver integrates encoder speeds.
@@ -789,6 +793,7 @@ class Simulator:
             odom[1] += (sh * ovx + ch * ovy) * dt
             odom[2] += ow * dt
             cpstep(space, dt)
+        self._dw_prev = dw_prev
         forces = [p / dt for p in P]
         return sliding, saturated, list(N), forces, list(tau), min_load, tipped
 
