@@ -53,8 +53,9 @@ _SLICE_FRACTIONS = (0.0, 1 / 6, 1 / 3, 1 / 2, 2 / 3, 5 / 6)  # ω / (pure-rotati
 
 
 # ----------------------------------------------------------------- geometry
-def _planar(angle: float, omega: float = 0.0) -> np.ndarray:
-    return np.array([math.cos(angle), math.sin(angle), omega])
+def _planar(angle: float) -> np.ndarray:
+    """The unit twist/acceleration (cos, sin, 0) pointing at ``angle`` in the body frame."""
+    return np.array([math.cos(angle), math.sin(angle), 0.0])
 
 
 def _wheel_angle(spec: RobotSpec, i: int) -> float:
@@ -132,7 +133,8 @@ def velocity_slice(spec: RobotSpec, omega: float, angles: np.ndarray, iterations
     def point(t: np.ndarray) -> np.ndarray:
         return np.column_stack([t[:, None] * u, np.full(len(u), omega)])
 
-    # λ(q)/λ(ray direction) bounds the reach: start above it and halve the bracket.
+    # (0, 0, ω) is reachable, so turning uses at most Ω_max of any wheel and the slice lies
+    # within twice the ω = 0 slice: that bounds the bracket, which is then halved.
     lo = np.zeros(len(u))
     hi = np.full(len(u), 2.0 * float(np.max(velocity_reserve(spec, np.column_stack([u, np.zeros(len(u))])))))
     for _ in range(iterations):
@@ -161,19 +163,16 @@ def _row_labels(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
     """(kind name, wheel) of each row of :func:`shields.reserve.constraint_values`, each (5n,).
 
     Read from the shield's own constraint table rather than restated here, so
-    the labels follow the shield if it reorders its rows.
+    the labels follow the shield if it reorders its rows (it has done so once).
     """
+    # Private on purpose: the shield owns the row layout; a public accessor there would be better.
     table = _reserve._table(spec, _reserve.Margins())
     return np.array([BINDING_NAMES[int(k)] for k in table.kind]), np.asarray(table.wheel)
 
 
 def _row_scales(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """For each constraint row, the scale on ξ at which it becomes tight (+inf if never), (..., 5n)."""
-    g0, g1 = constraint_values(spec, q, xi)
-    rising = g1 > 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(rising, -g0 / np.where(rising, g1, 1.0), np.inf)
-    return np.maximum(r, 0.0)
+    return _reserve._ratios(*constraint_values(spec, q, xi))
 
 
 def _binds_text(kinds: list[str], wheels: list[list[int]]) -> str:
@@ -242,8 +241,7 @@ def limits_table(spec: RobotSpec, twist: np.ndarray | None = None) -> dict[str, 
     rest = np.zeros(3)
     speeds = {key: _speed_row(spec, u, label, "m/s") for key, (label, u) in _table_directions(spec).items()}
     speeds["rotation"] = _speed_row(spec, np.array([0.0, 0.0, 1.0]), "pure rotation ω", "rad/s")
-    toward = _planar(_wheel_angle(spec, 0), 0.0)
-    toward[2] = 0.0
+    toward = _planar(_wheel_angle(spec, 0))
     front_rear = {
         "toward": _accel_row(spec, rest, toward, "toward wheel 0", "m/s²"),
         "away": _accel_row(spec, rest, -toward, "away from wheel 0", "m/s²"),
@@ -317,9 +315,9 @@ def format_table(table: dict[str, Any]) -> str:
 
 
 # ------------------------------------------------------------------- figures
-# Distinct colours per wheel within a family: blues slip, reds tipover, greens torque.
+# Distinct colours per wheel within a family: blues/purple slip, reds tipover, greens torque.
 _FAMILY_COLORS = {
-    "slip": ("#1f77b4", "#17becf", "#08306b", "#9ecae1", "#6baed6", "#2171b5"),
+    "slip": ("#1f77b4", "#17becf", "#9467bd", "#9ecae1", "#6baed6", "#2171b5"),
     "tipover": ("#d62728", "#ff7f0e", "#8c2d04", "#fdae6b", "#fb6a4a", "#a50f15"),
     "torque": ("#2ca02c", "#bcbd22", "#00441b", "#a1d99b", "#74c476", "#238b45"),
 }
@@ -367,15 +365,19 @@ def _draw_rect(ax: Any, lo: np.ndarray, hi: np.ndarray, label: str, style: dict[
     ax.plot(xs, ys, label=label, **style)
 
 
-def _draw_surface(ax: Any, points: np.ndarray, colors: np.ndarray, alpha: float = 0.6) -> None:
+def _draw_surface(ax: Any, points: np.ndarray, colors: np.ndarray, alpha: float = 0.75) -> None:
     """A closed radial mesh (n_polar, n_azimuth, 3) as shaded quads; ``colors`` (n_polar − 1, n_azimuth − 1, 4)."""
+    from matplotlib.colors import LightSource
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    quads = np.stack([points[:-1, :-1], points[1:, :-1], points[1:, 1:], points[:-1, 1:]], axis=2)
+    quads = np.stack([points[:-1, :-1], points[:-1, 1:], points[1:, 1:], points[1:, :-1]], axis=2)
     face = colors.reshape(-1, 4).copy()
     face[:, 3] = alpha
-    # Edges in the face colour close the hairline gaps between quads.
-    poly = Poly3DCollection(quads.reshape(-1, 4, 3), facecolors=face, edgecolors=face, linewidths=0.3, shade=True)
+    # No edges and no antialiasing: edges darken a dense mesh, antialiasing leaves seams between quads.
+    light = LightSource(azdeg=300, altdeg=65)
+    poly = Poly3DCollection(
+        quads.reshape(-1, 4, 3), facecolors=face, linewidths=0, antialiased=False, shade=True, lightsource=light
+    )
     ax.add_collection3d(poly)
 
 
@@ -492,6 +494,11 @@ def _twist_text(q: np.ndarray) -> str:
     return f"q = ({q[0]:.2f} m/s, {q[1]:.2f} m/s, {q[2]:.2f} rad/s)"
 
 
+def _infeasible_text(code: np.ndarray, wheel: np.ndarray) -> str:
+    what = f"{BINDING_NAMES[int(code.flat[0])]} w{int(wheel.flat[0])}"
+    return f"state infeasible at this twist ({what} already violated):\nno acceleration is safe; the shield brakes"
+
+
 def _draw_accel_slice(ax: Any, spec: RobotSpec, q: np.ndarray) -> None:
     """The α = 0 slice at q coloured by what binds, with equal-load shape, boxes and front/rear arrows."""
     from matplotlib.collections import LineCollection
@@ -499,8 +506,7 @@ def _draw_accel_slice(ax: Any, spec: RobotSpec, q: np.ndarray) -> None:
     dirs = _circle(1441)[1]
     pts, code, wheel, infeasible = accel_boundary(spec, q, dirs)
     if infeasible:
-        msg = "state infeasible at this twist:\nno acceleration is safe"
-        ax.text(0.5, 0.5, msg, transform=ax.transAxes, ha="center")
+        ax.text(0.5, 0.5, _infeasible_text(code, wheel), transform=ax.transAxes, ha="center")
         return
     labels, palette = _binding_labels(spec, code, wheel)
     segs = np.stack([pts[:-1, :2], pts[1:, :2]], axis=1)
@@ -565,7 +571,7 @@ def _plot_accel_space(spec: RobotSpec, q: np.ndarray, path: Path) -> Path:
     pts = accel_boundary(spec, q, dirs.reshape(-1, 3))[0].reshape(dirs.shape)
     _, code, wheel, infeasible = accel_boundary(spec, q, _quad_centres(dirs).reshape(-1, 3))
     if infeasible:
-        ax3.text2D(0.3, 0.5, "state infeasible at this twist", transform=ax3.transAxes)
+        ax3.text2D(0.5, 0.5, _infeasible_text(code, wheel), transform=ax3.transAxes, ha="center")
     else:
         labels, palette = _binding_labels(spec, code, wheel)
         colors = np.array([palette[lab] for lab in labels]).reshape(dirs.shape[0] - 1, dirs.shape[1] - 1, 4)

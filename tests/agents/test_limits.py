@@ -157,6 +157,16 @@ def test_write_figures_at_a_twist(kiwi_tall, tmp_path):
     _assert_pngs(paths)
 
 
+def test_infeasible_twist_is_reported_not_crashed(kiwi_tall, tmp_path):
+    # Reachable by the wheels (λ > 1), but holding this turn already needs more torque than wheel 2 has.
+    q = np.array([0.1, -1.0, 3.3])
+    assert velocity_reserve(kiwi_tall, q) > 1.0
+    rows = limits_table(kiwi_tall, q)["accel_twist"]
+    for row in rows.values():
+        assert row["infeasible"] and row["value"] == 0.0 and row["binds"].startswith("state infeasible")
+    _assert_pngs(write_figures(kiwi_tall, tmp_path, twist=q))
+
+
 def test_cli_robot_yaml_path_writes_default_figures(tmp_path, monkeypatch, capsys):
     data = yaml.safe_load((config_dir() / "robots" / "kiwi_tall.yaml").read_text())
     data["cog_height"] = 0.12
