@@ -348,6 +348,7 @@ class Simulator:
         cfg, spec = self.config, self._spec
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
+        space.collision_slop = 0.001  # [m]; pymunk's default (0.1) is meant for pixels
         self._space = space
         hw, hh = cfg.arena_size[0] / 2, cfg.arena_size[1] / 2
         t = 0.05  # wall half-thickness: the segment is moved out so its inner face is the arena edge
@@ -452,7 +453,6 @@ class Simulator:
         self._odom = list(pose_t)
         self._steps = 0
         self._hit = None
-        self._space.step(1e-9)  # settle pymunk's bookkeeping (shape index, body checks) once
         loads = mechanics.wheel_loads(self._spec, qa, np.zeros(3))
         return StepReport(
             time=0.0,

@@ -192,6 +192,7 @@ def run_accel(
     duration: float = 0.5,
     stop_on: str | None = None,
     in_step: bool = True,
+    model: RobotSpec | None = None,
 ) -> RunOutcome:
     """Command k × the current boundary in direction ``u`` every step; see the module doc.
 
@@ -204,8 +205,9 @@ def run_accel(
         stop_on: stop as soon as this binding's event happens (for the onset search).
         in_step: use :func:`step_boundary` (the boundary over the whole step) rather
             than σ at the step's start.
+        model: the spec σ is computed from (default: the simulated robot).
     """
-    spec = sim.spec
+    spec = model or sim.spec
     wt = _weights(spec)
     T = sim.config.control_dt
     rep = sim.reset(twist=q0)
@@ -281,6 +283,21 @@ def validate_accel(
         onset = _onset(sim, case.q0, u, binding, onset_iters) if onset_iters else math.nan
         results.append(CaseResult(case, sigma, binding, wheel, onset, safe, over))
     return results
+
+
+def tipover_variant(spec: RobotSpec, factors: Sequence[float] = (1.1, 1.25, 1.5, 2.0)) -> RobotSpec | None:
+    """The robot with its CoG raised (first factor that makes tipover bind at rest toward wheel 0).
+
+    Neither preset tips before it slips at rest, so the tipover branch of the
+    bracket is exercised on this variant.
+    """
+    x = np.array([1.0, 0.0, 0.0])
+    for f in factors:
+        variant = dataclasses.replace(spec, cog_height=spec.cog_height * f, name=f"{spec.name}_h×{f:g}")
+        _, binding, _, _ = acceleration_reserve_detail(variant, np.zeros(3), x)
+        if BINDING_NAMES[int(binding)] == "tipover":
+            return variant
+    return None
 
 
 def check_tracking(
@@ -446,6 +463,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"min {np.nanmin(onsets):.3f}, median {np.nanmedian(onsets):.3f}, max {np.nanmax(onsets):.3f}"
         )
         failures += n_fail
+        tall = tipover_variant(spec)
+        if tall is not None:
+            tip = [
+                r for r in validate_accel(tall, cfg, n_planar=24, alpha=False, progress=False) if r.binding == "tipover"
+            ]
+            n_tip = sum(not r.passed for r in tip)
+            print(f"-- tipover-bound directions of {tall.name} (CoG height {tall.cog_height:.3f} m)")
+            print(format_table(tip))
+            print(f"{len(tip) - n_tip}/{len(tip)} tipover cases pass")
+            failures += n_tip + (not tip)
         track = check_tracking(spec)
         worst = max(e for _, e in track)
         ok = worst <= 0.01
