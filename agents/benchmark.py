@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from kiwi_env.config import ConfigError, build, load_yaml, require, resolve_config
+from kiwi_env.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
 from kiwi_env.spec import load_robot
 from shields import SHIELD_NAMES
 
@@ -55,6 +55,8 @@ __all__ = ["RECORD_FIELDS", "BenchmarkConfig", "Task", "add_parser", "run_benchm
 RECORD_FIELDS: tuple[str, ...] = (
     "robot",
     "shield",
+    "margins",
+    "fault",
     "agent",
     "suite",
     "scenario",
@@ -96,6 +98,11 @@ class BenchmarkConfig:
         trace_scenario: open-arena direction [deg] and distance [m] whose
             trajectories and λ/σ traces are plotted.
         trace_robot: robot whose traces are plotted.
+        env_options: extra :class:`kiwi_env.envs.EnvConfig` options for every episode.
+        faults: named fault sets (:class:`kiwi_env.envs.FaultConfig` fields), each a
+            run of the suite; empty = no faults.
+        margins: named reserve-shield margins (``k_mu``, ``k_n``, ``k_tau``), each
+            a run of the ``reserve`` shield; empty = the exact boundary.
     """
 
     robots: tuple[str, ...] = ("kiwi", "kiwi_tall")
@@ -112,8 +119,27 @@ class BenchmarkConfig:
     trace_scenario: tuple[float, float] = (180.0, 3.0)
     trace_robot: str = "kiwi_tall"
     env_options: dict[str, Any] = field(default_factory=dict)
+    faults: dict[str, Any] = field(default_factory=dict)
+    margins: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from kiwi_env.envs import FaultConfig
+        from shields import Margins
+
+        for name, f in self.faults.items():
+            if not isinstance(f, dict):
+                raise FieldError(f"faults.{name}", f"expected a mapping of FaultConfig fields, got {f!r}")
+            try:
+                build(FaultConfig, f, "", prefix=f"faults.{name}.")
+            except ConfigError as exc:
+                raise FieldError(exc.field, exc.problem) from None
+        for name, m in self.margins.items():
+            if not isinstance(m, dict):
+                raise FieldError(f"margins.{name}", f"expected a mapping of k_mu/k_n/k_tau, got {m!r}")
+            try:
+                build(Margins, m, "", prefix=f"margins.{name}.")
+            except ConfigError as exc:
+                raise FieldError(exc.field, exc.problem) from None
         require(len(self.robots) > 0, "robots", "need at least one robot")
         for s in self.shields:
             require(s in SHIELD_NAMES, "shields", f"unknown shield {s!r}; choose from: {', '.join(SHIELD_NAMES)}")
@@ -145,6 +171,8 @@ class Task:
     index: int
     robot: str
     shield: str
+    margins: str
+    fault: str
     agent: str
     suite: str  # "open" or "obstacles"
     scenario: str
@@ -156,6 +184,7 @@ class Task:
     trace: bool
     time_limit: float
     env_options: dict[str, Any]
+    shield_params: dict[str, Any]
 
 
 def _open_scenarios(cfg: BenchmarkConfig) -> list[tuple[str, float, float, tuple, tuple]]:
@@ -177,55 +206,64 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
     """Every episode of the suite, in a fixed order."""
     tasks: list[Task] = []
     opens = _open_scenarios(cfg)
+    faults = cfg.faults or {"none": {}}
     for robot in cfg.robots:
-        for shield in cfg.shields:
-            for agent in cfg.agents:
-                for name, deg, dist, start, goal in opens:
-                    trace = (
-                        Path(robot).stem == Path(cfg.trace_robot).stem
-                        and abs(deg - cfg.trace_scenario[0]) < 1e-9
-                        and abs(dist - cfg.trace_scenario[1]) < 1e-9
-                    )
-                    tasks.append(
-                        Task(
-                            len(tasks),
-                            robot,
-                            shield,
-                            agent,
-                            "open",
-                            name,
-                            deg,
-                            dist,
-                            0,
-                            start,
-                            goal,
-                            trace,
-                            cfg.time_limit,
-                            cfg.env_options,
-                        )
-                    )
-                if agent.startswith("ppo:"):
-                    continue  # policies trained on the open arena have no range sensors
-                for j in range(cfg.obstacle_layouts):
-                    seed = cfg.obstacle_seed + j
-                    tasks.append(
-                        Task(
-                            len(tasks),
-                            robot,
-                            shield,
-                            agent,
-                            "obstacles",
-                            f"obstacles/seed{seed}",
-                            math.nan,
-                            math.nan,
-                            seed,
-                            (0.0, 0.0, 0.0),
-                            (0.0, 0.0),
-                            False,
-                            cfg.time_limit,
-                            cfg.env_options,
-                        )
-                    )
+        for fault, fault_opts in faults.items():
+            env_options = {**cfg.env_options, "faults": fault_opts} if fault_opts else dict(cfg.env_options)
+            for shield in cfg.shields:
+                margin_sets = cfg.margins if (cfg.margins and shield == "reserve") else {"exact": {}}
+                for margins, params in margin_sets.items():
+                    for agent in cfg.agents:
+                        common = {
+                            "robot": robot,
+                            "shield": shield,
+                            "margins": margins,
+                            "fault": fault,
+                            "agent": agent,
+                            "time_limit": cfg.time_limit,
+                            "env_options": env_options,
+                            "shield_params": dict(params),
+                        }
+                        for name, deg, dist, start, goal in opens:
+                            trace = (
+                                Path(robot).stem == Path(cfg.trace_robot).stem
+                                and fault == next(iter(faults))
+                                and margins == next(iter(margin_sets))
+                                and abs(deg - cfg.trace_scenario[0]) < 1e-9
+                                and abs(dist - cfg.trace_scenario[1]) < 1e-9
+                            )
+                            tasks.append(
+                                Task(
+                                    index=len(tasks),
+                                    suite="open",
+                                    scenario=name,
+                                    direction_deg=deg,
+                                    distance=dist,
+                                    seed=0,
+                                    start=start,
+                                    goal=goal,
+                                    trace=trace,
+                                    **common,
+                                )
+                            )
+                        if agent.startswith("ppo:"):
+                            continue  # policies trained on the open arena have no range sensors
+                        for j in range(cfg.obstacle_layouts):
+                            seed = cfg.obstacle_seed + j
+                            tasks.append(
+                                Task(
+                                    index=len(tasks),
+                                    suite="obstacles",
+                                    scenario=f"obstacles/seed{seed}",
+                                    direction_deg=math.nan,
+                                    distance=math.nan,
+                                    seed=seed,
+                                    start=(0.0, 0.0, 0.0),
+                                    goal=(0.0, 0.0),
+                                    trace=False,
+                                    **common,
+                                )
+                            )
     return tasks
 
 
@@ -237,11 +275,17 @@ _AGENTS: dict[str, Any] = {}
 def _env(task: Task) -> Any:
     from kiwi_env.envs import KiwiDriveEnv, KiwiDriveObstaclesEnv
 
-    key = (task.robot, task.shield, task.suite, task.time_limit, json.dumps(task.env_options, sort_keys=True))
+    key = (task.robot, task.shield, task.suite, task.time_limit, json.dumps([task.env_options, task.shield_params]))
     env = _ENVS.get(key)
     if env is None:
         cls = KiwiDriveObstaclesEnv if task.suite == "obstacles" else KiwiDriveEnv
-        env = cls(robot=task.robot, shield=task.shield, time_limit=task.time_limit, **task.env_options)
+        env = cls(
+            robot=task.robot,
+            shield=task.shield,
+            shield_params=task.shield_params,
+            time_limit=task.time_limit,
+            **task.env_options,
+        )
         _ENVS[key] = env
     return env
 
@@ -311,6 +355,8 @@ def run_episode(task: Task) -> dict[str, Any]:
     record: dict[str, Any] = {
         "robot": Path(task.robot).stem,
         "shield": task.shield,
+        "margins": task.margins,
+        "fault": task.fault,
         "agent": task.agent,
         "suite": task.suite,
         "scenario": task.scenario,
@@ -367,12 +413,14 @@ def summarize(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in records:
         for suite in (r["suite"], "all"):
-            groups.setdefault((r["robot"], r["shield"], r["agent"], suite), []).append(r)
-    for (robot, shield, agent, suite), rs in groups.items():
+            groups.setdefault((r["robot"], r["fault"], r["shield"], r["margins"], r["agent"], suite), []).append(r)
+    for (robot, fault, shield, margins, agent, suite), rs in groups.items():
         rows.append(
             {
                 "robot": robot,
+                "fault": fault,
                 "shield": shield,
+                "margins": margins,
                 "agent": agent,
                 "suite": suite,
                 "episodes": len(rs),
@@ -388,14 +436,16 @@ def summarize(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             }
         )
     order = {"open": 0, "obstacles": 1, "all": 2}
-    rows.sort(key=lambda r: (r["robot"], r["agent"], order.get(r["suite"], 3), r["shield"]))
+    rows.sort(key=lambda r: (r["robot"], r["fault"], r["agent"], order.get(r["suite"], 3), r["shield"], r["margins"]))
     return rows
 
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """The summary as an aligned text table."""
+    extra = any(r["fault"] != "none" or r["margins"] != "exact" for r in rows)
     head = (
-        f"{'robot':<10} {'suite':<9} {'agent':<14} {'shield':<19} {'eps':>4} {'success':>8} {'med TTG':>8} "
+        (f"{'fault':<11} {'margins':<11} " if extra else "")
+        + f"{'robot':<10} {'suite':<9} {'agent':<14} {'shield':<19} {'eps':>4} {'success':>8} {'med TTG':>8} "
         f"{'mean TTG':>9} {'/ optimum':>9} {'slip st':>8} {'slip ep':>8} {'tipped':>7} {'collided':>8} {'odo err':>8}"
     )
     lines = [head, "-" * len(head)]
@@ -405,7 +455,8 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
 
     for r in rows:
         lines.append(
-            f"{r['robot']:<10} {r['suite']:<9} {r['agent'][:14]:<14} {r['shield']:<19} {r['episodes']:>4} "
+            (f"{r['fault'][:11]:<11} {r['margins'][:11]:<11} " if extra else "")
+            + f"{r['robot']:<10} {r['suite']:<9} {r['agent'][:14]:<14} {r['shield']:<19} {r['episodes']:>4} "
             f"{100 * r['success_rate']:>7.1f}% {num(r['median_ttg']):>8} {num(r['mean_ttg']):>9} "
             f"{num(r['mean_ratio'], '.3f'):>9} {r['slip_steps']:>8} {r['slip_episodes']:>8} {r['tipovers']:>7} "
             f"{r['collisions']:>8} {num(r['mean_odometry_error'], '.3f'):>8}"
@@ -493,6 +544,11 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     p.add_argument("--no-reference", action="store_true", help="skip the time-optimal reference")
     p.add_argument("--quick", action="store_true", help="a small suite: 8 directions, 2 layouts")
+    p.add_argument(
+        "--faults",
+        action="store_true",
+        help="the fault suite (configs/benchmark/faults.yaml unless --config): faults x reserve margins",
+    )
     p.set_defaults(func=_main)
 
 
@@ -508,7 +564,8 @@ def _main(args: argparse.Namespace) -> int:
         over["reference"] = False
     if args.quick:
         over.update(directions=8, obstacle_layouts=2)
-    cfg = BenchmarkConfig.load(args.config, **over)
+    config = args.config or ("faults" if args.faults else None)
+    cfg = BenchmarkConfig.load(config, **over)
     t0 = time.perf_counter()
     records, rows = run_benchmark(cfg, workers=args.workers)
     out = Path(args.out)

@@ -21,12 +21,13 @@ from gymnasium import spaces
 
 from kiwi_env.config import ConfigError, build, load_yaml, require, resolve_config
 from kiwi_env.layout import Obstacle, random_layout
+from kiwi_env.mechanics import twist_from_wheel_speeds
 from kiwi_env.sim import SimConfig, Simulator, StepReport
 from kiwi_env.spec import RobotSpec, load_robot
 from shields import BINDING_NAMES, Shield, make_shield
 from shields.constant import axis_maxima
 
-__all__ = ["EnvConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", "RewardWeights"]
+__all__ = ["EnvConfig", "FaultConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", "RewardWeights"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,48 @@ class RewardWeights:
 
 
 @dataclass(frozen=True)
+class FaultConfig:
+    """Faults the simulator injects while the shield keeps its nominal spec (all off by default).
+
+    Attributes:
+        grip_patches: low-grip floor regions, each (x, y, radius [m], mu_scale).
+        payload_time: when a payload is added [s]; negative = never.
+        payload_mass_scale: mass (and yaw inertia) multiplier of the payload.
+        payload_cog_height_scale: CoG height multiplier of the payload.
+        weak_wheel: index of a weakened motor; -1 = none.
+        weak_torque_scale: that motor's peak-torque multiplier.
+        encoder_noise: std of Gaussian noise on the encoder wheel speeds the
+            robot (shield, odometry twist, observation) sees [rad/s].
+        command_delay: control steps between the shield's setpoints and the wheels.
+    """
+
+    grip_patches: tuple[tuple[float, float, float, float], ...] = ()
+    payload_time: float = -1.0
+    payload_mass_scale: float = 1.4
+    payload_cog_height_scale: float = 1.3
+    weak_wheel: int = -1
+    weak_torque_scale: float = 0.6
+    encoder_noise: float = 0.0
+    command_delay: int = 0
+
+    def __post_init__(self) -> None:
+        for k, p in enumerate(self.grip_patches):
+            require(
+                p[2] > 0 and 0 <= p[3] <= 1, f"grip_patches[{k}]", f"need radius > 0 and 0 <= mu_scale <= 1, got {p}"
+            )
+        require(self.payload_mass_scale > 0, "payload_mass_scale", f"must be > 0, got {self.payload_mass_scale}")
+        require(
+            self.payload_cog_height_scale >= 0,
+            "payload_cog_height_scale",
+            f"must be >= 0, got {self.payload_cog_height_scale}",
+        )
+        require(self.weak_wheel >= -1, "weak_wheel", f"must be a wheel index or -1, got {self.weak_wheel}")
+        require(self.weak_torque_scale >= 0, "weak_torque_scale", f"must be >= 0, got {self.weak_torque_scale}")
+        require(self.encoder_noise >= 0, "encoder_noise", f"must be >= 0 rad/s, got {self.encoder_noise}")
+        require(0 <= self.command_delay <= 50, "command_delay", f"must be 0..50 steps, got {self.command_delay}")
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     """Options of both environments (keyword arguments of ``gym.make``).
 
@@ -69,6 +112,7 @@ class EnvConfig:
         n_rays: range readings in the ring (obstacles variant only).
         ray_range: range sensor reach [m].
         reward: the reward weights.
+        faults: injected faults (:class:`FaultConfig`), for robustness studies.
     """
 
     control_dt: float = 0.02
@@ -85,6 +129,7 @@ class EnvConfig:
     n_rays: int = 24
     ray_range: float = 3.0
     reward: RewardWeights = field(default_factory=RewardWeights)
+    faults: FaultConfig = field(default_factory=FaultConfig)
 
     def __post_init__(self) -> None:
         require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
@@ -130,14 +175,17 @@ class EnvConfig:
         else:
             path = resolve_config("envs", config)
             source, data = str(path), load_yaml(path)
-        if isinstance(data.get("reward"), RewardWeights):
-            data["reward"] = {f: getattr(data["reward"], f) for f in RewardWeights.__dataclass_fields__}
-        reward_over = overrides.pop("reward", None)
+        for key in ("reward", "faults"):
+            if not isinstance(data.get(key, {}), Mapping):
+                data[key] = {f: getattr(data[key], f) for f in data[key].__dataclass_fields__}
+            over = overrides.pop(key, None)
+            if over is not None:
+                base = dict(data.get(key) or {})
+                base.update(
+                    over if isinstance(over, Mapping) else {f: getattr(over, f) for f in over.__dataclass_fields__}
+                )
+                data[key] = base
         data.update(overrides)
-        if reward_over is not None:
-            base = dict(data.get("reward") or {})
-            base.update(reward_over if isinstance(reward_over, Mapping) else vars(reward_over))
-            data["reward"] = base
         return build(cls, data, source)
 
 
@@ -288,6 +336,7 @@ class KiwiDriveEnv(gym.Env):
             self.obstacles = tuple(obs_opt) if obs_opt is not None else self._draw_obstacles(start, goal)
         self.sim.set_obstacles(self.obstacles)
         self._report = self.sim.reset(pose=start)
+        self._arm_faults()
         self._prev_action = np.zeros(3)
         self._last = {"lam": math.inf, "sigma": math.inf}
         self._distance = self._goal_distance()
@@ -318,14 +367,49 @@ class KiwiDriveEnv(gym.Env):
         self._prev_action = a
         rep = self._report
         assert rep is not None, "call reset() before step()"
-        result = self.shield.filter(rep.odom_twist, rep.wheel_speeds, a * self._axis_max, self.cfg.control_dt)
+        twist, wheels = self._sensed
+        result = self.shield.filter(twist, wheels, a * self._axis_max, self.cfg.control_dt)
         self._last = {"lam": float(result.report.lam), "sigma": float(result.report.sigma)}
         return result
 
     def _simulate(self, setpoints: np.ndarray) -> StepReport:
+        f = self.cfg.faults
+        if f.command_delay:
+            self._pending.append(setpoints)
+            setpoints = self._pending.pop(0)
+        if 0 <= f.payload_time <= self.sim.time and not self._payload_added:
+            spec = self.sim.spec
+            self.sim.set_payload(
+                mass=spec.mass * f.payload_mass_scale,
+                yaw_inertia=spec.yaw_inertia * f.payload_mass_scale,
+                cog_height=spec.cog_height * f.payload_cog_height_scale,
+            )
+            self._payload_added = True
         self._report = self.sim.step(setpoints)
+        self._sense()
         self._trail.append((float(self._report.pose[0]), float(self._report.pose[1])))
         return self._report
+
+    def _arm_faults(self) -> None:
+        """Faults that last an episode: set after every sim reset (the sim clears robot faults)."""
+        f = self.cfg.faults
+        self.sim.set_grip_patches(f.grip_patches)
+        if f.weak_wheel >= 0:
+            self.sim.set_motor_scale(f.weak_wheel, f.weak_torque_scale)
+        self._payload_added = False
+        self._pending = [np.zeros(self.spec_robot.n_wheels)] * f.command_delay
+        self._sense()
+
+    def _sense(self) -> None:
+        """What the robot's encoders report (with the encoder-noise fault), and the odometry twist."""
+        rep = self._report
+        assert rep is not None
+        noise = self.cfg.faults.encoder_noise
+        if noise <= 0:
+            self._sensed = (rep.odom_twist, rep.wheel_speeds)
+            return
+        wheels = rep.wheel_speeds + self.np_random.normal(0.0, noise, size=rep.wheel_speeds.shape)
+        self._sensed = (twist_from_wheel_speeds(self.spec_robot, wheels), wheels)
 
     def _goal_distance(self) -> float:
         rep = self._report
@@ -358,8 +442,8 @@ class KiwiDriveEnv(gym.Env):
         dx, dy = self.goal[0] - x, self.goal[1] - y
         parts = [
             np.array([(c * dx + s * dy) / self._diag, (-s * dx + c * dy) / self._diag, c, s]),
-            rep.odom_twist / self._axis_max,
-            rep.wheel_speeds / self.spec_robot.motor.max_speed,
+            self._sensed[0] / self._axis_max,
+            self._sensed[1] / self.spec_robot.motor.max_speed,
             self._prev_action,
         ]
         if self.cfg.observe_reserves:
@@ -449,6 +533,7 @@ class KiwiDriveEnv(gym.Env):
                 chassis_radius=self.sim.chassis_radius,
                 render_mode=self.render_mode,
                 fps=self.metadata["render_fps"],
+                goal_tolerance=self.cfg.goal_tolerance,
             )
         self._renderer.obstacles = self.obstacles
         rep = self._report

@@ -190,3 +190,26 @@ def test_goal_distance_drawn_in_range():
         d = float(np.hypot(*(env.goal - env.sim.pose[:2])))
         assert 0.5 - 1e-9 <= d <= 4.0 + 1e-9
         assert np.all(np.abs(env.goal) <= 3.0)
+
+
+def test_rgb_array_render_and_record_video(tmp_path):
+    from gymnasium.wrappers import RecordVideo
+
+    env = gym.make("KiwiDriveObstacles-v0", render_mode="rgb_array")
+    env = RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (600, 600, 3) and frame.dtype == np.uint8
+    for _ in range(40):
+        env.step(env.action_space.sample())
+    env.close()
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos, "RecordVideo wrote no file"
+    import imageio.v2 as imageio
+
+    reader = imageio.get_reader(str(videos[0]))
+    frames = [f for _, f in zip(range(100), reader, strict=False)]
+    reader.close()
+    assert len(frames) >= 40
+    assert frames[0].ndim == 3 and frames[0].shape[2] == 3
+    assert not np.array_equal(frames[0], frames[-1])  # the robot moved
