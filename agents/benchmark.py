@@ -211,7 +211,7 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
         for fault, fault_opts in faults.items():
             env_options = {**cfg.env_options, "faults": fault_opts} if fault_opts else dict(cfg.env_options)
             for shield in cfg.shields:
-                margin_sets = cfg.margins if (cfg.margins and shield == "reserve") else {"exact": {}}
+                margin_sets = cfg.margins if (cfg.margins and shield == "reserve") else {"default": {}}
                 for margins, params in margin_sets.items():
                     for agent in cfg.agents:
                         common = {
@@ -442,7 +442,7 @@ def summarize(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """The summary as an aligned text table."""
-    extra = any(r["fault"] != "none" or r["margins"] != "exact" for r in rows)
+    extra = any(r["fault"] != "none" or r["margins"] != "default" for r in rows)
     head = (
         (f"{'fault':<11} {'margins':<11} " if extra else "")
         + f"{'robot':<10} {'suite':<9} {'agent':<14} {'shield':<19} {'eps':>4} {'success':>8} {'med TTG':>8} "

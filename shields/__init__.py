@@ -14,6 +14,7 @@ from kiwi_env.spec import RobotSpec, load_robot
 from shields.base import BINDING_NAMES, Shield, ShieldReport, ShieldResult
 from shields.constant import ConstantLimitShield, LimitBox, NoShield, datasheet_box, safe_box
 from shields.reserve import (
+    SHIELD_DEFAULT_MARGINS,
     Margins,
     ReserveShield,
     acceleration_reserve,
@@ -43,8 +44,15 @@ __all__ = [
 
 def _reserve(spec: RobotSpec, **params: Any) -> Shield:
     margins = params.pop("margins", None)
+    if margins is None and not params:
+        return ReserveShield(spec)  # the shield's default margins
     if margins is None or isinstance(margins, dict):
-        margins = build(Margins, {**(margins or {}), **params}, "make_shield('reserve')")
+        base = {
+            "k_mu": SHIELD_DEFAULT_MARGINS.k_mu,
+            "k_n": SHIELD_DEFAULT_MARGINS.k_n,
+            "k_tau": SHIELD_DEFAULT_MARGINS.k_tau,
+        }
+        margins = build(Margins, {**base, **(margins or {}), **params}, "make_shield('reserve')")
     elif params:
         raise ConfigError(
             "make_shield('reserve')", next(iter(params)), "give margins either as Margins or as k_mu/k_n/k_tau"
@@ -95,7 +103,8 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
         name: one of :data:`SHIELD_NAMES`.
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
         **params: shield parameters (``k_mu``, ``k_n``, ``k_tau`` or ``margins`` for
-            ``reserve``; ``scale_velocities`` for the constant ones).
+            ``reserve``, each defaulting to :data:`SHIELD_DEFAULT_MARGINS`, i.e.
+            k_mu = 0.95; ``scale_velocities`` for the constant ones).
 
     Raises:
         ConfigError: an unknown name (the message lists the valid ones) or parameter.

@@ -16,7 +16,15 @@ import numpy as np
 from kiwi_env import mechanics
 from kiwi_env.spec import RobotSpec
 
-__all__ = ["BINDING_NAMES", "Shield", "ShieldReport", "ShieldResult", "finish", "sanitize_state"]
+__all__ = [
+    "BINDING_NAMES",
+    "Shield",
+    "ShieldReport",
+    "ShieldResult",
+    "finish",
+    "result_for_one",
+    "sanitize_state",
+]
 
 #: What can bind, by code: the report's ``binding`` holds the index.
 BINDING_NAMES: tuple[str, ...] = ("none", "wheel_speed", "slip", "tipover", "torque", "box")
@@ -154,6 +162,42 @@ def finish(
         state_infeasible=_unbox(infeasible),
     )
     return ShieldResult(q_next, mechanics.wheel_speeds(spec, q_next), report)
+
+
+_new = object.__new__
+
+
+def result_for_one(
+    twist: np.ndarray,
+    wheel_setpoints: np.ndarray,
+    lam: float,
+    sigma: float,
+    intervened: bool,
+    correction: float,
+    binding: int,
+    binding_wheel: int,
+    state_infeasible: bool,
+) -> ShieldResult:
+    """A single robot's :class:`ShieldResult` from plain values, for the shields' scalar fast paths.
+
+    Builds the frozen dataclasses without their generated ``__init__`` (which
+    sets each field through ``object.__setattr__``: ~1.5 µs of a ~7 µs shield
+    step). The objects are the same as ``ShieldResult(...)`` would build and
+    stay frozen.
+    """
+    report = _new(ShieldReport)
+    report.__dict__.update(
+        lam=lam,
+        sigma=sigma,
+        intervened=intervened,
+        correction=correction,
+        binding=binding,
+        binding_wheel=binding_wheel,
+        state_infeasible=state_infeasible,
+    )
+    result = _new(ShieldResult)
+    result.__dict__.update(twist=twist, wheel_setpoints=wheel_setpoints, report=report)
+    return result
 
 
 def _unbox(x: np.ndarray) -> np.ndarray | float | bool | int:

@@ -10,6 +10,7 @@ or a wheel lifts (tipover). Both are closed forms over the linear pieces in
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,9 +18,10 @@ import numpy as np
 from kiwi_env import mechanics
 from kiwi_env.config import require
 from kiwi_env.spec import RobotSpec
-from shields.base import BINDING_NAMES, ShieldReport, ShieldResult, finish, sanitize_state
+from shields.base import BINDING_NAMES, ShieldResult, finish, result_for_one, sanitize_state
 
 __all__ = [
+    "SHIELD_DEFAULT_MARGINS",
     "Margins",
     "ReserveShield",
     "acceleration_reserve",
@@ -52,6 +54,15 @@ class Margins:
 
 
 _NOMINAL = Margins()
+
+#: The shield's default: 5 % below the static grip. MODEL.md's default is the
+#: exact boundary (all margins 1), and λ/σ keep it; but with μ_k < μ_s the
+#: exact slip boundary is unstable in the simulator (and on a real floor): the
+#: smallest transient starts a slide, the kinetic force is then below what the
+#: shield planned with, and the wheel keeps sliding. Measured on the benchmark's
+#: open-arena moves (kiwi_tall, 12 directions x 3 m, goto): 531 sliding steps at
+#: k_mu = 1, 0 at k_mu = 0.95, and 5 % faster to the goal (sliding loses grip).
+SHIELD_DEFAULT_MARGINS = Margins(k_mu=0.95)
 
 
 @dataclass(frozen=True)
@@ -213,14 +224,16 @@ class ReserveShield:
 
     Args:
         spec: the robot.
-        margins: optional :class:`Margins` (k_mu, k_n, k_tau).
+        margins: optional :class:`Margins` (k_mu, k_n, k_tau); default
+            :data:`SHIELD_DEFAULT_MARGINS` (k_mu = 0.95). ``Margins()`` is the
+            exact model boundary.
     """
 
     name = "reserve"
 
     def __init__(self, spec: RobotSpec, margins: Margins | None = None) -> None:
         self.spec = spec
-        self.margins = margins or _NOMINAL
+        self.margins = SHIELD_DEFAULT_MARGINS if margins is None else margins
 
     def __repr__(self) -> str:
         return f"ReserveShield({self.spec.name or 'robot'}, {self.margins})"
@@ -234,14 +247,15 @@ class ReserveShield:
     ) -> ShieldResult:
         """One shield step; see :class:`shields.base.Shield`."""
         if np.ndim(twist) == 1 and np.ndim(command) == 1:
-            return self._scalar.filter(twist, wheel_speeds, command, dt)
+            fast = self.__dict__.get("_fast") or self._scalar
+            return fast.filter(twist, wheel_speeds, command, dt)
         return self._filter_batch(twist, wheel_speeds, command, dt)
 
     @property
     def _scalar(self) -> _ScalarReserve:
         fast = self.__dict__.get("_fast")
         if fast is None:
-            fast = self.__dict__["_fast"] = _ScalarReserve(self.spec, self.margins)
+            fast = self.__dict__["_fast"] = _ScalarReserve(self.spec, self.margins, self._filter_batch)
         return fast
 
     def _filter_batch(
@@ -283,12 +297,14 @@ class _ScalarReserve:
 
     Every sum runs in the order :func:`kiwi_env.mechanics.matvec` uses, so the
     result is bit-identical to the batched path (a property test checks it).
+    Inputs that are not finite, or so large that a row could overflow, take
+    the batched path itself (``slow``): exact by construction and rare.
     """
 
-    def __init__(self, spec: RobotSpec, margins: Margins) -> None:
+    def __init__(self, spec: RobotSpec, margins: Margins, slow: Callable[..., ShieldResult]) -> None:
         tab = _table(spec, margins)
-        self.spec = spec
-        self.jac = [tuple(map(float, row)) for row in spec.jacobian]
+        self.slow = slow
+        self.jac = tuple(tuple(map(float, row)) for row in spec.jacobian)
         self.r = spec.wheel_radius
         self.w_max = spec.motor.max_speed
         self.tau_p, self.tau_s, self.w0 = spec.motor.peak_torque, spec.motor.stall_torque, spec.motor.no_load_speed
@@ -296,7 +312,7 @@ class _ScalarReserve:
         self.cx, self.cy = spec.cog
         n = spec.n_wheels
         self.n = n
-        self.rows = [
+        self.rows = tuple(
             (
                 float(tab.g0_a0[k, 0]),
                 float(tab.g0_a0[k, 1]),
@@ -307,37 +323,34 @@ class _ScalarReserve:
                 float(tab.tie_break[k]),
             )
             for k in range(5 * n)
-        ]
-        self.kind = [int(v) for v in tab.kind]
-        self.wheel = [int(v) for v in tab.wheel]
+        )
+        self.kind = tuple(int(v) for v in tab.kind)
+        self.wheel = tuple(int(v) for v in tab.wheel)
+        self.no_torque = [0.0] * (3 * n)  # the slip and tipover rows have no envelope term
+        # Below this (sum of |inputs|, and of |a0| + |ξ|) no row can overflow, so every
+        # row is finite and the loop needs no per-row isfinite checks.
+        coef = max(1.0, float(np.max(np.abs(tab.g0_a0))), float(np.max(np.abs(tab.g1_xi))))
+        self.big = 1e100 / coef
 
-    def _speeds(self, q: tuple[float, float, float]) -> list[float]:
+    def _speeds(self, q0: float, q1: float, q2: float) -> list[float]:
         r = self.r
-        return [(q[0] * j0 + q[1] * j1 + q[2] * j2) / r for j0, j1, j2 in self.jac]
+        return [(q0 * j0 + q1 * j1 + q2 * j2) / r for j0, j1, j2 in self.jac]
 
-    def _lam(self, w: list[float]) -> float:
-        peak = max(abs(v) for v in w)
-        if not math.isfinite(peak):
-            return 0.0
-        return self.w_max / peak if peak > 0 else math.inf
-
-    def _g(self, q: tuple[float, float, float], w: list[float], xi: tuple[float, float, float]) -> tuple[list, list]:
-        vx, vy, om = q
-        a0x, a0y = -om * vy - om * om * self.cx, om * vx - om * om * self.cy
-        n, kt = self.n, self.k_tau
-        extra = [0.0] * (3 * n)
-        hi_lo = [0.0] * (2 * n)
-        for i, wi in enumerate(w):
-            line = min(self.tau_p, self.tau_s * (1.0 - abs(wi) / self.w0))
-            hi = (line if wi >= 0 else self.tau_p) * kt
-            lo = (-self.tau_p if wi >= 0 else -line) * kt
-            hi_lo[i], hi_lo[n + i] = -hi, lo
-        extra += hi_lo
-        g0, g1 = [], []
-        for (c0, c1, cc, d0, d1, d2, _), e in zip(self.rows, extra, strict=True):
-            g0.append((a0x * c0 + a0y * c1 + cc) + e)
-            g1.append(xi[0] * d0 + xi[1] * d1 + xi[2] * d2)
-        return g0, g1
+    def _envelope(self, w: list[float]) -> list[float]:
+        """The torque rows' g0 terms, −τ_hi then τ_lo per wheel, after the 3n zeros."""
+        tau_p, tau_s, w0, kt = self.tau_p, self.tau_s, self.w0, self.k_tau
+        neg_hi, lo = [], []
+        for wi in w:
+            line = tau_s * (1.0 - abs(wi) / w0)
+            if tau_p < line:
+                line = tau_p
+            if wi >= 0:
+                neg_hi.append(-(line * kt))
+                lo.append(-tau_p * kt)
+            else:
+                neg_hi.append(-(tau_p * kt))
+                lo.append(-line * kt)
+        return self.no_torque + neg_hi + lo
 
     def filter(
         self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
@@ -346,69 +359,92 @@ class _ScalarReserve:
         qa, qca = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
         if qa.shape != (3,) or qca.shape != (3,):
             raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {qa.shape} and {qca.shape}")
-        q = (float(qa[0]), float(qa[1]), float(qa[2]))
-        qc = (float(qca[0]), float(qca[1]), float(qca[2]))
+        q0, q1, q2 = qa.tolist()
+        c0, c1, c2 = qca.tolist()
         if wheel_speeds is None:
-            w = self._speeds(q) if all(map(math.isfinite, q)) else [0.0] * self.n
+            w = self._speeds(q0, q1, q2)
         else:
             wa = np.asarray(wheel_speeds, dtype=float)
             if wa.shape != (self.n,):
                 raise ValueError(f"wheel_speeds must have shape ({self.n},); got {wa.shape}")
-            w = [float(v) for v in wa]
-        bad = not (all(map(math.isfinite, q)) and all(map(math.isfinite, w)))
-        if bad:
-            q, w = (0.0, 0.0, 0.0), [0.0] * self.n
-        if not all(map(math.isfinite, qc)):
-            qc = (0.0, 0.0, 0.0)
-        wc = self._speeds(qc)
-        lam = self._lam(wc)
-        s = min(1.0, lam)
-        qt = (qc[0] * s, qc[1] * s, qc[2] * s)
-        xi = ((qt[0] - q[0]) / dt, (qt[1] - q[1]) / dt, (qt[2] - q[2]) / dt)
-        g0, g1 = self._g(q, w, xi)
-        infeasible = False
-        sigma, k_best, best = math.inf, 0, math.inf
-        worst_k, worst = 0, -math.inf
-        for k, (a, b) in enumerate(zip(g0, g1, strict=True)):
-            if a > 0 or not math.isfinite(a) or not math.isfinite(b):
-                infeasible = True
+            w = wa.tolist()
+        big = self.big
+        # NaN fails the comparison too: every non-finite input goes to the batched path.
+        if not abs(q0) + abs(q1) + abs(q2) + abs(c0) + abs(c1) + abs(c2) + sum(map(abs, w)) < big:
+            return self.slow(twist, wheel_speeds, command, dt)
+        wc = self._speeds(c0, c1, c2)
+        peak = max(map(abs, wc))
+        lam = self.w_max / peak if peak > 0 else math.inf
+        s = lam if lam < 1.0 else 1.0
+        t0, t1, t2 = c0 * s, c1 * s, c2 * s
+        x0, x1, x2 = (t0 - q0) / dt, (t1 - q1) / dt, (t2 - q2) / dt
+        a0x, a0y = -q2 * q1 - q2 * q2 * self.cx, q2 * q0 - q2 * q2 * self.cy
+        if not abs(a0x) + abs(a0y) + abs(x0) + abs(x1) + abs(x2) < big:
+            return self.slow(twist, wheel_speeds, command, dt)
+        # σ and its binding row in one pass over the rows g0 + t g1 <= 0.
+        sigma = best = math.inf
+        worst = -math.inf
+        k_best = k_worst = 0
+        for k, ((r0, r1, rc, d0, d1, d2, tie), e) in enumerate(zip(self.rows, self._envelope(w), strict=True)):
+            a = a0x * r0 + a0y * r1 + rc + e
             if a > worst:
-                worst_k, worst = k, a
+                worst, k_worst = a, k
+            b = x0 * d0 + x1 * d1 + x2 * d2
             if b > 0:
-                rk = max(-a / b, 0.0)
-                sigma = min(sigma, rk)
-                if rk * self.rows[k][6] < best:
-                    k_best, best = k, rk * self.rows[k][6]
+                rk = -a / b
+                if rk < 0.0:
+                    rk = 0.0
+                if rk < sigma:
+                    sigma = rk
+                if rk * tie < best:
+                    k_best, best = k, rk * tie
+        infeasible = worst > 0
         if infeasible:
-            sigma, k_best = 0.0, worst_k
-        if infeasible or math.isfinite(sigma):
+            sigma, k_best = 0.0, k_worst
+            stop = self._brake(q0, q1, q2, w, dt)
+            if stop is None:
+                return self.slow(twist, wheel_speeds, command, dt)
+            n0, n1, n2 = stop
+        else:
+            sc = sigma if sigma < 1.0 else 1.0
+            n0, n1, n2 = q0 + sc * (t0 - q0), q1 + sc * (t1 - q1), q2 + sc * (t2 - q2)
+        if infeasible or sigma < math.inf:
             binding, wheel = self.kind[k_best], self.wheel[k_best]
         else:
             binding, wheel = 0, -1
-        sc = min(1.0, sigma)
-        q_next = (q[0] + sc * (qt[0] - q[0]), q[1] + sc * (qt[1] - q[1]), q[2] + sc * (qt[2] - q[2]))
-        if infeasible:
-            q_next = self._brake(q, w, dt)
-        ln = min(1.0, self._lam(self._speeds(q_next)))
-        q_next = (q_next[0] * ln, q_next[1] * ln, q_next[2] * ln)
+        # The velocity limit is hard: an odometry twist outside the polytope is pulled back in.
+        wn = self._speeds(n0, n1, n2)
+        peak = max(map(abs, wn))
+        if peak > 0 and self.w_max / peak < 1.0:
+            ln = self.w_max / peak
+            n0, n1, n2 = n0 * ln, n1 * ln, n2 * ln
+            wn = self._speeds(n0, n1, n2)
         if sigma >= 1.0 and lam < 1.0:
             binding = _WHEEL_SPEED
             wheel = max(range(self.n), key=lambda i: (abs(wc[i]), -i))
-        if bad:
-            q_next = (0.0, 0.0, 0.0)
-            infeasible = True
-        d0, d1, d2 = qc[0] - q_next[0], qc[1] - q_next[1], qc[2] - q_next[2]
+        d0, d1, d2 = c0 - n0, c1 - n1, c2 - n2
         correction = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         intervened = correction > 1e-12
         if not (intervened or infeasible):
             binding, wheel = 0, -1
-        report = ShieldReport(lam, sigma, intervened, correction, binding, wheel, infeasible)
-        return ShieldResult(np.array(q_next), np.array(self._speeds(q_next)), report)
+        return result_for_one(
+            np.array((n0, n1, n2)), np.array(wn), lam, sigma, intervened, correction, binding, wheel, infeasible
+        )
 
-    def _brake(self, q: tuple[float, float, float], w: list[float], dt: float) -> tuple[float, float, float]:
-        g0, g1 = self._g(q, w, (-q[0] / dt, -q[1] / dt, -q[2] / dt))
+    def _brake(self, q0: float, q1: float, q2: float, w: list[float], dt: float) -> tuple[float, float, float] | None:
+        """Toward rest, as :meth:`ReserveShield._brake`; None if a row could overflow."""
+        x0, x1, x2 = -q0 / dt, -q1 / dt, -q2 / dt
+        a0x, a0y = -q2 * q1 - q2 * q2 * self.cx, q2 * q0 - q2 * q2 * self.cy
+        if not abs(a0x) + abs(a0y) + abs(x0) + abs(x1) + abs(x2) < self.big:
+            return None
         t = 1.0
-        for a, b in zip(g0, g1, strict=True):
+        for (r0, r1, rc, d0, d1, d2, _), e in zip(self.rows, self._envelope(w), strict=True):
+            a = a0x * r0 + a0y * r1 + rc + e
+            b = x0 * d0 + x1 * d1 + x2 * d2
             if a <= 0 and b > 0:
-                t = min(t, max(-a / b, 0.0))
-        return (q[0] * (1.0 - t), q[1] * (1.0 - t), q[2] * (1.0 - t))
+                rk = -a / b
+                if rk < 0.0:
+                    rk = 0.0
+                if rk < t:
+                    t = rk
+        return (q0 * (1.0 - t), q1 * (1.0 - t), q2 * (1.0 - t))
