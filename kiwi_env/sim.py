@@ -88,7 +88,7 @@ class SimConfig:
     chassis_radius: float = 0.0
     roller_damping: float = 0.5
     model_matching: bool = False
-    speed_kp: float = 40.0
+    speed_kp: float = 80.0
     speed_ki: float = 500.0
     wall_friction: float = 0.3
 

@@ -10,8 +10,8 @@ speed limit (λ < 1). Then
 * k = 0.95: no wheel slides, the robot does not tip, and the measured
   acceleration is within 5% of the command in every step;
 * k = 1.10: the binding constraint that σ named happens (slip: a wheel slides;
-  tipover: the robot tips; torque: the measured acceleration falls short of the
-  command by more than 5%);
+  tipover: the robot tips; torque: a motor saturates and the measured
+  acceleration misses the command by more than 5%);
 * the measured onset: the smallest k at which that event happens (bisection),
   reported as a ratio to the prediction (1.00 = the model's boundary exactly).
 
@@ -92,9 +92,14 @@ class RunOutcome:
         return self.saturated
 
     def happened(self, binding: str) -> bool:
-        """The k = 1.10 criterion: slip slid, tipover tipped, torque fell short of the command."""
+        """The k = 1.10 criterion: slip slid, tipover tipped, torque saturated and missed the command.
+
+        A torque-bound command the motors cannot follow is missed by more than the
+        5% the 0.95 case allows (short along the command, and off to the side
+        where only some motors saturate).
+        """
         if binding == "torque":
-            return self.min_ratio < 1.0 - ACCEL_TOL
+            return self.saturated and self.max_err > ACCEL_TOL
         return self.event(binding)
 
 
@@ -391,7 +396,7 @@ def format_table(results: Sequence[CaseResult]) -> str:
     for r in results:
         over = r.over
         if r.binding == "torque":
-            seen = f"short {over.min_ratio:.2f}"
+            seen = f"sat, err {over.max_err:.2f}" if over.saturated else f"err {over.max_err:.2f}"
         elif r.binding == "tipover":
             seen = "tipped" if over.tipped else "no tip"
         else:
