@@ -246,7 +246,10 @@ class ReserveShield:
         dt: float,
     ) -> ShieldResult:
         """One shield step; see :class:`shields.base.Shield`."""
-        if np.ndim(twist) == 1 and np.ndim(command) == 1:
+        # ndarray.ndim directly: np.ndim's dispatch costs ~0.1 µs a call on the 1-robot path.
+        nd_q = twist.ndim if type(twist) is np.ndarray else np.ndim(twist)
+        nd_c = command.ndim if type(command) is np.ndarray else np.ndim(command)
+        if nd_q == 1 and nd_c == 1:
             fast = self.__dict__.get("_fast") or self._scalar
             return fast.filter(twist, wheel_speeds, command, dt)
         return self._filter_batch(twist, wheel_speeds, command, dt)
@@ -368,10 +371,6 @@ class _ScalarReserve:
             if wa.shape != (self.n,):
                 raise ValueError(f"wheel_speeds must have shape ({self.n},); got {wa.shape}")
             w = wa.tolist()
-        big = self.big
-        # NaN fails the comparison too: every non-finite input goes to the batched path.
-        if not abs(q0) + abs(q1) + abs(q2) + abs(c0) + abs(c1) + abs(c2) + sum(map(abs, w)) < big:
-            return self.slow(twist, wheel_speeds, command, dt)
         wc = self._speeds(c0, c1, c2)
         peak = max(map(abs, wc))
         lam = self.w_max / peak if peak > 0 else math.inf
@@ -379,7 +378,10 @@ class _ScalarReserve:
         t0, t1, t2 = c0 * s, c1 * s, c2 * s
         x0, x1, x2 = (t0 - q0) / dt, (t1 - q1) / dt, (t2 - q2) / dt
         a0x, a0y = -q2 * q1 - q2 * q2 * self.cx, q2 * q0 - q2 * q2 * self.cy
-        if not abs(a0x) + abs(a0y) + abs(x0) + abs(x1) + abs(x2) < big:
+        # Float arithmetic never raises (but on dt = 0), so one check after the fact suffices:
+        # NaN fails the comparison too, and every non-finite or huge input takes the batched path.
+        size = abs(q0) + abs(q1) + abs(q2) + abs(c0) + abs(c1) + abs(c2) + sum(map(abs, w))
+        if not size + abs(a0x) + abs(a0y) + abs(x0) + abs(x1) + abs(x2) < self.big:
             return self.slow(twist, wheel_speeds, command, dt)
         # σ and its binding row in one pass over the rows g0 + t g1 <= 0.
         sigma = best = math.inf
