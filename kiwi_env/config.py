@@ -40,6 +40,11 @@ class ConfigError(ValueError):
         name = f"{field}: " if field else ""
         super().__init__(f"{where}{name}{problem}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Pickle by the three parts (the default re-calls __init__ with the message only),
+        # so an error raised in a benchmark worker process reaches the parent intact.
+        return (type(self), (self.source, self.field, self.problem))
+
 
 class FieldError(ValueError):
     """Raised inside ``__post_init__`` checks; :func:`build` adds the source."""
@@ -49,11 +54,37 @@ class FieldError(ValueError):
         self.problem = problem
         super().__init__(f"{field}: {problem}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.field, self.problem))
+
 
 def require(cond: bool, field: str, problem: str) -> None:
     """Raise :class:`FieldError` for ``field`` unless ``cond`` holds."""
     if not cond:
         raise FieldError(field, problem)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (PyYAML keeps the last one silently)."""
+
+
+def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue  # `<<: *anchor` keys may be overridden: that is what a merge is for
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            duplicate = key in seen
+        except TypeError:  # an unhashable key: construct_mapping reports it
+            continue
+        if duplicate:
+            raise yaml.constructor.ConstructorError(None, None, f"key {key!r} is given twice", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=True)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
@@ -66,14 +97,29 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     if not p.is_file():
         raise ConfigError(str(p), "", "file not found")
     try:
-        data = yaml.safe_load(p.read_text())
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(p), "", f"cannot read the file as UTF-8 text: {exc}") from None
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)
     except yaml.YAMLError as exc:
-        raise ConfigError(str(p), "", f"YAML does not parse: {exc}") from None
+        raise ConfigError(str(p), "", f"YAML does not parse: {_yaml_problem(exc)}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(str(p), "", f"expected a mapping at top level, got {type(data).__name__}")
     return data
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """PyYAML's error on one line (its own text spans several, with a caret drawing)."""
+    problem = getattr(exc, "problem", None)
+    mark = getattr(exc, "problem_mark", None)
+    if problem is None:
+        return " ".join(str(exc).split())
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    context = getattr(exc, "context", None)
+    return f"{problem}{where}" + (f" ({context})" if context else "")
 
 
 def _type_name(tp: Any) -> str:
@@ -215,6 +261,5 @@ def resolve_config(kind: str, name_or_path: str | Path) -> Path:
     if candidate.is_file():
         return candidate
     presets = sorted(f.stem for f in folder.glob("*.yaml"))
-    raise ConfigError(
-        str(name_or_path), "", f"unknown {kind} preset; choose one of: {', '.join(presets)} (or give a .yaml path)"
-    )
+    choices = f"choose one of: {', '.join(presets)}" if presets else "none are shipped"
+    raise ConfigError(str(name_or_path), "", f"unknown {kind} preset; {choices} (or give a .yaml path)")
