@@ -104,7 +104,7 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
         **params: shield parameters (``k_mu``, ``k_n``, ``k_tau`` or ``margins`` for
             ``reserve``, each defaulting to :data:`SHIELD_DEFAULT_MARGINS`, i.e.
-            k_mu = 0.95; ``scale_velocities`` for the constant ones).
+            k_mu = 0.9; ``scale_velocities`` for the constant ones).
 
     Raises:
         ConfigError: an unknown name (the message lists the valid ones) or parameter.

@@ -55,14 +55,19 @@ class Margins:
 
 _NOMINAL = Margins()
 
-#: The shield's default: 5 % below the static grip. MODEL.md's default is the
+#: The shield's default: 10 % below the static grip. MODEL.md's default is the
 #: exact boundary (all margins 1), and λ/σ keep it; but with μ_k < μ_s the
 #: exact slip boundary is unstable in the simulator (and on a real floor): the
 #: smallest transient starts a slide, the kinetic force is then below what the
-#: shield planned with, and the wheel keeps sliding. Measured on the benchmark's
-#: open-arena moves (kiwi_tall, 12 directions x 3 m, goto): 531 sliding steps at
-#: k_mu = 1, 0 at k_mu = 0.95, and 5 % faster to the goal (sliding loses grip).
-SHIELD_DEFAULT_MARGINS = Margins(k_mu=0.95)
+#: shield planned with, and the wheel keeps sliding. Measured (sliding steps):
+#: benchmark open-arena moves (kiwi_tall, 12 directions x 3 m, goto) 543 at
+#: k_mu = 1, 0 at 0.95 and 0.9; the env test's corner-pushing policy (20 seeds,
+#: spinning at full rate) 2 at 0.95 (a direction reversal's drive transient on
+#: a lightly loaded wheel), 0 at 0.9. Time to goal: 2.44 s at 0.95, 2.47 s at 0.9.
+SHIELD_DEFAULT_MARGINS = Margins(k_mu=0.9)
+
+#: Bisection steps of the end-of-period check (scale resolution 2^-12).
+_END_BISECTIONS = 12
 
 
 @dataclass(frozen=True)
@@ -225,7 +230,7 @@ class ReserveShield:
     Args:
         spec: the robot.
         margins: optional :class:`Margins` (k_mu, k_n, k_tau); default
-            :data:`SHIELD_DEFAULT_MARGINS` (k_mu = 0.95). ``Margins()`` is the
+            :data:`SHIELD_DEFAULT_MARGINS` (k_mu = 0.9). ``Margins()`` is the
             exact model boundary.
     """
 
@@ -274,7 +279,13 @@ class ReserveShield:
         q_t = qc * np.minimum(1.0, lam)[..., None]
         sigma, binding, wheel, infeasible = acceleration_reserve_detail(spec, q, (q_t - q) / dt, self.margins, w)
         scale = np.minimum(1.0, sigma)
+        scale, end_row = self._end_scale(q, q_t, scale, (q_t - q) / dt, infeasible)
         q_next = q + scale[..., None] * (q_t - q)
+        if np.any(end_row >= 0):
+            tab = _table(spec, self.margins)
+            bound = end_row >= 0
+            binding = np.where(bound, tab.kind[np.maximum(end_row, 0)], binding)
+            wheel = np.where(bound, tab.wheel[np.maximum(end_row, 0)], wheel)
         if np.any(infeasible):
             q_next = np.where(infeasible[..., None], self._brake(q, w, dt), q_next)
         # The velocity limit is hard: an odometry twist outside the polytope is pulled back in.
@@ -286,6 +297,36 @@ class ReserveShield:
             binding = np.where(speed_bound, _WHEEL_SPEED, binding)
             wheel = np.where(speed_bound, top, wheel)
         return finish(spec, qc, q_next, bad, lam, sigma, binding, wheel, infeasible)
+
+    def _end_violation(self, q: np.ndarray, q_t: np.ndarray, s: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """max over rows of g at the end of the period, q_e = q + s (q_t − q), with s ξ applied."""
+        q_e = q + s[..., None] * (q_t - q)
+        g0, g1 = constraint_values(self.spec, q_e, xi, self.margins, mechanics.wheel_speeds(self.spec, q_e))
+        return g0 + s[..., None] * g1
+
+    def _end_scale(
+        self, q: np.ndarray, q_t: np.ndarray, s: np.ndarray, xi: np.ndarray, infeasible: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Shrink the scale until the limits also hold at the end of the control period.
+
+        σ is MODEL.md's instantaneous reserve at the current twist; over the
+        period the twist moves to q_next and the velocity terms (ω × v, ω² c)
+        and the torque–speed line move with it. Spinning fast, that alone can
+        make a wheel slip by the period's end, so the end state is checked too
+        and, where it fails, the scale is bisected (:data:`_END_BISECTIONS`
+        halvings). Returns (scale, row that bound at the end or -1).
+        """
+        g_end = self._end_violation(q, q_t, s, xi)
+        todo = (g_end > 0).any(axis=-1) & ~infeasible & (s > 0)
+        end_row = np.where(todo, np.argmax(g_end, axis=-1), -1)
+        if not np.any(todo):
+            return s, end_row
+        lo, hi = np.zeros_like(s), s
+        for _ in range(_END_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            ok = ~(self._end_violation(q, q_t, mid, xi) > 0).any(axis=-1)
+            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        return np.where(todo, lo, s), end_row
 
     def _brake(self, q: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
         """Toward rest, scaled so the limits that still hold keep holding."""
@@ -401,6 +442,7 @@ class _ScalarReserve:
                 if rk * tie < best:
                     k_best, best = k, rk * tie
         infeasible = worst > 0
+        end_row = -1
         if infeasible:
             sigma, k_best = 0.0, k_worst
             stop = self._brake(q0, q1, q2, w, dt)
@@ -409,8 +451,22 @@ class _ScalarReserve:
             n0, n1, n2 = stop
         else:
             sc = sigma if sigma < 1.0 else 1.0
+            if sc > 0:
+                worst_end, k_end = self._end_worst(q0, q1, q2, t0, t1, t2, sc, x0, x1, x2)
+                if worst_end > 0:
+                    end_row = k_end
+                    lo, hi = 0.0, sc
+                    for _ in range(_END_BISECTIONS):
+                        mid = 0.5 * (lo + hi)
+                        if self._end_worst(q0, q1, q2, t0, t1, t2, mid, x0, x1, x2)[0] > 0:
+                            hi = mid
+                        else:
+                            lo = mid
+                    sc = lo
             n0, n1, n2 = q0 + sc * (t0 - q0), q1 + sc * (t1 - q1), q2 + sc * (t2 - q2)
-        if infeasible or sigma < math.inf:
+        if not infeasible and end_row >= 0:
+            binding, wheel = self.kind[end_row], self.wheel[end_row]
+        elif infeasible or sigma < math.inf:
             binding, wheel = self.kind[k_best], self.wheel[k_best]
         else:
             binding, wheel = 0, -1
@@ -432,6 +488,31 @@ class _ScalarReserve:
         return result_for_one(
             np.array((n0, n1, n2)), np.array(wn), lam, sigma, intervened, correction, binding, wheel, infeasible
         )
+
+    def _end_worst(
+        self,
+        q0: float,
+        q1: float,
+        q2: float,
+        t0: float,
+        t1: float,
+        t2: float,
+        s: float,
+        x0: float,
+        x1: float,
+        x2: float,
+    ) -> tuple[float, int]:
+        """(max row value, its index) of the limits at the period's end, as ReserveShield._end_violation."""
+        e0, e1, e2 = q0 + s * (t0 - q0), q1 + s * (t1 - q1), q2 + s * (t2 - q2)
+        a0x, a0y = -e2 * e1 - e2 * e2 * self.cx, e2 * e0 - e2 * e2 * self.cy
+        worst, k_worst = -math.inf, 0
+        for k, ((r0, r1, rc, d0, d1, d2, _), e) in enumerate(
+            zip(self.rows, self._envelope(self._speeds(e0, e1, e2)), strict=True)
+        ):
+            v = a0x * r0 + a0y * r1 + rc + e + s * (x0 * d0 + x1 * d1 + x2 * d2)
+            if v > worst:
+                worst, k_worst = v, k
+        return worst, k_worst
 
     def _brake(self, q0: float, q1: float, q2: float, w: list[float], dt: float) -> tuple[float, float, float] | None:
         """Toward rest, as :meth:`ReserveShield._brake`; None if a row could overflow."""

@@ -24,7 +24,7 @@ faults:
   sensing:                       # encoder noise and a one-step command delay
     encoder_noise: 0.3
     command_delay: 1
-margins:                         # {} = the shield's default (k_mu 0.95)
+margins:                         # {} = the shield's default (k_mu 0.9)
   exact: {k_mu: 1.0, k_n: 1.0, k_tau: 1.0}
   default: {}
   mild: {k_mu: 0.85, k_n: 0.8, k_tau: 0.9}

@@ -165,7 +165,12 @@ def test_feasible_command_passes_unchanged(spec, frac, direction):
     qc = q + DT * 0.5 * min(sigma, 1e3) * u
     if velocity_reserve(spec, qc) < 1.0:
         return
-    res = ReserveShield(spec).filter(q, None, qc, DT)
+    shield = ReserveShield(spec)
+    # Feasible means at both ends of the period (the shield checks the end state too).
+    g0, g1 = constraint_values(spec, qc, (qc - q) / DT, shield.margins)
+    if (g0 + g1 > 0).any():
+        return
+    res = shield.filter(q, None, qc, DT)
     assert not res.report.intervened
     assert np.array_equal(res.twist, qc)
 
@@ -232,3 +237,16 @@ def test_make_shield_errors(kiwi):
     with pytest.raises(ValueError, match="k_muu"):
         make_shield("reserve", kiwi, k_muu=0.5)
     assert make_shield("reserve", kiwi, k_mu=0.8).margins.k_mu == 0.8
+
+
+def test_end_of_period_check_prevents_spin_slip(kiwi_tall):
+    # Spinning fast while translating: the ω × v terms move over one period.
+    shield = ReserveShield(kiwi_tall)
+    q = np.array([-0.515, 0.028, 2.681])
+    qc = np.array([1.73, 1.5, 6.0])
+    res = shield.filter(q, None, qc, DT)
+    xi = (res.twist - q) / DT
+    g0, g1 = constraint_values(kiwi_tall, res.twist, xi, shield.margins)
+    assert (g0 + g1 <= 1e-9).all(), "a limit is violated at the end of the period"
+    g0s, g1s = constraint_values(kiwi_tall, q, xi, shield.margins)
+    assert (g0s + g1s <= 1e-9).all()
