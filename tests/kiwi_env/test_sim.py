@@ -336,3 +336,20 @@ def test_bad_sim_config_names_the_field(changes, field):
 def test_sim_config_substeps():
     assert SimConfig().substeps == 10
     assert load_sim_config({"control_dt": 0.05, "sim_dt": 0.001}).substeps == 50
+
+
+@pytest.mark.parametrize("model_matching", [False, True])
+def test_unrolled_three_wheel_kernel_matches_generic(tall, model_matching):
+    """The n = 3 fast kernel is the generic substep loop written out (slip and saturation included)."""
+
+    def run(unrolled):
+        sim = Simulator(tall, SimConfig(model_matching=model_matching))
+        sim._unrolled = unrolled
+        return _drive(sim, steps=80)
+
+    a, b = run(True), run(False)
+    assert sum(r.sliding.any() for r in a) > 10
+    for ra, rb in zip(a, b, strict=True):
+        assert np.array_equal(ra.sliding, rb.sliding) and np.array_equal(ra.saturated, rb.saturated)
+        for name in ("pose", "twist", "wheel_speeds", "loads", "forces", "torques", "odom_pose"):
+            assert getattr(ra, name) == pytest.approx(getattr(rb, name), abs=1e-9), name
