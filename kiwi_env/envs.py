@@ -9,6 +9,7 @@ know (odometry twist and wheel speeds).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -176,15 +177,18 @@ class EnvConfig:
             path = resolve_config("envs", config)
             source, data = str(path), load_yaml(path)
         for key in ("reward", "faults"):
-            if not isinstance(data.get(key, {}), Mapping):
+            if dataclasses.is_dataclass(data.get(key)):
                 data[key] = {f: getattr(data[key], f) for f in data[key].__dataclass_fields__}
             over = overrides.pop(key, None)
-            if over is not None:
-                base = dict(data.get(key) or {})
-                base.update(
-                    over if isinstance(over, Mapping) else {f: getattr(over, f) for f in over.__dataclass_fields__}
-                )
-                data[key] = base
+            if dataclasses.is_dataclass(over):
+                over = {f: getattr(over, f) for f in over.__dataclass_fields__}
+            if not isinstance(over, Mapping) or not isinstance(data.get(key, {}), Mapping):
+                if over is not None:
+                    data[key] = over  # not a mapping: build() names the field and the problem
+                continue
+            base = dict(data.get(key) or {})
+            base.update(over)
+            data[key] = base
         data.update(overrides)
         return build(cls, data, source)
 
@@ -280,6 +284,13 @@ class KiwiDriveEnv(gym.Env):
     ) -> None:
         self.cfg = EnvConfig.load(config, **options)
         self.spec_robot: RobotSpec = load_robot(robot)
+        n = self.spec_robot.n_wheels
+        if self.cfg.faults.weak_wheel >= n:
+            raise ConfigError(
+                "gym.make",
+                "faults.weak_wheel",
+                f"must be a wheel index 0..{n - 1} or -1, got {self.cfg.faults.weak_wheel}",
+            )
         self.shield = self._make_shield(shield, shield_params or {})
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError("gym.make", "render_mode", f"got {render_mode!r}; choose one of: human, rgb_array")
@@ -358,7 +369,13 @@ class KiwiDriveEnv(gym.Env):
 
     # -------------------------------------------------------- step pieces
     def _apply_action(self, action: np.ndarray) -> Any:
-        a = np.asarray(action, dtype=float)
+        try:
+            a = np.asarray(action)
+            if a.dtype.kind not in "biufO":  # complex would lose its imaginary part silently; text never converts
+                raise TypeError
+            a = a.astype(float)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be real numbers of shape (3,), got {action!r}") from None
         if a.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {a.shape}")
         if not np.isfinite(a).all():
@@ -484,10 +501,27 @@ class KiwiDriveEnv(gym.Env):
     def _margin(self) -> float:
         return self.sim.chassis_radius + 0.2
 
+    def _check_scenario_options(self, options: Mapping[str, Any]) -> None:
+        """``start`` and ``goal`` must be finite and inside the walls by the chassis radius."""
+        w, h = self.cfg.arena_size
+        reach = (w / 2 - self.sim.chassis_radius, h / 2 - self.sim.chassis_radius)
+        for key, size in (("start", 3), ("goal", 2)):
+            if key in options:
+                value = np.asarray(options[key], dtype=float)
+                if value.shape != (size,) or not np.isfinite(value).all():
+                    raise ValueError(f"reset option {key!r} must be {size} finite numbers, got {options[key]!r}")
+                # A start beyond a wall would leave the robot outside the arena; a goal there is unreachable.
+                if abs(value[0]) > reach[0] or abs(value[1]) > reach[1]:
+                    raise ValueError(
+                        f"reset option {key!r} must lie inside the arena: |x| <= {reach[0]:g} m and "
+                        f"|y| <= {reach[1]:g} m (walls minus the chassis radius), got {options[key]!r}"
+                    )
+
     def _draw_scenario(self, options: Mapping[str, Any]) -> tuple[tuple[float, float, float], tuple[float, float]]:
         w, h = self.cfg.arena_size
         m = self._margin()
         rng = self.np_random
+        self._check_scenario_options(options)
         if "start" in options:
             sx, sy, sth = (float(v) for v in options["start"])
         else:
