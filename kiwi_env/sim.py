@@ -150,9 +150,11 @@ class GripPatch:
         require(self.mu_scale >= 0, "mu_scale", f"must be >= 0, got {self.mu_scale}")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class StepReport:
     """What happened over one control step (true state beside what the robot's sensors see).
+
+    A plain slotted dataclass (a frozen one costs ~3 µs more to build, every step).
 
     Attributes:
         time: simulated time at the end of the step [s].
@@ -464,6 +466,7 @@ class Simulator:
         self._was_sliding = [False] * self._n
         self._odom = list(pose_t)
         self._steps = 0
+        self._q_last = self._twist_tuple()
         self._hit = None
         loads = mechanics.wheel_loads(self._spec, qa, np.zeros(3))
         return StepReport(
@@ -481,7 +484,7 @@ class Simulator:
             collided=False,
             collided_with=None,
             odom_pose=np.array(self._odom),
-            odom_twist=mechanics.twist_from_wheel_speeds(self._spec, w),
+            odom_twist=np.array(self._odom_twist()),
             accel=np.zeros(3),
         )
 
@@ -514,44 +517,59 @@ class Simulator:
             ValueError: wrong shape or a non-finite setpoint.
         """
         n = self._n
-        sp = np.asarray(wheel_setpoints, dtype=float)
-        if sp.shape != (n,):
-            raise ValueError(f"wheel_setpoints must have shape ({n},), got {sp.shape}")
-        if not np.all(np.isfinite(sp)):
-            raise ValueError(f"wheel_setpoints must be finite, got {sp}")
+        arr = wheel_setpoints if isinstance(wheel_setpoints, np.ndarray) else np.asarray(wheel_setpoints, dtype=float)
+        sp = arr.tolist()
+        if arr.shape != (n,) or not all(isinstance(v, float | int) for v in sp):
+            raise ValueError(f"wheel_setpoints must have shape ({n},), got {np.shape(wheel_setpoints)}")
+        if not all(map(math.isfinite, sp)):
+            raise ValueError(f"wheel_setpoints must be finite, got {wheel_setpoints}")
         lim = self._spec.motor.max_speed
-        target = tuple(min(lim, max(-lim, float(v))) for v in sp)
-        q0 = self._twist_tuple()
+        target = tuple(lim if v > lim else (-lim if v < -lim else float(v)) for v in sp)
+        q0 = self._q_last
         self._hit = None
-        out = self._simulate3(target) if self._unrolled else self._simulate(target)
+        sliding, saturated, loads, forces, torques, min_load, tipped = (
+            self._simulate3(target) if self._unrolled else self._simulate(target)
+        )
         self._set_prev = target
         self._steps += 1
-        q1 = self._twist_tuple()
+        q1 = self._q_last = self._twist_tuple()
         inv_t = 1.0 / self.config.control_dt
-        sliding, saturated, loads, forces, torques, min_load, tipped = out
-        w = np.array(self._w)
+        b = self._body._body
+        p = _cp.cpBodyGetPosition(b)
+        # One float array for the report, sliced into views (a dozen np.array calls cost more than the physics).
+        accel = ((q1[0] - q0[0]) * inv_t, (q1[1] - q0[1]) * inv_t, (q1[2] - q0[2]) * inv_t)
+        head = (p.x, p.y, _cp.cpBodyGetAngle(b), *q1)
+        flat = np.array(
+            [*head, *self._w, *loads, *forces, *torques, *min_load, *self._odom, *self._odom_twist(), *accel]
+        )
+        flags = np.array([sliding, saturated])
+        k = 6
+        views = []
+        for size in (n, n, n, n, n, 3, 3, 3):
+            views.append(flat[k : k + size])
+            k += size
         return StepReport(
             time=self._steps * self.config.control_dt,
-            pose=self.pose,
-            twist=np.array(q1),
-            wheel_speeds=w,
-            sliding=np.array(sliding),
-            saturated=np.array(saturated),
-            loads=np.array(loads),
-            forces=np.array(forces),
-            torques=np.array(torques),
-            min_load=np.array(min_load),
+            pose=flat[0:3],
+            twist=flat[3:6],
+            wheel_speeds=views[0],
+            sliding=flags[0],
+            saturated=flags[1],
+            loads=views[1],
+            forces=views[2],
+            torques=views[3],
+            min_load=views[4],
             tipped=tipped,
             collided=self._hit is not None,
             collided_with=self._hit,
-            odom_pose=np.array(self._odom),
-            odom_twist=np.array(self._odom_twist()),
-            accel=np.array([(q1[0] - q0[0]) * inv_t, (q1[1] - q0[1]) * inv_t, (q1[2] - q0[2]) * inv_t]),
+            odom_pose=views[5],
+            odom_twist=views[6],
+            accel=views[7],
         )
 
-    def _odom_twist(self) -> tuple[float, float, float]:
+    def _odom_twist(self) -> list[float]:
         w = self._w
-        return tuple(sum(c * wi for c, wi in zip(row, w, strict=True)) for row in self._odo)  # type: ignore[return-value]
+        return [sum(map(operator.mul, row, w)) for row in self._odo]
 
     def _grip(self) -> list[float]:
         """Friction scale per wheel from the grip patches under its contact point."""
