@@ -1,0 +1,137 @@
+"""QPShield: a feasible, minimum-norm projection onto the reserve shield's set, and a working shield."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import kiwi_env  # noqa: F401  (registers the envs)
+from shields import BINDING_NAMES, ReserveShield, acceleration_reserve, make_shield, velocity_reserve
+from shields.qp import QPShield
+
+DT = 0.02
+ROBOTS = ["kiwi", "kiwi_tall", "omni4"]
+
+
+def _states(spec, rng, count, scale=0.5):
+    """Twists inside the velocity polytope and commands of all sizes."""
+    q = rng.normal(size=(count, 3)) * scale
+    q *= np.minimum(1.0, np.asarray(velocity_reserve(spec, q)))[:, None] * rng.uniform(0.2, 1.0, (count, 1))
+    qc = rng.normal(size=(count, 3)) * rng.choice([0.05, 0.5, 2.0], (count, 1))
+    return q, qc
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_output_is_feasible_and_no_larger_than_reserve(robot, request):
+    spec = request.getfixturevalue(robot)
+    qp, reserve = QPShield(spec), ReserveShield(spec)
+    rng = np.random.default_rng(1)
+    solved = 0
+    for q, qc in zip(*_states(spec, rng, 150), strict=True):
+        res = qp.filter(q, None, qc, DT)
+        assert np.isfinite(res.twist).all()
+        assert velocity_reserve(spec, res.twist) >= 1 - 1e-6
+        if res.report.state_infeasible:
+            continue
+        solved += 1
+        assert acceleration_reserve(spec, q, (res.twist - q) / DT, qp.margins) >= 1 - 1e-4
+        ref = reserve.filter(q, None, qc, DT)
+        # The minimum-norm projection never corrects more than the scaling does.
+        assert res.report.correction <= ref.report.correction + 1e-6
+    assert solved > 100
+    assert qp.stats["solves"] > 50, "the QP itself must be exercised, not only the pass-through"
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_feasible_command_passes_unchanged(robot, request):
+    spec = request.getfixturevalue(robot)
+    qp, reserve = QPShield(spec), ReserveShield(spec)
+    rng = np.random.default_rng(2)
+    for q, qc in zip(*_states(spec, rng, 60), strict=True):
+        ref = reserve.filter(q, None, qc, DT)
+        if ref.report.state_infeasible:
+            continue
+        # Part of the way to a feasible next twist is feasible (the set is convex and holds q).
+        inside = q + 0.9 * (ref.twist - q)
+        res = qp.filter(q, None, inside, DT)
+        np.testing.assert_allclose(res.twist, inside, atol=1e-6)
+        assert not res.report.intervened
+        assert res.report.binding_name == "none"
+
+
+def test_infeasible_command_is_projected_not_scaled(kiwi_tall):
+    # A command whose acceleration is too large: the projection differs from the
+    # reserve shield's scaling (it need not keep the direction) and is closer.
+    qp, reserve = QPShield(kiwi_tall), ReserveShield(kiwi_tall)
+    q, qc = np.array([0.2, 0.0, 0.0]), np.array([1.0, 0.8, 1.5])
+    res, ref = qp.filter(q, None, qc, DT), reserve.filter(q, None, qc, DT)
+    assert res.report.intervened and res.report.sigma < 1
+    assert res.report.correction < ref.report.correction - 1e-4
+    assert res.report.binding_name in ("slip", "tipover", "torque", "wheel_speed")
+    assert 0 <= res.report.binding_wheel < kiwi_tall.n_wheels
+
+
+def test_infeasible_state_falls_back_to_braking(kiwi):
+    # Spinning past the motors' no-load speed: no feasible next twist exists.
+    q = np.array([0.0, 0.0, 10.0])
+    res = QPShield(kiwi).filter(q, None, np.array([1.0, 0.0, 10.0]), DT)
+    ref = ReserveShield(kiwi).filter(q, None, np.array([1.0, 0.0, 10.0]), DT)
+    assert res.report.state_infeasible
+    np.testing.assert_array_equal(res.twist, ref.twist)
+    assert np.linalg.norm(res.twist) <= np.linalg.norm(q)
+
+
+def test_non_finite_inputs_never_return_nan(kiwi_tall):
+    qp = QPShield(kiwi_tall)
+    for q, qc in [
+        (np.array([np.nan, 0, 0]), np.ones(3)),
+        (np.zeros(3), np.array([np.inf, 0, 0])),
+        (np.array([np.inf, -np.inf, np.nan]), np.array([np.nan, np.nan, np.nan])),
+    ]:
+        res = qp.filter(q, None, qc, DT)
+        assert np.isfinite(res.twist).all() and np.isfinite(res.wheel_setpoints).all()
+
+
+def test_batch_matches_one_at_a_time(kiwi_tall):
+    rng = np.random.default_rng(3)
+    q, qc = _states(kiwi_tall, rng, 12)
+    batch = QPShield(kiwi_tall).filter(q, None, qc, DT)
+    one = QPShield(kiwi_tall)
+    assert batch.twist.shape == (12, 3) and batch.wheel_setpoints.shape == (12, 3)
+    for k in range(12):
+        r = one.filter(q[k], None, qc[k], DT)
+        np.testing.assert_allclose(r.twist, batch.twist[k], atol=1e-7)
+        assert r.report.binding == batch.report.binding[k]
+
+
+def test_another_period_updates_the_problem(kiwi_tall):
+    qp = QPShield(kiwi_tall, dt=DT)
+    q, qc = np.array([0.1, 0.0, 0.0]), np.array([1.2, -0.5, 0.5])
+    for dt in (DT, 0.05, DT):
+        res = qp.filter(q, None, qc, dt)
+        assert acceleration_reserve(kiwi_tall, q, (res.twist - q) / dt, qp.margins) >= 1 - 1e-4
+        assert res.report.intervened
+
+
+def test_make_shield_and_errors(kiwi):
+    assert make_shield("qp", kiwi).name == "qp"
+    assert make_shield("qp", kiwi, dt=0.02).dt == 0.02
+    with pytest.raises(ValueError, match="dt"):
+        make_shield("qp", kiwi, dt=-1.0)
+
+
+def test_env_steps_with_the_qp_shield():
+    env = gym.make("KiwiDrive-v0", shield="qp")
+    obs, _ = env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(30):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert math.isfinite(reward)
+        assert info["binding"] in BINDING_NAMES
+        if terminated or truncated:
+            obs, _ = env.reset()
+    env.close()
