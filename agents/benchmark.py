@@ -503,17 +503,19 @@ def run_benchmark(
     tasks = tasks_for(cfg)
     bar = tqdm(total=len(tasks), desc="benchmark", unit="ep", disable=not progress)
     records: list[dict[str, Any]] = []
-    if workers <= 1:
-        for t in tasks:
-            records.append(run_episode(t))
-            bar.update()
-    else:
-        ctx = mp.get_context("spawn" if mp.get_start_method(allow_none=True) == "spawn" else "fork")
-        with ctx.Pool(workers, initializer=_worker_init) as pool:
-            for rec in pool.imap(run_episode, tasks, chunksize=4):
-                records.append(rec)
+    try:
+        if workers <= 1:
+            for t in tasks:
+                records.append(run_episode(t))
                 bar.update()
-    bar.close()
+        else:
+            ctx = mp.get_context("spawn" if mp.get_start_method(allow_none=True) == "spawn" else "fork")
+            with ctx.Pool(workers, initializer=_worker_init) as pool:
+                for rec in pool.imap(run_episode, tasks, chunksize=4):
+                    records.append(rec)
+                    bar.update()
+    finally:
+        bar.close()  # also on an error, so the CLI's one-line message starts a line of its own
     if cfg.reference:
         _attach_reference(records, tasks, cfg)
     return records, summarize(records)
