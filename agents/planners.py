@@ -60,7 +60,7 @@ class GotoPlanner:
         diag: float,
         dt: float,
         brake_margin: float = 0.85,
-        final_gain: float = 4.0,
+        final_gain: float = 6.0,
         heading_gain: float = 3.0,
     ) -> None:
         self.spec = spec
@@ -103,9 +103,10 @@ class GotoPlanner:
         u3 = np.array([u[0], u[1], 0.0])
         if self.box is not None:
             return _box_along(self.box.max_decel, u3)
-        sigma = float(acceleration_reserve(self.spec, q, -u3))
+        margins = getattr(self.shield, "margins", None)  # plan with the margins the shield enforces
+        sigma = float(acceleration_reserve(self.spec, q, -u3, margins))
         # An infeasible state (σ = 0) would stall the plan: fall back to rest's reserve.
-        return sigma if sigma > 0 else float(acceleration_reserve(self.spec, np.zeros(3), -u3))
+        return sigma if sigma > 0 else float(acceleration_reserve(self.spec, np.zeros(3), -u3, margins))
 
     # --------------------------------------------------------------- policy
     def _decode(self, obs: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:

@@ -1,0 +1,114 @@
+"""kiwi benchmark at a tiny size: it runs, writes its outputs, and its numbers hang together."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from agents.benchmark import RECORD_FIELDS, BenchmarkConfig, format_table, run_benchmark, tasks_for, write_outputs
+from kiwi_env import ConfigError
+
+
+def small_config(**over):
+    base = dict(
+        robots=["kiwi_tall"],
+        shields=["reserve", "constant-safe"],
+        directions=4,
+        distances=[1.0],
+        obstacle_layouts=1,
+        trace_scenario=[180.0, 1.0],
+    )
+    base.update(over)
+    return BenchmarkConfig.load(None, **base)
+
+
+def test_suite_layout_is_symmetric_about_centre():
+    cfg = small_config()
+    tasks = tasks_for(cfg)
+    opens = [t for t in tasks if t.suite == "open"]
+    assert len(opens) == 2 * 4 and len(tasks) == 2 * 5
+    for t in opens:
+        assert t.start[0] == pytest.approx(-t.goal[0]) and t.start[1] == pytest.approx(-t.goal[1])
+        assert math.hypot(t.goal[0] - t.start[0], t.goal[1] - t.start[1]) == pytest.approx(1.0)
+        assert t.start[2] == 0.0
+
+
+def test_small_benchmark_outputs(tmp_path):
+    cfg = small_config()
+    records, rows = run_benchmark(cfg, progress=False)
+    write_outputs(tmp_path, cfg, records, rows)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["schema"] == 1 and len(doc["episodes"]) == len(records) == 10
+    assert set(doc["episodes"][0]) == set(RECORD_FIELDS)
+    for r in records:
+        if r["suite"] == "open":
+            assert r["reference_time"] > 0
+            if r["success"]:
+                assert r["ratio_to_reference"] >= 1.0 - 1e-6  # nobody beats the physical optimum
+    res = [r for r in records if r["shield"] == "reserve"]
+    assert all(r["success"] and r["slip_steps"] == 0 and not r["tipped"] for r in res)
+    with (tmp_path / "summary.csv").open() as f:
+        assert len(list(csv.DictReader(f))) == len(rows)
+    for png in ("time_to_goal.png", "direction.png", "trajectories.png", "reserves.png"):
+        assert (tmp_path / png).stat().st_size > 10_000
+    text = format_table(rows)
+    assert "reserve" in text and "constant-safe" in text
+
+
+def test_any_robot_yaml_works(tmp_path):
+    src = yaml.safe_load(Path("configs/robots/kiwi.yaml").read_text())
+    src["mass"] = 15.0
+    src["cog_height"] = 0.18
+    p = tmp_path / "custom_bot.yaml"
+    p.write_text(yaml.safe_dump(src))
+    cfg = small_config(robots=[str(p)], shields=["reserve"], directions=2, obstacle_layouts=0, reference=False)
+    records, _ = run_benchmark(cfg, progress=False)
+    assert [r["robot"] for r in records] == ["custom_bot", "custom_bot"]
+    assert all(r["success"] for r in records)
+
+
+def test_bad_benchmark_config(tmp_path):
+    p = tmp_path / "b.yaml"
+    p.write_text("robots: [kiwi]\nshieldz: [reserve]\n")
+    with pytest.raises(ConfigError, match="shieldz: unknown key"):
+        BenchmarkConfig.load(p)
+    with pytest.raises(ConfigError, match="unknown shield 'resrve'"):
+        small_config(shields=["resrve"])
+    with pytest.raises(ConfigError, match="file not found"):
+        BenchmarkConfig.load(tmp_path / "missing.yaml")
+    with pytest.raises(ConfigError, match=r"faults\.x\.encoder_nois"):
+        small_config(faults={"x": {"encoder_nois": 1.0}})
+
+
+def test_cli_quick_run(tmp_path):
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "agents.cli",
+            "benchmark",
+            "--robot",
+            "kiwi",
+            "--shield",
+            "reserve",
+            "--quick",
+            "--no-reference",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "episodes in" in out.stdout and (tmp_path / "results.json").exists()
+    bad = subprocess.run(
+        [sys.executable, "-m", "agents.cli", "benchmark", "--robot", "nosuch"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "choose one of" in bad.stderr and "Traceback" not in bad.stderr

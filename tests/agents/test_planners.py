@@ -1,0 +1,85 @@
+"""Scripted planners: goto reaches and stops without overshoot under every shield; the path planner avoids obstacles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.planners import GotoPlanner, PathPlanner, make_planner
+from kiwi_env.envs import KiwiDriveEnv, KiwiDriveObstaclesEnv
+
+
+def _drive(env, planner, options=None, seed=0):
+    obs, _ = env.reset(seed=seed, options=options)
+    planner.reset()
+    start = env.sim.pose[:2].copy()
+    goal = env.goal.copy()
+    u = (goal - start) / np.linalg.norm(goal - start)
+    overshoot = 0.0
+    while True:
+        obs, _, term, trunc, info = env.step(planner(obs))
+        overshoot = max(overshoot, float((env.sim.pose[:2] - goal) @ u))
+        if term or trunc:
+            return info, overshoot
+
+
+@pytest.mark.parametrize("shield", ["reserve", "constant-safe"])
+@pytest.mark.parametrize("deg", [0, 90, 200])
+def test_goto_stops_at_goal_without_overshoot(shield, deg):
+    env = KiwiDriveEnv(robot="kiwi_tall", shield=shield)
+    a = math.radians(deg)
+    opts = {"start": (-1.0 * math.cos(a), -1.0 * math.sin(a), 0.3), "goal": (math.cos(a), math.sin(a))}
+    info, overshoot = _drive(env, GotoPlanner.from_env(env), opts)
+    assert info["is_success"], info
+    assert overshoot < env.cfg.goal_tolerance
+    if shield == "reserve":
+        assert not info["tipped"]
+
+
+def test_datasheet_braking_overshoots_on_tall_robot():
+    # The data-sheet deceleration is more than the floor can give: the robot slides past.
+    env = KiwiDriveEnv(robot="kiwi_tall", shield="constant-datasheet")
+    _, overshoot = _drive(env, GotoPlanner.from_env(env), {"start": (-1.0, 0.0, 0.0), "goal": (1.0, 0.0)})
+    assert overshoot > env.cfg.goal_tolerance
+
+
+def test_goto_braking_is_direction_aware(kiwi_tall):
+    env = KiwiDriveEnv(robot="kiwi_tall", shield="reserve")
+    p = GotoPlanner.from_env(env)
+    toward, away = np.array([1.0, 0.0]), np.array([-1.0, 0.0])
+    # Braking while moving toward wheel 0 is decelerating away from it: the weaker direction.
+    assert p.decel(np.zeros(3), toward) < p.decel(np.zeros(3), away)
+    box = GotoPlanner.from_env(KiwiDriveEnv(robot="kiwi_tall", shield="constant-safe"))
+    assert box.decel(np.zeros(3), toward) == pytest.approx(box.box.max_decel[0])
+
+
+def test_reserve_is_faster_than_safe_box():
+    times = {}
+    for shield in ("reserve", "constant-safe"):
+        env = KiwiDriveEnv(robot="kiwi_tall", shield=shield)
+        info, _ = _drive(env, GotoPlanner.from_env(env), {"start": (-1.5, 0.0, 0.0), "goal": (1.5, 0.0)})
+        times[shield] = info["time"]
+    assert times["reserve"] < 0.7 * times["constant-safe"]
+
+
+@pytest.mark.parametrize("seed", [1000, 1001, 1002])
+def test_path_planner_avoids_obstacles(seed):
+    env = KiwiDriveObstaclesEnv(robot="kiwi_tall", shield="reserve")
+    planner = PathPlanner.from_env(env)
+    obs, _ = env.reset(seed=seed)
+    planner.reset()
+    assert planner.path is not None and len(planner.path) >= 2
+    while True:
+        obs, _, term, trunc, info = env.step(planner(obs))
+        if term or trunc:
+            break
+    assert info["is_success"] and not info["collided"]
+
+
+def test_make_planner_names():
+    env = KiwiDriveEnv()
+    assert isinstance(make_planner("goto", env), GotoPlanner)
+    with pytest.raises(ValueError, match="choose one of: goto, path"):
+        make_planner("dwa", env)
