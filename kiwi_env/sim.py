@@ -400,6 +400,7 @@ class Simulator:
         self._inv_m, self._inv_I = 1.0 / spec.mass, 1.0 / spec.yaw_inertia
         minv = np.diag([self._inv_m, self._inv_m, self._inv_I])
         self._W = A.T @ minv @ A  # contact-speed change per unit impulse (chassis part)
+        self._Wrows = tuple(tuple(float(v) for v in row) for row in self._W)
         jw = spec.wheel_inertia
         self._jw = max(jw, 1e-9)  # J_w = 0 is allowed: keep a tiny inertia so the solve stays finite
         self._j_unsat = jw + cfg.speed_kp * dt  # implicit P: Kp dt joins the wheel's inertia
@@ -463,6 +464,7 @@ class Simulator:
         self._sat_side = [0] * self._n
         self._dw_prev = 0.0
         self._contacts = 0
+        self._codes = [0] * self._n
         self._was_sliding = [False] * self._n
         self._odom = list(pose_t)
         self._steps = 0
@@ -950,8 +952,10 @@ class Simulator:
             wi, pk = w[i], self._peak[i]
             line = min(pk, mot.stall_torque * (1.0 - abs(wi) / mot.no_load_speed))
             hi[i], lo[i] = (line, -pk) if wi >= 0 else (pk, -line)
-        code = [0 if sd == 0 else 1 for sd in sat_side]
+        # Warm start: the last substep's modes (a sliding wheel keeps sliding unless its slip reverses).
         side = list(sat_side)
+        code = [c if c >= 2 else (0 if sd == 0 else 1) for c, sd in zip(self._codes, side, strict=True)]
+        Wr = self._Wrows
         P, N = [0.0] * n, [0.0] * n
         wfree, jeff, rhs = [0.0] * n, [0.0] * n, [0.0] * n
         for _ in range(_MAX_MODE_ITERS):
@@ -990,8 +994,18 @@ class Simulator:
                         ratio = abs(P[i]) / cap if cap > 0.0 else math.inf
                         if ratio > worst or worst_i < 0:
                             worst, worst_i = ratio, i
-                elif c <= 3 and Ni < 0.0:
-                    code[i] = 4  # the wheel lifts: no traction
+                elif c <= 3:
+                    if Ni < 0.0:
+                        code[i] = 4  # the wheel lifts: no traction
+                        changed = True
+                    else:
+                        # Kinetic friction would stop the slip within this substep: try rolling.
+                        slip = r * (wfree[i] - r * P[i] / jeff[i]) - s[i] - sum(map(operator.mul, Wr[i], P))
+                        if (slip < 0.0) if c == 2 else (slip > 0.0):
+                            code[i] = 0 if side[i] == 0 else 1
+                            changed = True
+                elif Ni > 0.0:
+                    code[i] = 0 if side[i] == 0 else 1  # back on the ground
                     changed = True
                 # The motor: the torque the PI asks for at the new wheel speed.
                 want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + integ[i]
@@ -1027,6 +1041,7 @@ class Simulator:
                 saturated[i] = True
             w[i] = wn
             sat_side[i] = sd
+            self._codes[i] = code[i]
             was[i] = code[i] >= 2
             if was[i]:
                 sliding[i] = True
