@@ -214,7 +214,7 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
                 margin_sets = cfg.margins if (cfg.margins and shield == "reserve") else {"default": {}}
                 for margins, params in margin_sets.items():
                     for agent in cfg.agents:
-                        common = {
+                        common: dict[str, Any] = {
                             "robot": robot,
                             "shield": shield,
                             "margins": margins,

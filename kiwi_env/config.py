@@ -160,7 +160,7 @@ def _coerce(value: Any, tp: Any, source: str, field: str) -> Any:
         if not isinstance(value, Mapping):
             raise ConfigError(source, field, f"expected a mapping, got {value!r}")
         return dict(value)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
         if not isinstance(value, Mapping):

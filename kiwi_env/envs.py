@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -270,7 +270,7 @@ class KiwiDriveEnv(gym.Env):
         **options: any :class:`EnvConfig` field, overriding ``config``.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012 (gymnasium's convention)
     _with_obstacles = False
 
     def __init__(
@@ -305,9 +305,12 @@ class KiwiDriveEnv(gym.Env):
             self._n_obs += self.cfg.n_rays
             self._ray_angles = np.linspace(0.0, 2 * math.pi, self.cfg.n_rays, endpoint=False)
         lo, hi = self._obs_bounds()
-        self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
+        self.observation_space: spaces.Box = spaces.Box(lo, hi, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.obstacles: tuple[Obstacle, ...] = ()
+        self._pending: list[np.ndarray] = []
+        self._payload_added = False
+        self._sensed: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(n))
         self._renderer: Any = None
         self._report: StepReport | None = None
         self.goal = np.zeros(2)
