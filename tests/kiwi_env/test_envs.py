@@ -213,3 +213,11 @@ def test_rgb_array_render_and_record_video(tmp_path):
     assert len(frames) >= 40
     assert frames[0].ndim == 3 and frames[0].shape[2] == 3
     assert not np.array_equal(frames[0], frames[-1])  # the robot moved
+
+
+def test_env_config_preset_matches_defaults():
+    from kiwi_env.envs import EnvConfig
+
+    assert EnvConfig.load("default") == EnvConfig()
+    env = gym.make("KiwiDrive-v0", config="default", goal_tolerance=0.1)
+    assert env.unwrapped.cfg.goal_tolerance == 0.1
