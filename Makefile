@@ -30,3 +30,11 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis out
+
+# gym-pusht 0.1.8 pins pymunk < 7, so the peer lives in its own venv; `kiwi perf
+# --peer-python .venv-peer/bin/python` runs PushT-v0 there in a subprocess.
+PEER_VENV ?= .venv-peer
+peer-venv:  ## a separate venv holding gym-pusht (the `kiwi perf` peer env)
+	$(PYTHON) -m venv $(PEER_VENV)
+	$(PEER_VENV)/bin/pip install -q "gym-pusht==0.1.8"
+	$(PEER_VENV)/bin/python -c "import gymnasium, gym_pusht; gymnasium.make('gym_pusht/PushT-v0', obs_type='state')"

@@ -1,0 +1,110 @@
+"""kiwi perf at a tiny size: it runs, prints every row, its ratios are finite, a missing peer is said plainly.
+
+No wall-clock assertions: speed is measured and reported, never asserted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from agents import cli, perf
+from agents.perf import PEER_MISSING, PerfConfig, format_table, measure
+
+TINY = PerfConfig(
+    env_steps=20,
+    repeats=1,
+    batches=(10,),
+    shield_calls=30,
+    qp_calls=5,
+    sim_steps=5,
+    share_steps=20,
+    timing_repeats=1,
+)
+PEER = Path(__file__).resolve().parents[2] / ".venv-peer" / "bin" / "python"
+
+
+@pytest.fixture(scope="module")
+def tiny_result():
+    return measure(TINY, peer_python="/nonexistent/python")
+
+
+def test_every_measurement_is_a_row(tiny_result):
+    keys = [r.key for r in tiny_result.rows]
+    assert len(keys) == len(set(keys))
+    expected = [f"env.KiwiDrive-v0.{s}" for s in perf.SHIELDS] + [
+        "env.KiwiDriveObstacles-v0.reserve",
+        "env.CartPole-v1",
+        "peer.PushT-v0",
+        "ratio.env_vs_peer",
+        "shield.acceleration_reserve.1",
+        "shield.reserve.1",
+        "shield.acceleration_reserve.10",
+        "shield.reserve.10",
+        "qp.1",
+        "ratio.qp_vs_reserve",
+        "sim.control_step",
+        "sim.substep",
+        "share.shield",
+        "share.sim",
+        "share.rest",
+    ]
+    assert keys == expected
+
+
+def test_table_prints_every_row_and_values_are_finite(tiny_result):
+    table = format_table(tiny_result)
+    for row in tiny_result.rows:
+        assert row.what in table
+        if row.key.startswith("peer.") or row.key == "ratio.env_vs_peer":
+            continue
+        assert row.value is not None and math.isfinite(row.value) and row.value > 0, row
+    assert 0 < tiny_result.get("ratio.qp_vs_reserve").value < math.inf
+    shares = [tiny_result.get(k).value for k in ("share.shield", "share.sim")]
+    assert all(0 < s < 100 for s in shares)
+
+
+def test_missing_peer_is_said_plainly(tiny_result):
+    peer, ratio = tiny_result.get("peer.PushT-v0"), tiny_result.get("ratio.env_vs_peer")
+    assert peer.value is None and peer.note == PEER_MISSING
+    assert ratio.value is None and ratio.met is None and ratio.note == PEER_MISSING
+    assert PEER_MISSING in format_table(tiny_result)
+    doc = json.loads(json.dumps(tiny_result.to_json()))
+    assert any(r["note"] == PEER_MISSING for r in doc["rows"])
+
+
+def test_measured_on_one_core(tiny_result):
+    cores = tiny_result.meta["cores"]
+    if sys.platform.startswith("linux"):
+        assert isinstance(cores["pinned"], int) and cores["pinned"] in cores["affinity_before"]
+
+
+@pytest.mark.skipif(not PEER.is_file(), reason="no peer venv (make peer-venv)")
+def test_peer_runs_in_its_own_interpreter():
+    rows = perf.peer_rows(TINY, PEER, ours=1000.0)
+    assert rows[0].value is not None and rows[0].value > 0, rows[0].note
+    assert "gym-pusht 0.1.8" in rows[0].note
+    assert math.isfinite(rows[1].value)
+
+
+def test_cli_writes_table_and_json(tiny_result, tmp_path, monkeypatch, capsys):
+    seen = {}
+
+    def fake_measure(cfg, peer_python=None, log=None):
+        seen.update(cfg=cfg, peer=peer_python)
+        return tiny_result
+
+    monkeypatch.setattr(perf, "measure", fake_measure)
+    code = cli.main(["perf", "--quick", "--out", str(tmp_path), "--peer-python", str(tmp_path / "missing")])
+    assert code == 0
+    assert seen["cfg"] == PerfConfig.quick() and seen["cfg"].batches == (100, 10_000)
+    assert seen["peer"] == str(tmp_path / "missing")
+    out = capsys.readouterr().out
+    assert "| env | KiwiDrive-v0, shield reserve |" in out and PEER_MISSING in out
+    doc = json.loads((tmp_path / "perf.json").read_text())
+    assert doc["config"]["env_steps"] == TINY.env_steps
+    assert {r["key"] for r in doc["rows"]} >= {"shield.reserve.1", "qp.1", "sim.substep"}
