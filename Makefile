@@ -22,7 +22,7 @@ bench: $(STAMP)  ## the time-to-goal benchmark on its default config
 
 test: $(STAMP)  ## lint, then the whole test suite
 	$(BIN)/ruff check .
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n 2
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
