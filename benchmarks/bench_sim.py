@@ -41,8 +41,9 @@ def _setpoints(spec, steps: int, aggressive: bool) -> list[np.ndarray]:
 
 def _time_sim(sim: Simulator, setpoints: list[np.ndarray], repeats: int = 3) -> float:
     best = math.inf
+    start = tuple(mechanics.twist_from_wheel_speeds(sim.spec, setpoints[0]))
     for _ in range(repeats):
-        sim.reset()
+        sim.reset(twist=start)
         t0 = time.process_time()
         for sp in setpoints:
             sim.step(sp)
@@ -81,6 +82,7 @@ def main(argv: list[str] | None = None) -> None:
         sim = Simulator(spec, cfg)
         sps = _setpoints(spec, args.steps, aggressive)
         per_step = _time_sim(sim, sps)
+        sim.reset(twist=tuple(mechanics.twist_from_wheel_speeds(spec, sps[0])))
         slid = sum(sim.step(sp).sliding.any() for sp in sps[:500])
         print(
             f"{name:10s}: {per_step * 1e6:7.1f} µs per control step, {per_step * 1e6 / n:5.2f} µs per substep "
@@ -92,7 +94,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     sim = Simulator(spec, cfg)
     sps = _setpoints(spec, args.steps, False)
-    sim.reset()
+    sim.reset(twist=tuple(mechanics.twist_from_wheel_speeds(spec, sps[0])))
     prof = cProfile.Profile()
     prof.enable()
     for sp in sps:

@@ -215,6 +215,15 @@ class Simulator:
     :meth:`reset`; the world (obstacles, :meth:`set_grip_patches`) persists across resets.
     """
 
+    _space: pymunk.Space
+    _body: pymunk.Body
+    _obstacle_shapes: list[pymunk.Shape]
+    _spec: RobotSpec
+    _n: int
+    _peak: tuple[float, ...]
+    _contacts: int
+    _hit: str | None
+
     def __init__(
         self,
         spec: RobotSpec,
@@ -316,7 +325,7 @@ class Simulator:
         body = self._body
         body.mass = self._spec.mass
         body.moment = self._spec.yaw_inertia
-        body.center_of_gravity = tuple(self._spec.cog)
+        body.center_of_gravity = self._spec.cog
         self._set_twist(q)
         self._prepare()
         self._payload_changed = True
@@ -368,7 +377,7 @@ class Simulator:
         self._obstacle_shapes = [self._obstacle_shape(o) for o in self._obstacles]
         space.add(*self._obstacle_shapes)
         body = pymunk.Body(spec.mass, spec.yaw_inertia)
-        body.center_of_gravity = tuple(spec.cog)
+        body.center_of_gravity = spec.cog
         chassis = pymunk.Circle(body, self.chassis_radius)
         chassis.collision_type = _ROBOT
         chassis.friction = cfg.wall_friction

@@ -1,11 +1,14 @@
 """Validate the simulator against the model's acceleration reserve σ (and a few other truths).
 
 For a robot, from rest and from a 1 m/s cruise, in 24 directions of (v̇_x, v̇_y)
-and a few with α: every control step, command k × the boundary acceleration of
+and a few with α: every control step, command k × the boundary acceleration b of
 the *current* state in that direction (σ from
 :func:`shields.reserve.acceleration_reserve_detail` at the simulator's twist and
-wheel speeds; next setpoints ω_set = J (q + T k σ u) / r) for 0.5 s or until the
-speed limit (λ < 1). Then
+wheel speeds; next setpoints ω_set = J (q + T k b u) / r) for 0.5 s or until the
+speed limit (λ < 1). b is the boundary over the whole coming step,
+b = min(σ(q), σ(q + T b u)) (:func:`step_boundary`): σ(q) alone freezes the
+torque–speed line and ω × v for 20 ms, and where they move more than 5% in that
+time 0.95 σ(q) is not inside the limits for the whole step. Then
 
 * k = 0.95: no wheel slides, the robot does not tip, and the measured
   acceleration is within 5% of the command in every step;
