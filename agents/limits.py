@@ -162,17 +162,15 @@ def _circle(n: int) -> tuple[np.ndarray, np.ndarray]:
 def _row_labels(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
     """(kind name, wheel) of each row of :func:`shields.reserve.constraint_values`, each (5n,).
 
-    Read from the shield's own constraint table rather than restated here, so
-    the labels follow the shield if it reorders its rows (it has done so once).
+    Read from the shield (it owns the row layout), so the labels follow it.
     """
-    # Private on purpose: the shield owns the row layout; a public accessor there would be better.
-    table = _reserve._table(spec, _reserve.Margins())
-    return np.array([BINDING_NAMES[int(k)] for k in table.kind]), np.asarray(table.wheel)
+    kinds, wheels = _reserve.constraint_labels(spec)
+    return np.array(kinds), np.asarray(wheels)
 
 
 def _row_scales(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """For each constraint row, the scale on ξ at which it becomes tight (+inf if never), (..., 5n)."""
-    return _reserve._ratios(*constraint_values(spec, q, xi))
+    return _reserve.tight_scales(*constraint_values(spec, q, xi))
 
 
 def _binds_text(kinds: list[str], wheels: list[list[int]]) -> str:

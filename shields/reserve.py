@@ -26,7 +26,9 @@ __all__ = [
     "ReserveShield",
     "acceleration_reserve",
     "acceleration_reserve_detail",
+    "constraint_labels",
     "constraint_values",
+    "tight_scales",
     "velocity_reserve",
 ]
 
@@ -143,6 +145,17 @@ def constraint_values(
     g0 = g0 + np.concatenate([zeros, zeros, zeros, -hi, lo], axis=-1)
     g1 = mechanics.matvec(tab.g1_xi, xi)
     return g0, g1
+
+
+def constraint_labels(spec: RobotSpec) -> tuple[tuple[str, ...], np.ndarray]:
+    """(constraint name, wheel) of each row of :func:`constraint_values`, each of length 5n."""
+    tab = _table(spec, _NOMINAL)
+    return tuple(BINDING_NAMES[int(k)] for k in tab.kind), tab.wheel.copy()
+
+
+def tight_scales(g0: np.ndarray, g1: np.ndarray) -> np.ndarray:
+    """For each row g0 + t g1 <= 0, the scale t >= 0 at which it becomes tight (+inf if never)."""
+    return _ratios(g0, g1)
 
 
 def _ratios(g0: np.ndarray, g1: np.ndarray) -> np.ndarray:
@@ -456,10 +469,12 @@ class _ScalarReserve:
                 if worst_end > 0:
                     end_row = k_end
                     lo, hi = 0.0, sc
+                    first = k_end
                     for _ in range(_END_BISECTIONS):
                         mid = 0.5 * (lo + hi)
-                        if self._end_worst(q0, q1, q2, t0, t1, t2, mid, x0, x1, x2)[0] > 0:
-                            hi = mid
+                        k = self._end_violated(q0, q1, q2, t0, t1, t2, mid, x0, x1, x2, first)
+                        if k >= 0:
+                            hi, first = mid, k
                         else:
                             lo = mid
                     sc = lo
@@ -513,6 +528,54 @@ class _ScalarReserve:
             if v > worst:
                 worst, k_worst = v, k
         return worst, k_worst
+
+    def _end_violated(
+        self,
+        q0: float,
+        q1: float,
+        q2: float,
+        t0: float,
+        t1: float,
+        t2: float,
+        s: float,
+        x0: float,
+        x1: float,
+        x2: float,
+        first: int,
+    ) -> int:
+        """A row violated at the period's end (−1 if none): the bisection's test, cheaper than :meth:`_end_worst`.
+
+        The bisection only needs ``max > 0``, so this stops at the first row
+        above 0, trying ``first`` (the last one violated) before the rest, and
+        computes the torque envelope only if it gets that far. Each row value
+        is the same float as in :meth:`_end_worst` (the slip and tipover rows
+        skip its ``+ 0.0``, which can only turn −0.0 into +0.0, never change
+        the sign test), so every decision, hence the result, is bit-identical.
+        """
+        e0, e1, e2 = q0 + s * (t0 - q0), q1 + s * (t1 - q1), q2 + s * (t2 - q2)
+        a0x, a0y = -e2 * e1 - e2 * e2 * self.cx, e2 * e0 - e2 * e2 * self.cy
+        rows, split = self.rows, 3 * self.n
+        env: list[float] | None = None
+        if first >= split:
+            env = self._envelope(self._speeds(e0, e1, e2))
+            r0, r1, rc, d0, d1, d2, _ = rows[first]
+            if a0x * r0 + a0y * r1 + rc + env[first] + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
+                return first
+        else:
+            r0, r1, rc, d0, d1, d2, _ = rows[first]
+            if a0x * r0 + a0y * r1 + rc + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
+                return first
+        for k in range(split):
+            r0, r1, rc, d0, d1, d2, _ = rows[k]
+            if a0x * r0 + a0y * r1 + rc + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
+                return k
+        if env is None:
+            env = self._envelope(self._speeds(e0, e1, e2))
+        for k in range(split, len(rows)):
+            r0, r1, rc, d0, d1, d2, _ = rows[k]
+            if a0x * r0 + a0y * r1 + rc + env[k] + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
+                return k
+        return -1
 
     def _brake(self, q0: float, q1: float, q2: float, w: list[float], dt: float) -> tuple[float, float, float] | None:
         """Toward rest, as :meth:`ReserveShield._brake`; None if a row could overflow."""
