@@ -14,6 +14,7 @@ Coulomb friction resolved at velocity level every substep:
   precomputed, once per combination of wheel modes;
 * a wheel whose impulse would exceed μ_s N_i dt (μ_k N_i dt if it was already
   sliding) slides with μ_k N_i dt against the slip and the rest are re-solved;
+  a sliding wheel rolls again once kinetic friction would reverse its slip;
 * a motor whose PI torque leaves the envelope is held at the envelope (its
   wheel then has its bare inertia J_w) and the rest are re-solved.
 
@@ -935,10 +936,12 @@ class Simulator:
     ) -> tuple[list[float], list[float], list[float], bool]:
         """One substep's wheel modes, settled by active-set iteration; updates the wheel state.
 
-        Starting from the motors' saturation in the last substep and every wheel
-        rolling: solve, compute the loads, slide the most overloaded rolling wheel
-        (against its slip, with μ_k N dt), move motors onto or off the envelope,
-        and repeat until nothing changes. Returns (P, N, τ, tipped).
+        Starting from the last substep's modes: solve, compute the loads, slide the
+        most overloaded rolling wheel (against its slip, with μ_k N dt), let a
+        sliding wheel roll again when kinetic friction would reverse its slip
+        within the substep, lift a wheel whose load is negative, move motors onto
+        or off the envelope, and repeat until nothing changes (at most
+        ``_MAX_MODE_ITERS`` solves). Returns (P, N, τ, tipped).
         """
         n, dt, r = self._n, self.config.sim_dt, self._r
         rng = range(n)

@@ -5,7 +5,7 @@ and a few with α: every control step, command k × the boundary acceleration b 
 the *current* state in that direction (σ from
 :func:`shields.reserve.acceleration_reserve_detail` at the simulator's twist and
 wheel speeds; next setpoints ω_set = J (q + T k b u) / r) for 0.5 s or until the
-speed limit (λ < 1). b is the boundary over the whole coming step,
+speed limit (λ < 1) or the boundary's collapse (b < 0.1 b at the start). b is the boundary over the whole coming step,
 b = min(σ(q), σ(q + T b u)) (:func:`step_boundary`): σ(q) alone freezes the
 torque–speed line and ω × v for 20 ms, and where they move more than 5% in that
 time 0.95 σ(q) is not inside the limits for the whole step. Then
@@ -62,6 +62,11 @@ K_SAFE, K_OVER = 0.95, 1.10
 ACCEL_TOL = 0.05
 CRUISE = (1.0, 0.0, 0.0)
 MANOEUVRE_MARGINS = Margins(0.9, 0.9, 0.9)
+# A run also ends when the boundary has shrunk below this fraction of its first
+# value: e.g. spinning up while cruising, ω v_x alone approaches the grip limit
+# and σ decays geometrically toward 0, where "within 5% of the command" loses
+# meaning (the absolute error stays, the command vanishes).
+COLLAPSE = 0.1
 
 
 @dataclass(frozen=True)
@@ -220,13 +225,15 @@ def run_accel(
     T = sim.config.control_dt
     rep = sim.reset(twist=q0)
     out = RunOutcome()
+    first = None
     for _ in range(round(duration / T)):
         if in_step:
             sigma, binding = step_boundary(spec, rep, u, T)
         else:
             sigma, binding, _w = _boundary(spec, rep, u)
-        if not math.isfinite(sigma):
-            break
+        first = sigma if first is None else first
+        if not math.isfinite(sigma) or sigma < COLLAPSE * first:
+            break  # the boundary has collapsed: the state is at the edge of its feasible set
         xi_c = k * sigma * u
         q_next = rep.twist + T * xi_c
         if float(velocity_reserve(spec, q_next)) < 1.0:

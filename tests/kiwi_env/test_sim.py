@@ -143,6 +143,8 @@ CI_CASES = [
     ("kiwi_tall", "cruise", 10),  # 90° + α from cruise: ω × v grows inside the step
     ("kiwi", "rest", 2),  # 90°
     ("kiwi", "cruise", 5),  # 225°
+    ("omni4", "rest", 1),  # over-actuated: minimum-norm forces in the model, the drives' in the sim
+    ("omni4", "cruise", 8),  # +α from cruise: the boundary collapses as ω v_x eats the grip
 ]
 
 
