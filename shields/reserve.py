@@ -469,14 +469,17 @@ class _ScalarReserve:
                 if worst_end > 0:
                     end_row = k_end
                     lo, hi = 0.0, sc
-                    first = k_end
+                    live = self._live_rows(q0, q1, q2, t0, t1, t2, sc, x0, x1, x2)
+                    order = [k_end, *(j for j in live if j != k_end)]
                     for _ in range(_END_BISECTIONS):
                         mid = 0.5 * (lo + hi)
-                        k = self._end_violated(q0, q1, q2, t0, t1, t2, mid, x0, x1, x2, first)
-                        if k >= 0:
-                            hi, first = mid, k
-                        else:
+                        k = self._end_violated(q0, q1, q2, t0, t1, t2, mid, x0, x1, x2, order)
+                        if k < 0:
                             lo = mid
+                        else:
+                            hi = mid
+                            if k != order[0]:  # try the row that failed last first next time
+                                order = [k, *(j for j in order if j != k)]
                     sc = lo
             n0, n1, n2 = q0 + sc * (t0 - q0), q1 + sc * (t1 - q1), q2 + sc * (t2 - q2)
         if not infeasible and end_row >= 0:
@@ -541,41 +544,84 @@ class _ScalarReserve:
         x0: float,
         x1: float,
         x2: float,
-        first: int,
+        order: list[int],
     ) -> int:
-        """A row violated at the period's end (−1 if none): the bisection's test, cheaper than :meth:`_end_worst`.
+        """A row of ``order`` violated at the period's end (−1 if none): the bisection's test.
 
-        The bisection only needs ``max > 0``, so this stops at the first row
-        above 0, trying ``first`` (the last one violated) before the rest, and
-        computes the torque envelope only if it gets that far. Each row value
-        is the same float as in :meth:`_end_worst` (the slip and tipover rows
-        skip its ``+ 0.0``, which can only turn −0.0 into +0.0, never change
-        the sign test), so every decision, hence the result, is bit-identical.
+        The bisection only needs ``max > 0`` over the rows, so this stops at
+        the first row above 0 and computes the torque envelope only if it
+        reaches a torque row. Each row value is the same float as in
+        :meth:`_end_worst` (the slip and tipover rows skip its ``+ 0.0``, which
+        can only turn −0.0 into +0.0, never change the sign test), so with
+        every row that can be positive in ``order`` each decision, hence the
+        result, is bit-identical to the batched bisection.
         """
         e0, e1, e2 = q0 + s * (t0 - q0), q1 + s * (t1 - q1), q2 + s * (t2 - q2)
         a0x, a0y = -e2 * e1 - e2 * e2 * self.cx, e2 * e0 - e2 * e2 * self.cy
         rows, split = self.rows, 3 * self.n
         env: list[float] | None = None
-        if first >= split:
-            env = self._envelope(self._speeds(e0, e1, e2))
-            r0, r1, rc, d0, d1, d2, _ = rows[first]
-            if a0x * r0 + a0y * r1 + rc + env[first] + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
-                return first
-        else:
-            r0, r1, rc, d0, d1, d2, _ = rows[first]
-            if a0x * r0 + a0y * r1 + rc + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
-                return first
-        for k in range(split):
+        for k in order:
             r0, r1, rc, d0, d1, d2, _ = rows[k]
-            if a0x * r0 + a0y * r1 + rc + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
-                return k
-        if env is None:
-            env = self._envelope(self._speeds(e0, e1, e2))
-        for k in range(split, len(rows)):
-            r0, r1, rc, d0, d1, d2, _ = rows[k]
-            if a0x * r0 + a0y * r1 + rc + env[k] + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
+            if k < split:
+                v = a0x * r0 + a0y * r1 + rc + s * (x0 * d0 + x1 * d1 + x2 * d2)
+            else:
+                if env is None:
+                    env = self._envelope(self._speeds(e0, e1, e2))
+                v = a0x * r0 + a0y * r1 + rc + env[k] + s * (x0 * d0 + x1 * d1 + x2 * d2)
+            if v > 0:
                 return k
         return -1
+
+    def _live_rows(
+        self,
+        q0: float,
+        q1: float,
+        q2: float,
+        t0: float,
+        t1: float,
+        t2: float,
+        s_hi: float,
+        x0: float,
+        x1: float,
+        x2: float,
+    ) -> list[int]:
+        """Rows that may exceed 0 at the period's end for some scale s in [0, s_hi]; the rest provably do not.
+
+        Along the bisection q_e(s) = q + s u is linear in s, so the velocity
+        terms a0(q_e) are quadratics in s and each slip or tipover row is
+        exactly c0 + c1 s + c2 s²; a torque row adds its envelope term, which
+        is at most −k_τ min(τ_p, τ_s (1 − M/Ω_0)) with M the wheel's largest
+        |ω| over the interval (at an end: ω is linear in s). A row whose bound
+        stays below −(1e-7 × its terms' size), far beyond float rounding, is
+        negative at every midpoint the bisection can try, so leaving it out
+        changes no decision.
+        """
+        u0, u1, u2 = t0 - q0, t1 - q1, t2 - q2
+        cx, cy = self.cx, self.cy
+        # a0x(s) = −(q2 + s u2)(q1 + s u1) − cx (q2 + s u2)², a0y(s) = (q2 + s u2)(q0 + s u0) − cy (q2 + s u2)².
+        ax = (-q2 * q1 - cx * q2 * q2, -(q2 * u1 + u2 * q1) - 2 * cx * q2 * u2, -u2 * u1 - cx * u2 * u2)
+        ay = (q2 * q0 - cy * q2 * q2, (q2 * u0 + u2 * q0) - 2 * cy * q2 * u2, u2 * u0 - cy * u2 * u2)
+        size_x = abs(ax[0]) + s_hi * (abs(ax[1]) + s_hi * abs(ax[2]))
+        size_y = abs(ay[0]) + s_hi * (abs(ay[1]) + s_hi * abs(ay[2]))
+        w_a = self._speeds(q0, q1, q2)
+        w_b = self._speeds(q0 + s_hi * u0, q1 + s_hi * u1, q2 + s_hi * u2)
+        tau_p, tau_s, w0, kt = self.tau_p, self.tau_s, self.w0, self.k_tau
+        env = [-kt * min(tau_p, tau_s * (1.0 - max(abs(a), abs(b)) / w0)) for a, b in zip(w_a, w_b, strict=True)]
+        bound = self.no_torque + env + env
+        live = []
+        for k, ((r0, r1, rc, d0, d1, d2, _), e) in enumerate(zip(self.rows, bound, strict=True)):
+            g1 = x0 * d0 + x1 * d1 + x2 * d2
+            c0 = r0 * ax[0] + r1 * ay[0] + rc + e
+            c1 = r0 * ax[1] + r1 * ay[1] + g1
+            c2 = r0 * ax[2] + r1 * ay[2]
+            top = max(c0, c0 + s_hi * (c1 + s_hi * c2))
+            if c2 < 0 and 0 < -c1 < -2 * c2 * s_hi:  # the vertex lies inside (0, s_hi)
+                sv = -c1 / (2 * c2)
+                top = max(top, c0 + sv * (c1 + sv * c2))
+            size = abs(r0) * size_x + abs(r1) * size_y + abs(rc) + abs(e) + s_hi * abs(g1)
+            if top + 1e-7 * size + 1e-12 >= 0:
+                live.append(k)
+        return live
 
     def _brake(self, q0: float, q1: float, q2: float, w: list[float], dt: float) -> tuple[float, float, float] | None:
         """Toward rest, as :meth:`ReserveShield._brake`; None if a row could overflow."""
