@@ -24,9 +24,12 @@ faults:
   sensing:                       # encoder noise and a one-step command delay
     encoder_noise: 0.3
     command_delay: 1
-margins:                         # {} = the shield's default (k_mu 0.9)
-  exact: {k_mu: 1.0, k_n: 1.0, k_tau: 1.0}
-  default: {}
-  mild: {k_mu: 0.85, k_n: 0.8, k_tau: 0.9}
-  grip60: {k_mu: 0.55, k_n: 0.8, k_tau: 0.9}
-  strong: {k_mu: 0.5, k_n: 0.6, k_tau: 0.6}
+# Reserve-shield margins (k_mu, k_n, k_tau; 1 = the model's exact boundary), each a run of
+# the `reserve` shield under every fault. Chosen from a sweep (docs/reliability.md, "Faults"):
+margins:
+  exact: {k_mu: 1.0, k_n: 1.0, k_tau: 1.0}    # the model boundary: slips even with no fault (mu_k < mu_s)
+  default: {}                                  # the shield's defaults (shields.SHIELD_DEFAULT_MARGINS)
+  tip75: {k_mu: 0.9, k_n: 0.75, k_tau: 1.0}   # payload: CoG height x1.3 cuts the tipover limit to 1/1.3 = 0.77
+  mu80: {k_mu: 0.8, k_n: 1.0, k_tau: 1.0}     # grip margin only: slip binds before tipover on kiwi_tall
+  grip54: {k_mu: 0.54, k_n: 1.0, k_tau: 1.0}  # a 60 % grip patch: 0.9 (default) x 0.6
+  strong: {k_mu: 0.5, k_n: 0.6, k_tau: 0.6}   # everything at once
