@@ -437,6 +437,10 @@ class Simulator:
         # Generalised roller impulse on the chassis (x, y, yaw) per unit CoG velocity: −c dt B Bᵀ.
         self._G = tuple(tuple(float(v) for v in row) for row in -damp * B.T @ B) if damp else None
         self._inv_roll = self._solver(((0,) * n, (self._mu_k,) * n))
+        self._mus_nominal = ((self._mu_k,) * n, (self._mu_s,) * n)
+        self._line = (spec.motor.stall_torque, 1.0 / spec.motor.no_load_speed)
+        kp = cfg.speed_kp
+        self._resolve_consts = (n, dt, r, kp, cfg.speed_ki * dt, self._jw, self._j_unsat, self._inv_m / dt)
 
     # ------------------------------------------------------------ reset / step
     def reset(self, pose: Sequence[float] = (0.0, 0.0, 0.0), twist: Sequence[float] = (0.0, 0.0, 0.0)) -> StepReport:
@@ -943,27 +947,28 @@ class Simulator:
         or off the envelope, and repeat until nothing changes (at most
         ``_MAX_MODE_ITERS`` solves). Returns (P, N, τ, tipped).
         """
-        n, dt, r = self._n, self.config.sim_dt, self._r
+        n, dt, r, kp, kidt, jw, j_unsat, inv_mdt = self._resolve_consts
         rng = range(n)
-        kp, kidt = self.config.speed_kp, self.config.speed_ki * self.config.sim_dt
-        jw, j_unsat = self._jw, self._j_unsat
-        A, Nc, L, inv_m = self._A, self._Nc, self._L, self._inv_m
-        inv_mdt = inv_m / dt
+        A, Nc, L, inv_m, peak = self._A, self._Nc, self._L, self._inv_m, self._peak
         w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
-        mot = self._spec.motor
-        mu_s0, mu_k0 = self._mu_s, self._mu_k
         if self._patches:
             grip = self._grip()
-            mus_k = tuple(mu_k0 * g for g in grip)
-            mus_s = tuple(mu_s0 * g for g in grip)
+            mus_k = tuple(self._mu_k * g for g in grip)
+            mus_s = tuple(self._mu_s * g for g in grip)
         else:
-            mus_k, mus_s = (mu_k0,) * n, (mu_s0,) * n
+            mus_k, mus_s = self._mus_nominal
+        tau_s, inv_w0 = self._line
         lo, hi = [0.0] * n, [0.0] * n
         for i in rng:
             # Motor envelope at the substep's start speed (mechanics.torque_bounds, per wheel).
-            wi, pk = w[i], self._peak[i]
-            line = min(pk, mot.stall_torque * (1.0 - abs(wi) / mot.no_load_speed))
-            hi[i], lo[i] = (line, -pk) if wi >= 0 else (pk, -line)
+            wi, pk = w[i], peak[i]
+            line = tau_s * (1.0 - abs(wi) * inv_w0)
+            if line > pk:
+                line = pk
+            if wi >= 0:
+                hi[i], lo[i] = line, -pk
+            else:
+                hi[i], lo[i] = pk, -line
         # Warm start: the last substep's modes (a sliding wheel keeps sliding unless its slip reverses).
         side = list(sat_side)
         code = [c if c >= 2 else (0 if sd == 0 else 1) for c, sd in zip(self._codes, side, strict=True)]
@@ -986,7 +991,8 @@ class Simulator:
                     rhs[i] = mu * (dt * Nc[i] + (L[i][0] * gx + L[i][1] * gy) * inv_m)
                 else:
                     rhs[i] = 0.0
-            inv = self._solver((tuple(code), mus_k))
+            key = (tuple(code), mus_k)
+            inv = self._solves.get(key) or self._solver(key)
             fx, fy = gx, gy
             for i in rng:
                 P[i] = sum(map(operator.mul, inv[i], rhs))
@@ -1046,7 +1052,7 @@ class Simulator:
                 e = sets[i] - wn
                 tau[i] = kp * e + integ[i]
                 ii = integ[i] + kidt * e
-                pk = self._peak[i]
+                pk = peak[i]
                 integ[i] = pk if ii > pk else (-pk if ii < -pk else ii)
             else:
                 tau[i] = hi[i] if sd > 0 else lo[i]  # conditional integration: a saturated drive does not wind up
