@@ -500,6 +500,12 @@ def run_benchmark(
     """Run every episode of ``cfg``; returns (records, summary rows)."""
     for robot in cfg.robots:
         load_robot(robot)  # fail early, with the config error, before any process starts
+    for agent in cfg.agents:
+        path = Path(agent.split(":", 1)[1]) if agent.startswith("ppo:") else None
+        if path is not None and not (path.is_file() or path.with_name(path.name + ".zip").is_file()):
+            raise ConfigError(
+                "kiwi benchmark", "agents", f"{agent}: no such file; give a model.zip written by kiwi train"
+            )
     tasks = tasks_for(cfg)
     bar = tqdm(total=len(tasks), desc="benchmark", unit="ep", disable=not progress)
     records: list[dict[str, Any]] = []
