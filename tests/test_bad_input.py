@@ -607,6 +607,11 @@ CLI_ROWS = [
         id="cli-benchmark-bad-env-option-in-worker",
     ),
     pytest.param(
+        lambda t: ["benchmark", "--config", _bench(t, ""), "--agent", "ppo:missing.zip"],
+        "agents: ppo:missing.zip: no such file",
+        id="cli-benchmark-missing-policy",
+    ),
+    pytest.param(
         lambda t: ["train", "--shield", "reserve", "--config", str(t / "missing.yaml")],
         "missing.yaml: file not found",
         id="cli-train-missing-config",
