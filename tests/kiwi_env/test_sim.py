@@ -205,6 +205,13 @@ def test_tracking_within_one_percent(tall):
     assert max(e for _, e in res) <= 0.01
 
 
+def test_tracking_check_catches_a_drive_without_integrator(tall):
+    """Negative control: a soft P-only drive against heavy roller drag misses the 1% band."""
+    cfg = SimConfig(speed_kp=2.0, speed_ki=0.0, roller_damping=5.0)
+    res = check_tracking(tall, cfg, twists=[(1.0, 0.0, 0.0), (0.4, 0.4, 1.2)])
+    assert max(e for _, e in res) > 0.01
+
+
 def test_halving_substep_moves_final_pose_less_than_1cm(kiwi):
     assert check_substep(kiwi) < 0.01
 
