@@ -384,6 +384,11 @@ class _ScalarReserve:
         self.kind = tuple(int(v) for v in tab.kind)
         self.wheel = tuple(int(v) for v in tab.wheel)
         self.no_torque = [0.0] * (3 * n)  # the slip and tipover rows have no envelope term
+        # Largest |coefficients|, for _live_rows' rounding slack.
+        self.r0_max = float(np.max(np.abs(tab.g0_a0[:, 0])))
+        self.r1_max = float(np.max(np.abs(tab.g0_a0[:, 1])))
+        self.rc_max = float(np.max(np.abs(tab.g0_const)))
+        self.d_max = float(np.max(np.abs(tab.g1_xi)))
         # Below this (sum of |inputs|, and of |a0| + |ξ|) no row can overflow, so every
         # row is finite and the loop needs no per-row isfinite checks.
         coef = max(1.0, float(np.max(np.abs(tab.g0_a0))), float(np.max(np.abs(tab.g1_xi))))
@@ -464,12 +469,14 @@ class _ScalarReserve:
             n0, n1, n2 = stop
         else:
             sc = sigma if sigma < 1.0 else 1.0
-            if sc > 0:
-                worst_end, k_end = self._end_worst(q0, q1, q2, t0, t1, t2, sc, x0, x1, x2)
+            # Rows that cannot be positive anywhere on [0, sc] are left out of the end check and
+            # the bisection; a positive maximum is then always a live row's (see _live_rows).
+            live = self._live_rows(q0, q1, q2, t0, t1, t2, sc, x0, x1, x2) if sc > 0 else []
+            if live:
+                worst_end, k_end = self._end_worst(q0, q1, q2, t0, t1, t2, sc, x0, x1, x2, live)
                 if worst_end > 0:
                     end_row = k_end
                     lo, hi = 0.0, sc
-                    live = self._live_rows(q0, q1, q2, t0, t1, t2, sc, x0, x1, x2)
                     order = [k_end, *(j for j in live if j != k_end)]
                     for _ in range(_END_BISECTIONS):
                         mid = 0.5 * (lo + hi)
@@ -519,15 +526,22 @@ class _ScalarReserve:
         x0: float,
         x1: float,
         x2: float,
+        rows_to_check: list[int],
     ) -> tuple[float, int]:
-        """(max row value, its index) of the limits at the period's end, as ReserveShield._end_violation."""
+        """(max row value, its index) over ``rows_to_check`` (ascending) at the period's end.
+
+        The same floats as ReserveShield._end_violation's rows; with every row
+        that can be positive checked, a positive maximum and its (first) index
+        are the batched path's.
+        """
         e0, e1, e2 = q0 + s * (t0 - q0), q1 + s * (t1 - q1), q2 + s * (t2 - q2)
         a0x, a0y = -e2 * e1 - e2 * e2 * self.cx, e2 * e0 - e2 * e2 * self.cy
+        env = self._envelope(self._speeds(e0, e1, e2))
+        rows = self.rows
         worst, k_worst = -math.inf, 0
-        for k, ((r0, r1, rc, d0, d1, d2, _), e) in enumerate(
-            zip(self.rows, self._envelope(self._speeds(e0, e1, e2)), strict=True)
-        ):
-            v = a0x * r0 + a0y * r1 + rc + e + s * (x0 * d0 + x1 * d1 + x2 * d2)
+        for k in rows_to_check:
+            r0, r1, rc, d0, d1, d2, _ = rows[k]
+            v = a0x * r0 + a0y * r1 + rc + env[k] + s * (x0 * d0 + x1 * d1 + x2 * d2)
             if v > worst:
                 worst, k_worst = v, k
         return worst, k_worst
@@ -592,34 +606,54 @@ class _ScalarReserve:
         exactly c0 + c1 s + c2 s²; a torque row adds its envelope term, which
         is at most −k_τ min(τ_p, τ_s (1 − M/Ω_0)) with M the wheel's largest
         |ω| over the interval (at an end: ω is linear in s). A row whose bound
-        stays below −(1e-7 × its terms' size), far beyond float rounding, is
-        negative at every midpoint the bisection can try, so leaving it out
-        changes no decision.
+        stays below −1e-7 × (the size of every term and product in it), eight
+        orders above float rounding, is negative at every scale the end check
+        and the bisection can try, so leaving it out changes no decision.
         """
         u0, u1, u2 = t0 - q0, t1 - q1, t2 - q2
         cx, cy = self.cx, self.cy
         # a0x(s) = −(q2 + s u2)(q1 + s u1) − cx (q2 + s u2)², a0y(s) = (q2 + s u2)(q0 + s u0) − cy (q2 + s u2)².
-        ax = (-q2 * q1 - cx * q2 * q2, -(q2 * u1 + u2 * q1) - 2 * cx * q2 * u2, -u2 * u1 - cx * u2 * u2)
-        ay = (q2 * q0 - cy * q2 * q2, (q2 * u0 + u2 * q0) - 2 * cy * q2 * u2, u2 * u0 - cy * u2 * u2)
-        size_x = abs(ax[0]) + s_hi * (abs(ax[1]) + s_hi * abs(ax[2]))
-        size_y = abs(ay[0]) + s_hi * (abs(ay[1]) + s_hi * abs(ay[2]))
-        w_a = self._speeds(q0, q1, q2)
-        w_b = self._speeds(q0 + s_hi * u0, q1 + s_hi * u1, q2 + s_hi * u2)
+        ax0, ax1, ax2 = -q2 * q1 - cx * q2 * q2, -(q2 * u1 + u2 * q1) - 2 * cx * q2 * u2, -u2 * u1 - cx * u2 * u2
+        ay0, ay1, ay2 = q2 * q0 - cy * q2 * q2, (q2 * u0 + u2 * q0) - 2 * cy * q2 * u2, u2 * u0 - cy * u2 * u2
+        m0, m1, m2 = abs(q0) + s_hi * abs(u0), abs(q1) + s_hi * abs(u1), abs(q2) + s_hi * abs(u2)
         tau_p, tau_s, w0, kt = self.tau_p, self.tau_s, self.w0, self.k_tau
-        env = [-kt * min(tau_p, tau_s * (1.0 - max(abs(a), abs(b)) / w0)) for a, b in zip(w_a, w_b, strict=True)]
+        r = self.r
+        env = []
+        w_top = 0.0
+        for j0, j1, j2 in self.jac:
+            # ω_i is linear in s: its largest |ω_i| on [0, s_hi] is at an end.
+            wa, wb = (
+                abs((q0 * j0 + q1 * j1 + q2 * j2) / r),
+                abs(((q0 + s_hi * u0) * j0 + (q1 + s_hi * u1) * j1 + (q2 + s_hi * u2) * j2) / r),
+            )
+            m = wa if wa > wb else wb
+            w_top = m if m > w_top else w_top
+            line = tau_s * (1.0 - m / w0)
+            env.append(-kt * (line if line < tau_p else tau_p))
         bound = self.no_torque + env + env
+        # One slack for all rows, from the largest coefficients: larger only keeps more rows live.
+        size = (
+            self.r0_max * (m2 * m1 + abs(cx) * m2 * m2)
+            + self.r1_max * (m2 * m0 + abs(cy) * m2 * m2)
+            + self.rc_max
+            + kt * (tau_p + tau_s * (1.0 + w_top / w0))
+            + s_hi * self.d_max * (abs(x0) + abs(x1) + abs(x2))
+        )
+        slack = 1e-7 * size + 1e-12
         live = []
         for k, ((r0, r1, rc, d0, d1, d2, _), e) in enumerate(zip(self.rows, bound, strict=True)):
-            g1 = x0 * d0 + x1 * d1 + x2 * d2
-            c0 = r0 * ax[0] + r1 * ay[0] + rc + e
-            c1 = r0 * ax[1] + r1 * ay[1] + g1
-            c2 = r0 * ax[2] + r1 * ay[2]
-            top = max(c0, c0 + s_hi * (c1 + s_hi * c2))
+            c0 = r0 * ax0 + r1 * ay0 + rc + e
+            c1 = r0 * ax1 + r1 * ay1 + (x0 * d0 + x1 * d1 + x2 * d2)
+            c2 = r0 * ax2 + r1 * ay2
+            top = c0 + s_hi * (c1 + s_hi * c2)
+            if c0 > top:
+                top = c0
             if c2 < 0 and 0 < -c1 < -2 * c2 * s_hi:  # the vertex lies inside (0, s_hi)
                 sv = -c1 / (2 * c2)
-                top = max(top, c0 + sv * (c1 + sv * c2))
-            size = abs(r0) * size_x + abs(r1) * size_y + abs(rc) + abs(e) + s_hi * abs(g1)
-            if top + 1e-7 * size + 1e-12 >= 0:
+                vertex = c0 + sv * (c1 + sv * c2)
+                if vertex > top:
+                    top = vertex
+            if top + slack >= 0:
                 live.append(k)
         return live
 
