@@ -82,6 +82,11 @@ class SimConfig:
         speed_ki: integral gain of the wheel speed controller [N m per rad]
             (torque per radian of accumulated speed error).
         wall_friction: Coulomb friction between the chassis bumper and walls or obstacles.
+        bumper_stop: a chassis contact latches an emergency stop, as a real base's
+            bumper switch does: every drive's torque is cut to zero until the next
+            reset, so the wheels coast. Without it the drives keep pushing into the
+            wall with up to μ_s N per wheel, and a tall robot can tip over backward
+            from that alone (the pushing wheels' traction acts at floor level).
     """
 
     control_dt: float = 0.02
@@ -93,6 +98,7 @@ class SimConfig:
     speed_kp: float = 80.0
     speed_ki: float = 500.0
     wall_friction: float = 0.3
+    bumper_stop: bool = True
 
     def __post_init__(self) -> None:
         require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
@@ -393,6 +399,9 @@ class Simulator:
         self._contacts += 1  # the chassis state must be re-read: pymunk changed it
         if self._hit != "obstacle":
             self._hit = data
+        if self.config.bumper_stop:
+            # The substep loops re-read the envelope after a contact: zero torque, wheels coast.
+            self._peak = (0.0,) * self._n
 
     # ------------------------------------------------------------ precomputation
     def _prepare(self) -> None:
@@ -687,6 +696,7 @@ class Simulator:
                 vxw, vyw = v.x, v.y
                 wz = getw(body)
                 th = geta(body)
+                peak = self._peak  # a bumper stop cuts the drives
             # Body axes at the END of the substep (pymunk turns the body by ω_new dt after we
             # set the velocity): rolling then holds in the frame the next substep sees, and the
             # centripetal ω × v force is a traction impulse like any other.
@@ -822,6 +832,7 @@ class Simulator:
                 vxw, vyw = v.x, v.y
                 wz = getw(body)
                 th = geta(body)
+                p0, p1, p2 = self._peak  # a bumper stop cuts the drives
             th_end = th + (wz + dw_prev) * dt  # see _simulate
             ct, st = cos(th_end), sin(th_end)
             ux = ct * vxw + st * vyw

@@ -362,3 +362,32 @@ def test_unrolled_three_wheel_kernel_matches_generic(tall, model_matching):
         assert np.array_equal(ra.sliding, rb.sliding) and np.array_equal(ra.saturated, rb.saturated)
         for name in ("pose", "twist", "wheel_speeds", "loads", "forces", "torques", "odom_pose"):
             assert getattr(ra, name) == pytest.approx(getattr(rb, name), abs=1e-9), name
+
+
+def test_bumper_stop_cuts_the_drives_after_a_contact():
+    import numpy as np
+
+    from kiwi_env import load_robot
+    from kiwi_env.mechanics import wheel_speeds
+    from kiwi_env.sim import SimConfig, Simulator
+
+    spec = load_robot("kiwi_tall")
+    for stop in (True, False):
+        sim = Simulator(spec, SimConfig(bumper_stop=stop))
+        sim.reset(pose=(2.4, 0.0, 0.0), twist=(1.0, 0.0, 0.0))
+        push = wheel_speeds(spec, np.array([1.0, 0.0, 0.0]))
+        rep = sim.step(push)
+        for _ in range(30):
+            if rep.collided:
+                break
+            rep = sim.step(push)
+        assert rep.collided
+        for _ in range(5):
+            rep = sim.step(push)
+        if stop:
+            assert np.all(rep.torques == 0.0), "the drives must be cut after a bumper contact"
+        else:
+            assert np.any(np.abs(rep.torques) > 0.1), "without the bumper stop the drives keep pushing"
+        sim.reset(pose=(0.0, 0.0, 0.0))
+        rep = sim.step(push)
+        assert np.any(np.abs(rep.torques) > 0.1), "reset re-arms the drives"
