@@ -1,0 +1,125 @@
+"""Learning curves of ``kiwi train`` runs: ``python -m agents.curves RUN_DIR ...``.
+
+Reads the ``curves.json`` that ``kiwi train`` writes in every run folder and
+draws three panels against training timesteps: the periodic evaluation's
+success rate, its mean time-to-goal over successful episodes, and the
+cumulative violations counted during training (tipovers + sliding-wheel
+steps + collisions, symmetric-log scale). One colour per shield; each seed a
+thin line, their mean a thick one.
+
+With no RUN_DIR it reads ``policies/*/`` and ``runs/curves/*/`` (the shipped
+policies and the extra seeds of docs/training.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DEFAULT_GLOBS", "load_curves", "main", "plot_curves"]
+
+DEFAULT_GLOBS: tuple[str, ...] = ("policies/*/curves.json", "runs/curves/*/curves.json")
+SHIELD_ORDER: tuple[str, ...] = ("reserve", "constant-safe", "none")
+COLOURS: dict[str, str] = {"reserve": "tab:green", "constant-safe": "tab:blue", "none": "tab:red"}
+PANELS: tuple[tuple[str, str], ...] = (
+    ("success_rate", "eval success rate"),
+    ("time_to_goal_mean", "eval time-to-goal [s]"),
+    ("cumulative_violations", "training violations (cumulative)"),
+)
+
+
+def load_curves(paths: Sequence[str | Path]) -> dict[str, list[dict[str, Any]]]:
+    """``{shield: [curves.json content, ...]}`` from run folders or curves.json paths."""
+    runs: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for p in paths:
+        f = Path(p)
+        f = f / "curves.json" if f.is_dir() else f
+        if not f.is_file():
+            raise FileNotFoundError(f"{f}: no curves.json (is it a kiwi train output folder?)")
+        data = json.loads(f.read_text())
+        data["path"] = str(f)
+        runs[data["shield"]].append(data)
+    return dict(runs)
+
+
+def _series(run: dict[str, Any], key: str) -> tuple[np.ndarray, np.ndarray]:
+    pts = run["points"]
+    t = np.array([p["timesteps"] for p in pts], dtype=float)
+    y = np.array([math.nan if p[key] is None else p[key] for p in pts], dtype=float)
+    return t, y
+
+
+def plot_curves(runs: dict[str, list[dict[str, Any]]], out: str | Path, title: str | None = None) -> Path:
+    """Draw the three panels for every shield in ``runs`` into ``out`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True)
+    shields = [s for s in SHIELD_ORDER if s in runs] + sorted(set(runs) - set(SHIELD_ORDER))
+    for shield in shields:
+        colour = COLOURS.get(shield)
+        for ax, (key, _) in zip(axes, PANELS, strict=True):
+            ts, ys = [], []
+            for run in runs[shield]:
+                t, y = _series(run, key)
+                ax.plot(t, y, color=colour, alpha=0.3, lw=0.9)
+                ts.append(t)
+                ys.append(y)
+            grid = ts[0]
+            if all(len(t) == len(grid) and np.allclose(t, grid) for t in ts):
+                with np.errstate(invalid="ignore"):
+                    mean = np.nanmean(np.vstack(ys), axis=0) if len(ys) > 1 else ys[0]
+                label = f"{shield} ({len(ys)} seed{'s' if len(ys) > 1 else ''})"
+                ax.plot(grid, mean, color=colour, lw=2.2, label=label)
+    for ax, (key, label) in zip(axes, PANELS, strict=True):
+        ax.set_xlabel("training timesteps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        if key == "success_rate":
+            ax.set_ylim(-0.03, 1.03)
+        if key == "cumulative_violations":
+            ax.set_yscale("symlog", linthresh=10)
+    axes[0].legend(loc="lower right")
+    robots = sorted({r["robot"] for rs in runs.values() for r in rs})
+    fig.suptitle(title or f"PPO on KiwiDrive-v0 ({', '.join(robots)}) through each shield")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``python -m agents.curves [RUN_DIR ...] [--out PNG]``."""
+    p = argparse.ArgumentParser(
+        prog="python -m agents.curves", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("runs", nargs="*", help="kiwi train output folders (default: policies/* and runs/curves/*)")
+    p.add_argument("--out", default="docs/figures/learning_curves.png", help="PNG to write")
+    args = p.parse_args(argv)
+    paths = args.runs or sorted(str(f) for g in DEFAULT_GLOBS for f in Path().glob(g))
+    if not paths:
+        p.error("no runs given and none found in " + ", ".join(DEFAULT_GLOBS))
+    runs = load_curves(paths)
+    out = plot_curves(runs, args.out)
+    for shield, rs in runs.items():
+        finals = ", ".join(
+            f"s{r['seed']}: {r['points'][-1]['success_rate']:.0%} / {r['points'][-1]['time_to_goal_mean']} s"
+            for r in rs
+        )
+        print(f"{shield:14s} final eval success / time-to-goal: {finals}")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

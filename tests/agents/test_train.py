@@ -1,0 +1,173 @@
+"""kiwi train / kiwi evaluate / agents.curves: smoke training, determinism, resume, shipped policies."""
+
+from __future__ import annotations
+
+import glob
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+import torch
+from stable_baselines3 import PPO
+
+from agents.cli import main as kiwi
+from agents.evaluate import evaluate_model
+from agents.train import TrainConfig, latest_checkpoint, load_train_config, train
+from kiwi_env.config import ConfigError, replace
+
+ROOT = Path(__file__).resolve().parents[2]
+POLICIES = ROOT / "policies"
+SHIPPED = ("reserve", "constant-safe", "none")
+
+#: a few thousand steps: 2 envs x 256 steps per update, so losses are logged after every update but the last
+TINY = dict(n_envs=2, n_steps=256, batch_size=128, n_epochs=2, eval_freq=1536, eval_episodes=1, checkpoint_freq=1536)
+
+
+def tiny(**changes) -> TrainConfig:
+    return replace(TrainConfig.load(), **{**TINY, **changes})
+
+
+def _tb_scalars(logdir: Path) -> dict[str, list[float]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (events,) = glob.glob(str(logdir / "tb" / "*" / "events.*"))
+    ea = EventAccumulator(events)
+    ea.Reload()
+    return {tag: [e.value for e in ea.Scalars(tag)] for tag in ea.Tags()["scalars"]}
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke")
+    record = train(tiny(), "reserve", timesteps=3072, seed=3, out=out, progress_bar=False)
+    return out, record
+
+
+def test_smoke_training_writes_everything(smoke):
+    out, record = smoke
+    for name in ("model.zip", "config.yaml", "safety_record.json", "curves.json"):
+        assert (out / name).is_file(), name
+    saved = json.loads((out / "safety_record.json").read_text())
+    assert saved == record
+    assert saved["timesteps"] == 3072 and saved["training"]["timesteps"] == 3072
+    assert saved["training"]["tipovers"] == 0  # the reserve shield never tips
+    assert saved["steps_per_s"] > 0
+    points = json.loads((out / "curves.json").read_text())["points"]
+    assert [p["timesteps"] for p in points] == [1536, 3072]
+    cum = [p["cumulative_violations"] for p in points]
+    assert cum == sorted(cum)
+
+
+def test_smoke_losses_finite_and_safety_logged(smoke):
+    out, _ = smoke
+    scalars = _tb_scalars(out / "logs")
+    for tag in ("train/loss", "train/value_loss", "train/policy_gradient_loss"):
+        assert scalars[tag] and all(math.isfinite(v) for v in scalars[tag]), tag
+    assert "safety/cumulative_slip_steps" in scalars and "safety/cumulative_tipovers" in scalars
+    assert "eval/success_rate" in scalars
+
+
+def test_saved_model_loads_and_acts(smoke):
+    out, _ = smoke
+    import gymnasium as gym
+
+    model = PPO.load(out / "model.zip", device="cpu")
+    env = gym.make("kiwi_env:KiwiDrive-v0", robot="kiwi_tall", shield="reserve")
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (3,) and all(math.isfinite(a) for a in action)
+    assert all(torch.isfinite(p).all() for p in model.policy.parameters())
+    env.step(action)
+
+
+def test_same_seed_same_weights(tmp_path):
+    torch.set_num_threads(1)
+    cfg = tiny(eval_freq=0, eval_episodes=1, checkpoint_freq=0)
+    weights = []
+    for run in ("a", "b", "c"):
+        seed = 7 if run != "c" else 8
+        train(cfg, "none", timesteps=1024, seed=seed, out=tmp_path / run, progress_bar=False, tensorboard=False)
+        weights.append(PPO.load(tmp_path / run / "model.zip", device="cpu").policy.state_dict())
+    a, b, c = weights
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)  # and the seed matters
+
+
+def test_resume_continues_from_the_last_checkpoint(tmp_path):
+    cfg = tiny(eval_freq=512, eval_episodes=1, checkpoint_freq=512)
+    train(cfg, "reserve", timesteps=1024, seed=1, out=tmp_path, progress_bar=False, tensorboard=False)
+    ckpt = latest_checkpoint(tmp_path / "logs")
+    assert ckpt is not None and ckpt.name == "ckpt_000001024.zip"
+    rec = train(cfg, "reserve", timesteps=2048, seed=1, out=tmp_path, resume=True, progress_bar=False)
+    assert rec["timesteps"] == 2048 and rec["training"]["timesteps"] == 2048
+    assert PPO.load(tmp_path / "model.zip").num_timesteps == 2048
+    points = json.loads((tmp_path / "curves.json").read_text())["points"]
+    assert [p["timesteps"] for p in points] == [512, 1024, 1536, 2048]
+
+
+def test_config_refuses_unknown_keys_naming_the_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("n_envs: 2\nlearning_rat: 0.001\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: learning_rat: unknown key"):
+        load_train_config(bad)
+    bad.write_text("reward: {sucess: 3.0}\n")
+    with pytest.raises(ConfigError, match=r"reward\.sucess: unknown reward term"):
+        load_train_config(bad)
+    bad.write_text("n_envs: 3\nn_steps: 100\nbatch_size: 64\n")
+    with pytest.raises(ConfigError, match="batch_size"):
+        load_train_config(bad)
+
+
+def test_saved_config_reloads(smoke):
+    out, _ = smoke
+    cfg = load_train_config(out / "config.yaml")
+    assert cfg.n_envs == TINY["n_envs"] and cfg.n_timesteps == 3072
+
+
+def test_cli_errors_name_the_flag(capsys):
+    assert kiwi(["train", "--shield", "resrve"]) == 2
+    err = capsys.readouterr().err
+    assert "--shield" in err and "reserve" in err and "constant-safe" in err
+    assert kiwi(["evaluate", "no/such/model.zip"]) == 2
+
+
+def test_evaluate_cli_prints_the_figures(smoke, capsys):
+    out, _ = smoke
+    assert kiwi(["evaluate", str(out / "model.zip"), "--episodes", "2", "--json", str(out / "eval.json")]) == 0
+    text = capsys.readouterr().out
+    assert "success rate" in text and "time-to-goal" in text and "tipovers" in text
+    assert json.loads((out / "eval.json").read_text())["episodes"] == 2
+
+
+def test_curves_figure(smoke, tmp_path):
+    from agents.curves import main as curves
+
+    out, _ = smoke
+    png = tmp_path / "curves.png"
+    assert curves([str(out), "--out", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shield", SHIPPED)
+def test_shipped_policy_reaches_the_goal(shield):
+    folder = POLICIES / f"kiwi_tall-{shield}"
+    for name in ("model.zip", "config.yaml", "safety_record.json", "curves.json"):
+        assert (folder / name).is_file(), f"{folder / name} missing: see docs/training.md"
+    r = evaluate_model(folder / "model.zip", episodes=20, seed=0)
+    assert r["shield"] == shield and r["robot"] == "kiwi_tall"
+    record = json.loads((folder / "safety_record.json").read_text())
+    if shield == "none":
+        # Without a shield PPO never learned to reach a goal on kiwi_tall: from rest, a command in a
+        # rear-wheel-driven direction tips the tall robot on the first step, and the policy learned to
+        # end episodes that way (docs/training.md). The shipped policy must be what its record says.
+        assert record["final_eval"]["success_rate"] == 0.0 and record["training"]["successes"] == 0
+        assert r["success_rate"] == 0.0 and r["tipovers"] == 20, r
+        return
+    assert r["success_rate"] >= 0.9, r
+    assert r["tipovers"] == 0, r
+    if shield == "reserve":
+        assert record["training"]["tipovers"] == 0
