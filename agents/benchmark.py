@@ -86,7 +86,8 @@ class BenchmarkConfig:
         robots: robot presets or YAML paths.
         shields: shield names (see :data:`shields.SHIELD_NAMES`).
         agents: ``goto`` (the scripted planner; the path-following variant on
-            obstacle layouts) and/or ``ppo:PATH`` (a trained policy zip).
+            obstacle layouts) and/or ``ppo:PATH`` (a trained policy zip; it runs
+            with the robot and shield it was trained with, on the open arena only).
         directions: number of goal directions in the open arena.
         distances: open-arena move lengths [m].
         heading_deg: start heading in the open arena [deg].
@@ -202,6 +203,37 @@ def _open_scenarios(cfg: BenchmarkConfig) -> list[tuple[str, float, float, tuple
     return out
 
 
+def ppo_path(agent: str) -> Path:
+    """The policy file of a ``ppo:PATH`` agent: PATH as given, else beside the shipped configs.
+
+    A source checkout keeps ``policies/`` next to ``configs/``; a wheel carries both
+    inside ``kiwi_env``. So ``ppo:policies/kiwi_tall-reserve/model.zip`` works from
+    any working directory.
+    """
+    from kiwi_env.config import config_dir
+
+    path = Path(agent.split(":", 1)[1])
+    if path.is_absolute() or path.exists() or path.with_name(path.name + ".zip").exists():
+        return path
+    rooted = config_dir().parent / path
+    return rooted if rooted.exists() or rooted.with_name(rooted.name + ".zip").exists() else path
+
+
+def _agent_runs_on(agent: str, robot: str, shield: str) -> bool:
+    """A ``ppo:PATH`` policy runs only with the robot and shield it was trained with.
+
+    They are read from the ``config.yaml`` that ``kiwi train`` writes beside the
+    model; a policy without one runs with every robot and shield of the suite.
+    """
+    if not agent.startswith("ppo:"):
+        return True
+    from agents.evaluate import trained_with
+
+    meta = trained_with(ppo_path(agent))
+    same_robot = "robot" not in meta or Path(str(meta["robot"])).stem == Path(robot).stem
+    return same_robot and meta.get("shield", shield) == shield
+
+
 def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
     """Every episode of the suite, in a fixed order."""
     tasks: list[Task] = []
@@ -214,6 +246,8 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
                 margin_sets = cfg.margins if (cfg.margins and shield == "reserve") else {"default": {}}
                 for margins, params in margin_sets.items():
                     for agent in cfg.agents:
+                        if not _agent_runs_on(agent, robot, shield):
+                            continue
                         common: dict[str, Any] = {
                             "robot": robot,
                             "shield": shield,
@@ -313,7 +347,7 @@ def _agent(task: Task, env: Any) -> Any:
 
     if task.agent == "goto":
         return PathPlanner.from_env(env) if task.suite == "obstacles" else GotoPlanner.from_env(env)
-    path = task.agent.split(":", 1)[1]
+    path = str(ppo_path(task.agent))
     if path not in _AGENTS:
         _AGENTS[path] = _PPOAgent(path)
     return _AGENTS[path]
@@ -440,12 +474,20 @@ def summarize(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
+def agent_label(agent: str) -> str:
+    """A short name for tables: ``goto``, or ``ppo:`` and the policy's folder (``ppo:kiwi_tall-reserve``)."""
+    if not agent.startswith("ppo:"):
+        return agent
+    path = Path(agent.split(":", 1)[1])
+    return f"ppo:{path.parent.name if path.stem == 'model' and path.parent.name else path.stem}"
+
+
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """The summary as an aligned text table."""
     extra = any(r["fault"] != "none" or r["margins"] != "default" for r in rows)
     head = (
         (f"{'fault':<11} {'margins':<11} " if extra else "")
-        + f"{'robot':<10} {'suite':<9} {'agent':<14} {'shield':<19} {'eps':>4} {'success':>8} {'med TTG':>8} "
+        + f"{'robot':<10} {'suite':<9} {'agent':<24} {'shield':<19} {'eps':>4} {'success':>8} {'med TTG':>8} "
         f"{'mean TTG':>9} {'/ optimum':>9} {'slip st':>8} {'slip ep':>8} {'tipped':>7} {'collided':>8} {'odo err':>8}"
     )
     lines = [head, "-" * len(head)]
@@ -456,7 +498,8 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     for r in rows:
         lines.append(
             (f"{r['fault'][:11]:<11} {r['margins'][:11]:<11} " if extra else "")
-            + f"{r['robot']:<10} {r['suite']:<9} {r['agent'][:14]:<14} {r['shield']:<19} {r['episodes']:>4} "
+            + f"{r['robot']:<10} {r['suite']:<9} {agent_label(r['agent'])[:24]:<24} {r['shield']:<19} "
+            f"{r['episodes']:>4} "
             f"{100 * r['success_rate']:>7.1f}% {num(r['median_ttg']):>8} {num(r['mean_ttg']):>9} "
             f"{num(r['mean_ratio'], '.3f'):>9} {r['slip_steps']:>8} {r['slip_episodes']:>8} {r['tipovers']:>7} "
             f"{r['collisions']:>8} {num(r['mean_odometry_error'], '.3f'):>8}"
@@ -501,7 +544,7 @@ def run_benchmark(
     for robot in cfg.robots:
         load_robot(robot)  # fail early, with the config error, before any process starts
     for agent in cfg.agents:
-        path = Path(agent.split(":", 1)[1]) if agent.startswith("ppo:") else None
+        path = ppo_path(agent) if agent.startswith("ppo:") else None
         if path is not None and not (path.is_file() or path.with_name(path.name + ".zip").is_file()):
             raise ConfigError(
                 "kiwi benchmark", "agents", f"{agent}: no such file; give a model.zip written by kiwi train"

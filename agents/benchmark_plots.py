@@ -29,7 +29,9 @@ def _colour(shield: str) -> str:
 
 
 def _label(shield: str, agent: str) -> str:
-    return shield if agent == "goto" else f"{shield} / {Path(agent.split(':', 1)[-1]).stem}"
+    from agents.benchmark import agent_label
+
+    return shield if agent == "goto" else f"{shield} / {agent_label(agent)}"
 
 
 def plot_time_to_goal(out: Path, records: Sequence[dict[str, Any]]) -> Path:

@@ -20,6 +20,7 @@ def small_config(**over):
     base = dict(
         robots=["kiwi_tall"],
         shields=["reserve", "constant-safe"],
+        agents=["goto"],
         directions=4,
         distances=[1.0],
         obstacle_layouts=1,
@@ -112,3 +113,29 @@ def test_cli_quick_run(tmp_path):
         [sys.executable, "-m", "agents.cli", "benchmark", "--robot", "nosuch"], capture_output=True, text=True
     )
     assert bad.returncode == 2 and "choose one of" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_ppo_agent_runs_with_the_robot_and_shield_it_was_trained_with(tmp_path):
+    policy = tmp_path / "kiwi_tall-reserve" / "model.zip"
+    policy.parent.mkdir()
+    policy.write_bytes(b"")  # only its config.yaml is read when the tasks are laid out
+    (policy.parent / "config.yaml").write_text("run: {shield: reserve, robot: kiwi_tall, env: KiwiDrive-v0, seed: 1}\n")
+    agent = f"ppo:{policy}"
+    cfg = small_config(robots=["kiwi", "kiwi_tall"], agents=["goto", agent])
+    tasks = tasks_for(cfg)
+    ppo = [t for t in tasks if t.agent == agent]
+    assert ppo and {(t.robot, t.shield, t.suite) for t in ppo} == {("kiwi_tall", "reserve", "open")}
+    assert len(ppo) == 4  # the open scenarios only: the policy has no range sensors
+    # without a config.yaml beside it, a policy runs with every robot and shield
+    (policy.parent / "config.yaml").unlink()
+    assert {(t.robot, t.shield) for t in tasks_for(cfg) if t.agent == agent} == {
+        (r, s) for r in ("kiwi", "kiwi_tall") for s in ("reserve", "constant-safe")
+    }
+
+
+def test_agent_labels_are_short():
+    from agents.benchmark import agent_label
+
+    assert agent_label("goto") == "goto"
+    assert agent_label("ppo:policies/kiwi_tall-reserve/model.zip") == "ppo:kiwi_tall-reserve"
+    assert agent_label("ppo:/x/my_policy.zip") == "ppo:my_policy"
