@@ -1,7 +1,11 @@
 # The default time-to-goal suite (kiwi benchmark). SI units; angles in degrees.
 robots: [kiwi, kiwi_tall]
 shields: [reserve, constant-safe, constant-datasheet, none]
-agents: [goto]
+agents:                   # goto: the scripted planner; ppo:PATH runs with the robot/shield it was trained with
+  - goto
+  - ppo:policies/kiwi_tall-reserve/model.zip
+  - ppo:policies/kiwi_tall-constant-safe/model.zip
+  - ppo:policies/kiwi_tall-none/model.zip
 directions: 24            # open arena: goals every 15 degrees from the body's +x (wheel 0)
 distances: [1.0, 3.0]     # [m]
 heading_deg: 0.0          # start heading; start and goal symmetric about the arena centre
