@@ -24,6 +24,10 @@ faults:
   sensing:                       # encoder noise and a one-step command delay
     encoder_noise: 0.3
     command_delay: 1
+  noise_only:                    # the two halves of `sensing`, to tell which one hurts
+    encoder_noise: 0.3
+  delay_only:
+    command_delay: 1
 # Reserve-shield margins (k_mu, k_n, k_tau; 1 = the model's exact boundary), each a run of
 # the `reserve` shield under every fault. Chosen from a sweep (docs/reliability.md, "Faults"):
 margins:
