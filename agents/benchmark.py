@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from agents.jsonio import json_safe
 from kiwi_env.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
 from kiwi_env.spec import load_robot
 from shields import SHIELD_NAMES
@@ -507,26 +508,14 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, np.generic):
-        return _json_safe(x.item())
-    return x
-
-
 def write_outputs(out: Path, cfg: BenchmarkConfig, records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> None:
     """results.json, summary.csv and the figures."""
     out.mkdir(parents=True, exist_ok=True)
     episodes = [{k: r[k] for k in RECORD_FIELDS} for r in records]
     doc = {"schema": 1, "config": asdict(cfg), "record_fields": list(RECORD_FIELDS), "episodes": episodes}
-    (out / "results.json").write_text(json.dumps(_json_safe(doc), indent=1, sort_keys=False) + "\n")
+    (out / "results.json").write_text(json.dumps(json_safe(doc), indent=1, sort_keys=False) + "\n")
     traces = [{k: r[k] for k in ("robot", "shield", "agent", "scenario", "trace")} for r in records if "trace" in r]
-    (out / "traces.json").write_text(json.dumps(_json_safe(traces)) + "\n")
+    (out / "traces.json").write_text(json.dumps(json_safe(traces)) + "\n")
     with (out / "summary.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["robot"])
         writer.writeheader()

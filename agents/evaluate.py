@@ -22,7 +22,8 @@ from typing import Any
 import gymnasium as gym
 import yaml
 
-from agents.train import _check_choices, _write_json, evaluate_policy, require_cli
+from agents.jsonio import write_json
+from agents.train import _check_choices, evaluate_policy, require_cli
 
 __all__ = ["add_parser", "evaluate_model", "trained_with"]
 
@@ -109,7 +110,7 @@ def _main(args: argparse.Namespace) -> int:
     r = evaluate_model(args.model, args.episodes, args.robot, args.shield, args.env, args.seed)
     print(format_result(r))
     if args.json:
-        _write_json(Path(args.json), r)
+        write_json(Path(args.json), r)
     return 0
 
 

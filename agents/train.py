@@ -42,6 +42,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
+from agents.jsonio import json_safe, write_json
 from kiwi_env.config import ConfigError, build, load_yaml, require, resolve_config
 from kiwi_env.spec import load_robot
 from shields import SHIELD_NAMES
@@ -434,7 +435,7 @@ class _Run:
             "wall_time": self.elapsed,
             "eval_time": self.eval_time,
         }
-        _write_json(folder / f"ckpt_{t:09d}.json", state)
+        write_json(folder / f"ckpt_{t:09d}.json", state)
         self.last_checkpoint = t
 
     def restore(self, state: dict[str, Any]) -> None:
@@ -446,21 +447,6 @@ class _Run:
         self.wall_time = float(state["wall_time"])
         self.eval_time = float(state["eval_time"])
         self.t_start = time.perf_counter()
-
-
-def _clean(x: Any) -> Any:
-    """NaN (no successful episode yet) as None, tuples as lists: strict JSON."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    return x
-
-
-def _write_json(path: Path, data: Any) -> None:
-    path.write_text(json.dumps(_clean(data), indent=1) + "\n")
 
 
 def latest_checkpoint(logdir: Path) -> Path | None:
@@ -566,9 +552,9 @@ def train(
     model.save(out / "model.zip")
     if not run.curve or run.curve[-1]["timesteps"] != model.num_timesteps:
         run.evaluate(model, model.num_timesteps)
-    record = _clean(_safety_json(run, model.num_timesteps, shield, robot, env_id, seed))
-    _write_json(out / "safety_record.json", record)
-    _write_json(out / "curves.json", {"shield": shield, "robot": robot, "seed": seed, "points": run.curve})
+    record = json_safe(_safety_json(run, model.num_timesteps, shield, robot, env_id, seed))
+    write_json(out / "safety_record.json", record)
+    write_json(out / "curves.json", {"shield": shield, "robot": robot, "seed": seed, "points": run.curve})
     venv.close()
     eval_env.close()
     return record
