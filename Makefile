@@ -17,12 +17,15 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e ".[train,dev,video]"
 	touch $(STAMP)
 
-bench: $(STAMP)  ## the time-to-goal benchmark on its default config
-	$(BIN)/kiwi benchmark
+bench: $(STAMP)  ## the time-to-goal benchmark on its default config (results identical for any --workers)
+	$(BIN)/kiwi benchmark --workers 2
 
 test: $(STAMP)  ## lint, then the whole test suite
 	$(BIN)/ruff check .
 	$(BIN)/pytest -q -n 2
+
+perf: $(STAMP)  ## kiwi perf (make peer-venv first for the gym-pusht peer)
+	$(BIN)/kiwi perf
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -650,9 +650,10 @@ def _main(args: argparse.Namespace) -> int:
         progress_bar=not args.no_progress,
     )
     ev, tr = rec["final_eval"], rec["training"]
+    ttg = "-" if ev["time_to_goal_mean"] is None else f"{ev['time_to_goal_mean']:.3f}"
     print(
         f"{rec['shield']}: {rec['timesteps']} steps in {rec['wall_time_s']} s ({rec['steps_per_s']} steps/s); "
-        f"eval success {ev['success_rate']:.0%}, time-to-goal {ev['time_to_goal_mean']} s; training violations: "
+        f"eval success {ev['success_rate']:.0%}, time-to-goal {ttg} s; training violations: "
         f"{tr['tipovers']} tipovers, {tr['slip_steps']} sliding-wheel steps, {tr['collisions']} collisions"
     )
     return 0
