@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import warnings
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -76,7 +77,8 @@ def plot_curves(runs: dict[str, list[dict[str, Any]]], out: str | Path, title: s
                 ys.append(y)
             grid = ts[0]
             if all(len(t) == len(grid) and np.allclose(t, grid) for t in ts):
-                with np.errstate(invalid="ignore"):
+                with warnings.catch_warnings():  # a shield with no success yet has no time-to-goal: NaN
+                    warnings.simplefilter("ignore", RuntimeWarning)
                     mean = np.nanmean(np.vstack(ys), axis=0) if len(ys) > 1 else ys[0]
                 label = f"{shield} ({len(ys)} seed{'s' if len(ys) > 1 else ''})"
                 ax.plot(grid, mean, color=colour, lw=2.2, label=label)
@@ -98,6 +100,10 @@ def plot_curves(runs: dict[str, list[dict[str, Any]]], out: str | Path, title: s
     return out
 
 
+def _fmt(x: float | None) -> str:
+    return "-" if x is None or math.isnan(x) else f"{x:.3f}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``python -m agents.curves [RUN_DIR ...] [--out PNG]``."""
     p = argparse.ArgumentParser(
@@ -113,7 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = plot_curves(runs, args.out)
     for shield, rs in runs.items():
         finals = ", ".join(
-            f"s{r['seed']}: {r['points'][-1]['success_rate']:.0%} / {r['points'][-1]['time_to_goal_mean']} s"
+            f"s{r['seed']}: {r['points'][-1]['success_rate']:.0%} / {_fmt(r['points'][-1]['time_to_goal_mean'])} s"
             for r in rs
         )
         print(f"{shield:14s} final eval success / time-to-goal: {finals}")
