@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents.jsonio import json_safe
+from agents.jsonio import write_json
 from kiwi_env.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
 from kiwi_env.spec import load_robot
 from shields import SHIELD_NAMES
@@ -204,6 +204,11 @@ def _open_scenarios(cfg: BenchmarkConfig) -> list[tuple[str, float, float, tuple
     return out
 
 
+def _policy_exists(path: Path) -> bool:
+    """SB3 loads ``PATH`` or ``PATH.zip``."""
+    return path.is_file() or path.with_name(path.name + ".zip").is_file()
+
+
 def ppo_path(agent: str) -> Path:
     """The policy file of a ``ppo:PATH`` agent: PATH as given, else beside the shipped configs.
 
@@ -214,25 +219,25 @@ def ppo_path(agent: str) -> Path:
     from kiwi_env.config import config_dir
 
     path = Path(agent.split(":", 1)[1])
-    if path.is_absolute() or path.exists() or path.with_name(path.name + ".zip").exists():
+    if path.is_absolute() or _policy_exists(path):
         return path
     rooted = config_dir().parent / path
-    return rooted if rooted.exists() or rooted.with_name(rooted.name + ".zip").exists() else path
+    return rooted if _policy_exists(rooted) else path
 
 
-def _agent_runs_on(agent: str, robot: str, shield: str) -> bool:
-    """A ``ppo:PATH`` policy runs only with the robot and shield it was trained with.
-
-    They are read from the ``config.yaml`` that ``kiwi train`` writes beside the
-    model; a policy without one runs with every robot and shield of the suite.
-    """
-    if not agent.startswith("ppo:"):
-        return True
+def _trained_on(agents: Sequence[str]) -> dict[str, tuple[str | None, str | None]]:
+    """(robot stem, shield) each ``ppo:PATH`` agent was trained with, from the ``config.yaml``
+    ``kiwi train`` writes beside the model; None where it does not say (the policy then
+    runs with every robot or shield of the suite)."""
     from agents.evaluate import trained_with
 
-    meta = trained_with(ppo_path(agent))
-    same_robot = "robot" not in meta or Path(str(meta["robot"])).stem == Path(robot).stem
-    return same_robot and meta.get("shield", shield) == shield
+    out: dict[str, tuple[str | None, str | None]] = {}
+    for agent in agents:
+        if agent.startswith("ppo:"):
+            meta = trained_with(ppo_path(agent))
+            robot = Path(str(meta["robot"])).stem if "robot" in meta else None
+            out[agent] = (robot, meta.get("shield"))
+    return out
 
 
 def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
@@ -240,6 +245,7 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
     tasks: list[Task] = []
     opens = _open_scenarios(cfg)
     faults = cfg.faults or {"none": {}}
+    trained = _trained_on(cfg.agents)  # a ppo:PATH policy runs only with the robot and shield it was trained with
     for robot in cfg.robots:
         for fault, fault_opts in faults.items():
             env_options = {**cfg.env_options, "faults": fault_opts} if fault_opts else dict(cfg.env_options)
@@ -247,7 +253,8 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
                 margin_sets = cfg.margins if (cfg.margins and shield == "reserve") else {"default": {}}
                 for margins, params in margin_sets.items():
                     for agent in cfg.agents:
-                        if not _agent_runs_on(agent, robot, shield):
+                        t_robot, t_shield = trained.get(agent, (None, None))
+                        if t_robot not in (None, Path(robot).stem) or t_shield not in (None, shield):
                             continue
                         common: dict[str, Any] = {
                             "robot": robot,
@@ -513,9 +520,9 @@ def write_outputs(out: Path, cfg: BenchmarkConfig, records: list[dict[str, Any]]
     out.mkdir(parents=True, exist_ok=True)
     episodes = [{k: r[k] for k in RECORD_FIELDS} for r in records]
     doc = {"schema": 1, "config": asdict(cfg), "record_fields": list(RECORD_FIELDS), "episodes": episodes}
-    (out / "results.json").write_text(json.dumps(json_safe(doc), indent=1, sort_keys=False) + "\n")
+    write_json(out / "results.json", doc)
     traces = [{k: r[k] for k in ("robot", "shield", "agent", "scenario", "trace")} for r in records if "trace" in r]
-    (out / "traces.json").write_text(json.dumps(json_safe(traces)) + "\n")
+    write_json(out / "traces.json", traces, indent=None)
     with (out / "summary.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["robot"])
         writer.writeheader()
@@ -533,8 +540,7 @@ def run_benchmark(
     for robot in cfg.robots:
         load_robot(robot)  # fail early, with the config error, before any process starts
     for agent in cfg.agents:
-        path = ppo_path(agent) if agent.startswith("ppo:") else None
-        if path is not None and not (path.is_file() or path.with_name(path.name + ".zip").is_file()):
+        if agent.startswith("ppo:") and not _policy_exists(ppo_path(agent)):
             raise ConfigError(
                 "kiwi benchmark", "agents", f"{agent}: no such file; give a model.zip written by kiwi train"
             )
