@@ -19,11 +19,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import yaml
 
 from agents.jsonio import write_json
-from agents.train import _check_choices, evaluate_policy, require_cli
+from agents.train import _check_choices, evaluate_policy, make_env, require_cli
 
 __all__ = ["add_parser", "evaluate_model", "trained_with"]
 
@@ -66,7 +65,7 @@ def evaluate_model(
     _check_choices(shield, env_id, robot, "kiwi evaluate")
     torch.set_num_threads(1)
     policy = PPO.load(path, device="cpu")
-    env = gym.make(f"kiwi_env:{env_id}", robot=robot, shield=shield, shield_params=params or None)
+    env = make_env(robot, shield, env_id, shield_params=params)
     try:
         result = evaluate_policy(policy, env, episodes, seed)
     finally:

@@ -80,7 +80,7 @@ class PolicyKwargs:
 
     net_arch: tuple[int, ...] = (64, 64)
     activation_fn: Literal["tanh", "relu"] = "tanh"
-    log_std_init: float = 0.0
+    log_std_init: float = -0.5
     ortho_init: bool = True
     goal_features: bool = True
 
@@ -91,6 +91,8 @@ class PolicyKwargs:
 @dataclass(frozen=True)
 class TrainConfig:
     """PPO hyper-parameters and the training loop (``configs/train/*.yaml``).
+
+    The defaults are the shipped ``configs/train/ppo.yaml`` (a test keeps them equal).
 
     Attributes:
         n_timesteps: default training length [env steps] (``--timesteps`` overrides).
@@ -118,14 +120,14 @@ class TrainConfig:
         torch_threads: ``torch.set_num_threads`` (1 is fastest for small MLPs on small machines).
     """
 
-    n_timesteps: int = 1_000_000
+    n_timesteps: int = 300_000
     policy: str = "MlpPolicy"
     n_envs: int = 8
     n_steps: int = 256
     batch_size: int = 256
     n_epochs: int = 10
     learning_rate: float = 3e-4
-    lr_schedule: Literal["constant", "linear"] = "constant"
+    lr_schedule: Literal["constant", "linear"] = "linear"
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -527,7 +529,7 @@ def train(
         return make_env(robot, shield, env_id, cfg.reward, cfg.shield_params, **cfg.env_options)
 
     venv = DummyVecEnv([env_fn] * cfg.n_envs)
-    eval_env = gym.make(f"kiwi_env:{env_id}", robot=robot, shield=shield, shield_params=cfg.shield_params or None)
+    eval_env = make_env(robot, shield, env_id, shield_params=cfg.shield_params)  # default reward and options
     run = _Run(out, logdir, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET, verbose=not progress_bar)
     tb = str(logdir / "tb") if tensorboard else None
     ckpt = latest_checkpoint(logdir) if resume else None

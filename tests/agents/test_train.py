@@ -171,3 +171,7 @@ def test_shipped_policy_reaches_the_goal(shield):
     assert r["tipovers"] == 0, r
     if shield == "reserve":
         assert record["training"]["tipovers"] == 0
+
+
+def test_config_defaults_are_the_shipped_yaml():
+    assert TrainConfig() == TrainConfig.load()
