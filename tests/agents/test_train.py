@@ -175,3 +175,17 @@ def test_shipped_policy_reaches_the_goal(shield):
 
 def test_config_defaults_are_the_shipped_yaml():
     assert TrainConfig() == TrainConfig.load()
+
+
+def test_kiwi_train_cli_as_documented_with_progress_bar(tmp_path, capsys):
+    """`kiwi train` as the docs show it, progress bar on (SB3 needs rich and tqdm for it)."""
+    cfg = tmp_path / "tiny.yaml"
+    import yaml
+
+    cfg.write_text(yaml.safe_dump({**TrainConfig.load().to_dict(), **TINY}, sort_keys=False))
+    code = kiwi(
+        ["train", "--shield", "reserve", "--timesteps", "1536", "--config", str(cfg), "--out", str(tmp_path / "o")]
+    )
+    assert code == 0
+    assert (tmp_path / "o" / "model.zip").is_file()
+    assert "eval success" in capsys.readouterr().out
