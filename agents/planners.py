@@ -72,6 +72,7 @@ class GotoPlanner:
         self.heading_gain = heading_gain
         self.axis_max = axis_maxima(spec)
         self.box: LimitBox | None = None
+        shield = getattr(shield, "core", shield)  # the shield core behind its state estimator
         if isinstance(shield, ConstantLimitShield):
             self.box = shield.box
         elif not isinstance(shield, ReserveShield):

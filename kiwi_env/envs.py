@@ -25,7 +25,7 @@ from kiwi_env.layout import Obstacle, random_layout
 from kiwi_env.mechanics import twist_from_wheel_speeds
 from kiwi_env.sim import SimConfig, Simulator, StepReport
 from kiwi_env.spec import RobotSpec, load_robot
-from shields import BINDING_NAMES, Shield, make_shield
+from shields import BINDING_NAMES, Shield, make_pipeline
 from shields.constant import axis_maxima
 
 __all__ = ["EnvConfig", "FaultConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", "RewardWeights"]
@@ -263,10 +263,12 @@ class KiwiDriveEnv(gym.Env):
 
     Args:
         robot: preset name, YAML path or :class:`RobotSpec`.
-        shield: a :func:`shields.make_shield` name or a shield object.
+        shield: a :func:`shields.make_shield` name or a shield object; either runs
+            behind its state estimator (:func:`shields.make_pipeline`), reset with the env.
         render_mode: ``"rgb_array"`` or ``"human"``.
         config: an :class:`EnvConfig`, a mapping, or a ``configs/envs`` preset/path.
-        shield_params: parameters for :func:`shields.make_shield` (e.g. margins).
+        shield_params: parameters for :func:`shields.make_pipeline`: the shield's
+            (e.g. margins) and its estimator's (``feedback``, ``command_delay``, ``encoder_noise``, ...).
         **options: any :class:`EnvConfig` field, overriding ``config``.
     """
 
@@ -317,11 +319,12 @@ class KiwiDriveEnv(gym.Env):
 
     # ----------------------------------------------------------------- set-up
     def _make_shield(self, shield: str | Shield, params: Mapping[str, Any]) -> Shield:
-        if isinstance(shield, str):
-            return make_shield(shield, self.spec_robot, **params)
-        if not hasattr(shield, "filter"):
+        """The shield behind its state estimator (``shield_params`` may hold the estimator's options too)."""
+        if not isinstance(shield, str) and not hasattr(shield, "filter"):
             raise ConfigError("gym.make", "shield", f"expected a shield name or an object with .filter, got {shield!r}")
-        return shield
+        if not isinstance(shield, str) and params:
+            raise ConfigError("gym.make", "shield_params", "only for a shield given by name")
+        return make_pipeline(shield, self.spec_robot, **params)
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.spec_robot.n_wheels
@@ -350,6 +353,9 @@ class KiwiDriveEnv(gym.Env):
             self.obstacles = tuple(obs_opt) if obs_opt is not None else self._draw_obstacles(start, goal)
         self.sim.set_obstacles(self.obstacles)
         self._report = self.sim.reset(pose=start)
+        reset_shield = getattr(self.shield, "reset", None)
+        if reset_shield is not None:
+            reset_shield()  # a shield with memory (its state estimator) starts each episode afresh
         self._arm_faults()
         self._prev_action = np.zeros(3)
         self._last = {"lam": math.inf, "sigma": math.inf}

@@ -13,19 +13,25 @@ from kiwi_env.config import ConfigError, build
 from kiwi_env.spec import RobotSpec, load_robot
 from shields.base import BINDING_NAMES, Shield, ShieldReport, ShieldResult
 from shields.constant import ConstantLimitShield, LimitBox, NoShield, datasheet_box, safe_box
+from shields.estimator import FEEDBACK_MODES, EstimatorConfig, StateEstimator
+from shields.pipeline import EstimatedShield
 from shields.reserve import (
-    SHIELD_DEFAULT_MARGINS,
     Margins,
     ReserveShield,
     acceleration_reserve,
     acceleration_reserve_detail,
+    coasting_accel,
+    shield_margins,
     velocity_reserve,
 )
 
 __all__ = [
     "BINDING_NAMES",
+    "FEEDBACK_MODES",
     "SHIELD_NAMES",
     "ConstantLimitShield",
+    "EstimatedShield",
+    "EstimatorConfig",
     "LimitBox",
     "Margins",
     "NoShield",
@@ -33,11 +39,15 @@ __all__ = [
     "Shield",
     "ShieldReport",
     "ShieldResult",
+    "StateEstimator",
     "acceleration_reserve",
     "acceleration_reserve_detail",
+    "coasting_accel",
     "datasheet_box",
+    "make_pipeline",
     "make_shield",
     "safe_box",
+    "shield_margins",
     "velocity_reserve",
 ]
 
@@ -47,11 +57,8 @@ def _reserve(spec: RobotSpec, **params: Any) -> Shield:
     if margins is None and not params:
         return ReserveShield(spec)  # the shield's default margins
     if margins is None or isinstance(margins, dict):
-        base = {
-            "k_mu": SHIELD_DEFAULT_MARGINS.k_mu,
-            "k_n": SHIELD_DEFAULT_MARGINS.k_n,
-            "k_tau": SHIELD_DEFAULT_MARGINS.k_tau,
-        }
+        default = shield_margins(spec)
+        base = {"k_mu": default.k_mu, "k_n": default.k_n, "k_tau": default.k_tau}
         margins = build(Margins, {**base, **(margins or {}), **params}, "make_shield('reserve')")
     elif params:
         raise ConfigError(
@@ -96,6 +103,9 @@ _FACTORIES: dict[str, Callable[..., Shield]] = {
 SHIELD_NAMES: tuple[str, ...] = tuple(_FACTORIES)
 
 
+_ESTIMATOR_KEYS = ("feedback", "command_delay", "encoder_noise", "tracking_noise", "deadband")
+
+
 def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
     """Build a shield by name for a robot.
 
@@ -103,12 +113,45 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
         name: one of :data:`SHIELD_NAMES`.
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
         **params: shield parameters (``k_mu``, ``k_n``, ``k_tau`` or ``margins`` for
-            ``reserve``, each defaulting to :data:`SHIELD_DEFAULT_MARGINS`, i.e.
-            k_mu = 0.9; ``scale_velocities`` for the constant ones).
+            ``reserve``, each defaulting to :func:`shield_margins` of the spec;
+            ``scale_velocities`` for the constant ones).
+
+    Returns:
+        The pure shield core: it plans from the twist it is given. Put it behind
+        its state estimator with :func:`make_pipeline` to run it on a robot.
 
     Raises:
         ConfigError: an unknown name (the message lists the valid ones) or parameter.
     """
     if name not in _FACTORIES:
         raise ConfigError("shield", "", f"unknown shield {name!r}; choose one of: {', '.join(SHIELD_NAMES)}")
+    for key in _ESTIMATOR_KEYS:
+        if key in params:
+            raise ConfigError(
+                f"make_shield({name!r})",
+                key,
+                "a state-estimator option: give it to make_pipeline or the env's shield_params",
+            )
     return _FACTORIES[name](load_robot(spec), **params)
+
+
+def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> EstimatedShield:
+    """A shield behind its state estimator: what runs on a robot every control period (and in the env).
+
+    Args:
+        name: one of :data:`SHIELD_NAMES`, or a shield object to put behind the estimator.
+        spec: a :class:`RobotSpec`, a preset name or a YAML path.
+        **params: the shield's own parameters (see :func:`make_shield`) and the
+            estimator's (:class:`EstimatorConfig`): ``feedback`` (default
+            ``open_loop``), ``command_delay``, ``encoder_noise``, ``tracking_noise``, ``deadband``.
+
+    Raises:
+        ConfigError: an unknown shield, parameter, feedback mode, or a bad value (names the field).
+    """
+    est = {k: params.pop(k) for k in _ESTIMATOR_KEYS if k in params}
+    label = name if isinstance(name, str) else getattr(name, "name", "shield")
+    config = build(EstimatorConfig, est, f"shield {label!r}")
+    core = make_shield(name, spec, **params) if isinstance(name, str) else name
+    if isinstance(core, EstimatedShield):
+        core = core.core
+    return EstimatedShield(core, config)

@@ -21,13 +21,14 @@ from kiwi_env.spec import RobotSpec
 from shields.base import BINDING_NAMES, ShieldResult, finish, result_for_one, sanitize_state
 
 __all__ = [
-    "SHIELD_DEFAULT_MARGINS",
     "Margins",
     "ReserveShield",
     "acceleration_reserve",
     "acceleration_reserve_detail",
+    "coasting_accel",
     "constraint_labels",
     "constraint_values",
+    "shield_margins",
     "tight_scales",
     "velocity_reserve",
 ]
@@ -41,7 +42,8 @@ class Margins:
 
     Attributes:
         k_mu: use μ_s · k_mu as the grip (0 < k_mu <= 1).
-        k_n: require N_i >= (1 − k_n) m g / n instead of N_i >= 0 (0 <= k_n <= 1).
+        k_n: require N_i >= (1 − k_n) N_i,static instead of N_i >= 0 (0 <= k_n <= 1): a floor
+            at a fraction of each wheel's static load (m g / n each for a centred CoG).
         k_tau: scale the motor envelope by k_tau (0 < k_tau <= 1).
     """
 
@@ -57,16 +59,31 @@ class Margins:
 
 _NOMINAL = Margins()
 
-#: The shield's default: 10 % below the static grip. MODEL.md's default is the
-#: exact boundary (all margins 1), and λ/σ keep it; but with μ_k < μ_s the
-#: exact slip boundary is unstable in the simulator (and on a real floor): the
-#: smallest transient starts a slide, the kinetic force is then below what the
-#: shield planned with, and the wheel keeps sliding. Measured (sliding steps):
-#: benchmark open-arena moves (kiwi_tall, 12 directions x 3 m, goto) 543 at
-#: k_mu = 1, 0 at 0.95 and 0.9; the env test's corner-pushing policy (20 seeds,
-#: spinning at full rate) 2 at 0.95 (a direction reversal's drive transient on
-#: a lightly loaded wheel), 0 at 0.9. Time to goal: 2.44 s at 0.95, 2.47 s at 0.9.
-SHIELD_DEFAULT_MARGINS = Margins(k_mu=0.9)
+#: Grip planned below the kinetic friction, as a fraction of μ_k/μ_s (see :func:`shield_margins`).
+GRIP_RECOVERY = 0.98
+#: The planned floor on each wheel's normal load, as a fraction of its static load.
+LOAD_FLOOR = 0.3
+#: Torque headroom left to the speed controllers' tracking error.
+TORQUE_HEADROOM = 0.05
+
+
+def shield_margins(spec: RobotSpec) -> Margins:
+    """The reserve shield's default margins, derived from the spec (docs/model.md, "Shield margins").
+
+    * k_mu = 0.98 μ_k/μ_s: a wheel that begins to slide has only μ_k N; a plan
+      at or below it lets the wheel grip again instead of sliding on (with
+      μ_k < μ_s the exact slip boundary is unstable: once sliding, a wheel
+      planned at 0.9 μ_s N keeps sliding).
+    * k_n = 1 − 0.3: every planned normal load stays above 30 % of its static
+      load, so the drives' transients and load-transfer lag never lift a wheel.
+    * k_tau = 0.95: 5 % of the motor envelope is left to the speed controller,
+      which needs torque beyond the plan to correct its tracking error.
+
+    MODEL.md's λ and σ keep the exact boundary (``Margins()``); these are the shield's.
+    """
+    ratio = spec.ground.mu_kinetic / spec.ground.mu_static
+    return Margins(k_mu=GRIP_RECOVERY * ratio, k_n=1.0 - LOAD_FLOOR, k_tau=1.0 - TORQUE_HEADROOM)
+
 
 #: Bisection steps of the end-of-period check (scale resolution 2^-12).
 _END_BISECTIONS = 12
@@ -92,7 +109,7 @@ def _table(spec: RobotSpec, margins: Margins) -> _Table:
     mp = mechanics.linear_maps(spec)
     n = spec.n_wheels
     mu = spec.ground.mu_static * margins.k_mu
-    n_min = (1.0 - margins.k_n) * spec.weight / n
+    n_min = (1.0 - margins.k_n) * mp.load_const  # a fraction of each wheel's static load
     g0_a0 = np.vstack(
         [
             -mp.load_a0,  # N_min − N <= 0 (first: a lifting wheel also ties with its slip rows)
@@ -230,20 +247,44 @@ def velocity_reserve(spec: RobotSpec, q: np.ndarray) -> np.ndarray | float:
     return lam.item() if lam.ndim == 0 else lam
 
 
+def coasting_accel(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
+    """The body acceleration that needs no traction at twist q: the CoG keeps its world velocity, ω its value.
+
+    With a = a0(q) + S ξ = 0 and α = 0: ξ = (ω v_y + ω² c_x, −ω v_x + ω² c_y, 0), shape (..., 3).
+    Every wheel then carries F_i = 0 and its static load, so the slip and tipover
+    rows hold whatever the twist (the motors only turn their wheels' inertia).
+    """
+    q = np.asarray(q, dtype=float)
+    a0 = mechanics.velocity_accel(spec, q)
+    return np.concatenate([-a0, np.zeros_like(a0[..., :1])], axis=-1)
+
+
 class ReserveShield:
     """MODEL.md's shield step: scale the command by λ, then the acceleration by σ.
 
     1. q_t = min(1, λ(q_c)) q_c; 2. ξ = (q_t − q)/T; 3. ξ' = min(1, σ(q, ξ)) ξ;
     4. q_next = q + T ξ', ω_set = J q_next / r.
 
-    Where the state is already infeasible (σ = 0), the shield brakes toward
-    rest as hard as the limits that still hold allow, rather than holding an
-    infeasible twist. A non-finite state commands a stop.
+    Two additions make the step hold over a whole control period (docs/model.md,
+    "The shield step over a period"):
+
+    * **End of the period**: the limits must also hold at q_next, both with ξ'
+      applied and with no acceleration at all (so every acceleration between 0
+      and ξ', and so the drives' lagging transient from one plan to the next,
+      stays feasible, and the robot never enters a twist it cannot hold). Where
+      that fails the scale is bisected.
+    * **Recovery**: where the state already violates a limit at ξ = 0 (σ = 0),
+      the shield starts from the *coasting* acceleration (the one that needs no
+      traction: the CoG keeps its world velocity) and brakes toward rest from
+      there as hard as every limit that holds at coasting allows. The violated
+      rows are relieved at once instead of being ignored.
+
+    A non-finite state commands a stop.
 
     Args:
         spec: the robot.
         margins: optional :class:`Margins` (k_mu, k_n, k_tau); default
-            :data:`SHIELD_DEFAULT_MARGINS` (k_mu = 0.9). ``Margins()`` is the
+            :func:`shield_margins` (derived from the spec). ``Margins()`` is the
             exact model boundary.
     """
 
@@ -251,7 +292,7 @@ class ReserveShield:
 
     def __init__(self, spec: RobotSpec, margins: Margins | None = None) -> None:
         self.spec = spec
-        self.margins = SHIELD_DEFAULT_MARGINS if margins is None else margins
+        self.margins = shield_margins(spec) if margins is None else margins
 
     def __repr__(self) -> str:
         return f"ReserveShield({self.spec.name or 'robot'}, {self.margins})"
@@ -312,10 +353,10 @@ class ReserveShield:
         return finish(spec, qc, q_next, bad, lam, sigma, binding, wheel, infeasible)
 
     def _end_violation(self, q: np.ndarray, q_t: np.ndarray, s: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """max over rows of g at the end of the period, q_e = q + s (q_t − q), with s ξ applied."""
+        """Each row at the end of the period, q_e = q + s (q_t − q): the larger of g with s ξ applied and with none."""
         q_e = q + s[..., None] * (q_t - q)
         g0, g1 = constraint_values(self.spec, q_e, xi, self.margins, mechanics.wheel_speeds(self.spec, q_e))
-        return g0 + s[..., None] * g1
+        return np.maximum(g0, g0 + s[..., None] * g1)
 
     def _end_scale(
         self, q: np.ndarray, q_t: np.ndarray, s: np.ndarray, xi: np.ndarray, infeasible: np.ndarray
@@ -342,11 +383,14 @@ class ReserveShield:
         return np.where(todo, lo, s), end_row
 
     def _brake(self, q: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
-        """Toward rest, scaled so the limits that still hold keep holding."""
-        g0, g1 = constraint_values(self.spec, q, -q / dt, self.margins, w)
-        r = np.where(g0 <= 0, _ratios(g0, g1), np.inf)
+        """Recovery: from the coasting acceleration toward rest, as far as every limit that holds at coasting allows."""
+        coast = coasting_accel(self.spec, q)
+        g0, g1 = constraint_values(self.spec, q, coast, self.margins, w)
+        base = g0 + g1  # each row at the coasting acceleration
+        _, toward_rest = constraint_values(self.spec, q, -q / dt - coast, self.margins, w)
+        r = np.where(base <= 0, _ratios(base, toward_rest), np.inf)
         t = np.minimum(1.0, np.min(r, axis=-1))
-        return q * (1.0 - t)[..., None]
+        return q + dt * (coast + t[..., None] * (-q / dt - coast))
 
 
 class _ScalarReserve:
@@ -445,11 +489,11 @@ class _ScalarReserve:
         # σ and its binding row in one pass over the rows g0 + t g1 <= 0.
         sigma = best = math.inf
         worst = -math.inf
-        k_best = k_worst = 0
+        k_best = 0
         for k, ((r0, r1, rc, d0, d1, d2, tie), e) in enumerate(zip(self.rows, self._envelope(w), strict=True)):
             a = a0x * r0 + a0y * r1 + rc + e
             if a > worst:
-                worst, k_worst = a, k
+                worst = a
             b = x0 * d0 + x1 * d1 + x2 * d2
             if b > 0:
                 rk = -a / b
@@ -462,11 +506,8 @@ class _ScalarReserve:
         infeasible = worst > 0
         end_row = -1
         if infeasible:
-            sigma, k_best = 0.0, k_worst
-            stop = self._brake(q0, q1, q2, w, dt)
-            if stop is None:
-                return self.slow(twist, wheel_speeds, command, dt)
-            n0, n1, n2 = stop
+            # Recovery (rare, and never on a path that stays feasible): the batched path's own code.
+            return self.slow(twist, wheel_speeds, command, dt)
         else:
             sc = sigma if sigma < 1.0 else 1.0
             # Rows that cannot be positive anywhere on [0, sc] are left out of the end check and
@@ -489,9 +530,9 @@ class _ScalarReserve:
                                 order = [k, *(j for j in order if j != k)]
                     sc = lo
             n0, n1, n2 = q0 + sc * (t0 - q0), q1 + sc * (t1 - q1), q2 + sc * (t2 - q2)
-        if not infeasible and end_row >= 0:
+        if end_row >= 0:
             binding, wheel = self.kind[end_row], self.wheel[end_row]
-        elif infeasible or sigma < math.inf:
+        elif sigma < math.inf:
             binding, wheel = self.kind[k_best], self.wheel[k_best]
         else:
             binding, wheel = 0, -1
@@ -508,10 +549,10 @@ class _ScalarReserve:
         d0, d1, d2 = c0 - n0, c1 - n1, c2 - n2
         correction = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         intervened = correction > 1e-12
-        if not (intervened or infeasible):
+        if not intervened:
             binding, wheel = 0, -1
         return result_for_one(
-            np.array((n0, n1, n2)), np.array(wn), lam, sigma, intervened, correction, binding, wheel, infeasible
+            np.array((n0, n1, n2)), np.array(wn), lam, sigma, intervened, correction, binding, wheel, False
         )
 
     def _end_worst(
@@ -541,7 +582,10 @@ class _ScalarReserve:
         worst, k_worst = -math.inf, 0
         for k in rows_to_check:
             r0, r1, rc, d0, d1, d2, _ = rows[k]
-            v = a0x * r0 + a0y * r1 + rc + env[k] + s * (x0 * d0 + x1 * d1 + x2 * d2)
+            base = a0x * r0 + a0y * r1 + rc + env[k]
+            v = base + s * (x0 * d0 + x1 * d1 + x2 * d2)
+            if base > v:  # the twist must also be held with no acceleration
+                v = base
             if v > worst:
                 worst, k_worst = v, k
         return worst, k_worst
@@ -577,12 +621,12 @@ class _ScalarReserve:
         for k in order:
             r0, r1, rc, d0, d1, d2, _ = rows[k]
             if k < split:
-                v = a0x * r0 + a0y * r1 + rc + s * (x0 * d0 + x1 * d1 + x2 * d2)
+                base = a0x * r0 + a0y * r1 + rc
             else:
                 if env is None:
                     env = self._envelope(self._speeds(e0, e1, e2))
-                v = a0x * r0 + a0y * r1 + rc + env[k] + s * (x0 * d0 + x1 * d1 + x2 * d2)
-            if v > 0:
+                base = a0x * r0 + a0y * r1 + rc + env[k]
+            if base > 0 or base + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
                 return k
         return -1
 
@@ -643,34 +687,24 @@ class _ScalarReserve:
         live = []
         for k, ((r0, r1, rc, d0, d1, d2, _), e) in enumerate(zip(self.rows, bound, strict=True)):
             c0 = r0 * ax0 + r1 * ay0 + rc + e
-            c1 = r0 * ax1 + r1 * ay1 + (x0 * d0 + x1 * d1 + x2 * d2)
+            c1_hold = r0 * ax1 + r1 * ay1
             c2 = r0 * ax2 + r1 * ay2
-            top = c0 + s_hi * (c1 + s_hi * c2)
-            if c0 > top:
-                top = c0
-            if c2 < 0 and 0 < -c1 < -2 * c2 * s_hi:  # the vertex lies inside (0, s_hi)
-                sv = -c1 / (2 * c2)
-                vertex = c0 + sv * (c1 + sv * c2)
-                if vertex > top:
-                    top = vertex
-            if top + slack >= 0:
-                live.append(k)
+            # The row with s ξ applied, and held with none: both must stay below 0.
+            for c1 in (c1_hold + (x0 * d0 + x1 * d1 + x2 * d2), c1_hold):
+                if _quadratic_top(c0, c1, c2, s_hi) + slack >= 0:
+                    live.append(k)
+                    break
         return live
 
-    def _brake(self, q0: float, q1: float, q2: float, w: list[float], dt: float) -> tuple[float, float, float] | None:
-        """Toward rest, as :meth:`ReserveShield._brake`; None if a row could overflow."""
-        x0, x1, x2 = -q0 / dt, -q1 / dt, -q2 / dt
-        a0x, a0y = -q2 * q1 - q2 * q2 * self.cx, q2 * q0 - q2 * q2 * self.cy
-        if not abs(a0x) + abs(a0y) + abs(x0) + abs(x1) + abs(x2) < self.big:
-            return None
-        t = 1.0
-        for (r0, r1, rc, d0, d1, d2, _), e in zip(self.rows, self._envelope(w), strict=True):
-            a = a0x * r0 + a0y * r1 + rc + e
-            b = x0 * d0 + x1 * d1 + x2 * d2
-            if a <= 0 and b > 0:
-                rk = -a / b
-                if rk < 0.0:
-                    rk = 0.0
-                if rk < t:
-                    t = rk
-        return (q0 * (1.0 - t), q1 * (1.0 - t), q2 * (1.0 - t))
+
+def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
+    """The largest value of c0 + c1 s + c2 s² over s in [0, s_hi]."""
+    top = c0 + s_hi * (c1 + s_hi * c2)
+    if c0 > top:
+        top = c0
+    if c2 < 0 and 0 < -c1 < -2 * c2 * s_hi:  # the vertex lies inside (0, s_hi)
+        sv = -c1 / (2 * c2)
+        vertex = c0 + sv * (c1 + sv * c2)
+        if vertex > top:
+            top = vertex
+    return top

@@ -224,9 +224,12 @@ def test_infeasible_state_brakes(kiwi):
 
 
 def test_report_names_binding(kiwi_tall):
-    res = ReserveShield(kiwi_tall).filter(np.zeros(3), None, np.array([3.0, 0, 0]), DT)
+    res = ReserveShield(kiwi_tall, Margins()).filter(np.zeros(3), None, np.array([3.0, 0, 0]), DT)
     assert res.report.intervened
     assert res.report.binding_name == "slip"
+    # The default margins keep 30 % of wheel 1's and 2's static load: that floor binds first toward wheel 0.
+    res = ReserveShield(kiwi_tall).filter(np.zeros(3), None, np.array([3.0, 0, 0]), DT)
+    assert res.report.binding_name == "tipover"
     res = ReserveShield(kiwi_tall).filter(np.array([1.7, 0, 0]), None, np.array([3.0, 0, 0]), DT)
     assert res.report.binding_name in ("wheel_speed", "torque")
 

@@ -1,0 +1,176 @@
+"""The state the shield plans from: a predictor–corrector on the wheel speeds.
+
+A shield's setpoint does not meet the state the encoders report now: it takes
+effect ``command_delay`` control periods later, when the drives have already
+worked through the setpoints sent before it. Planning from the raw reading
+(Nav2's ``CLOSED_LOOP``) turns encoder noise into unplanned acceleration
+(0.3 rad/s of noise is ≈ 0.9 m/s² at 50 Hz) and a delay into a plan made from
+a stale state; planning from the last command (``OPEN_LOOP``) ignores what
+really happened (a slide, a bump, a weak motor).
+
+:class:`StateEstimator` does both: it predicts that each drive is where its
+newest setpoint puts it, plus a tracking error ê (actual − setpoint), and it
+corrects ê with every reading against the setpoint that reading reflects::
+
+    residual r_k = z_k − u_{k−1−d}          (z: encoder speeds, u: setpoints sent, d: delay)
+    ê_k = ê_{k−1} + K (r_k − ê_{k−1})
+    prediction ω̂_k = u_{k−1} + D(ê_k)       (the speeds when u_k takes effect)
+
+D is a deadband: errors within it are the drives' lag and the encoders' noise,
+and the plan then starts exactly where the drives' next setpoint ramp starts
+(the previous setpoint), so the acceleration the shield checks is the one the
+drives are asked for.
+
+K is the steady-state Kalman gain of a random-walk tracking error with
+per-step spread ``tracking_noise`` seen through encoder noise ``encoder_noise``:
+K = 1 with clean encoders (the prediction is then the reading plus the
+setpoints still in flight, a Smith predictor), K → 0 as the noise grows
+(open loop). Everything is in wheel-speed space, where the drives and the
+encoders live; the twist is their least-squares image.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from kiwi_env import mechanics
+from kiwi_env.config import require
+from kiwi_env.spec import RobotSpec
+
+__all__ = ["FEEDBACK_MODES", "EstimatorConfig", "StateEstimator", "kalman_gain"]
+
+#: ``closed_loop``: plan from the reading (Nav2's CLOSED_LOOP); ``open_loop``: from
+#: the last setpoint (Nav2's OPEN_LOOP); ``estimator``: the predictor–corrector.
+FEEDBACK_MODES: tuple[str, ...] = ("estimator", "open_loop", "closed_loop")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """How the shield estimates the state its setpoint will meet.
+
+    Attributes:
+        feedback: one of :data:`FEEDBACK_MODES`.
+        command_delay: control periods between the shield's setpoint and the drives
+            that the shield assumes (an integer >= 0).
+        encoder_noise: standard deviation of the encoder speed noise the shield
+            assumes [rad/s] (>= 0); sets the correction gain.
+        tracking_noise: per-period spread of the drives' tracking error [rad/s]
+            (> 0); how fast the estimator believes reality can leave the plan.
+        deadband: tracking errors up to this size are the drives' lag and the
+            encoders' noise [rad/s] (>= 0): the plan starts from the setpoint, and
+            only the part of the estimated error beyond it moves the plan (a slide,
+            a bump, a motor that cannot follow). ``estimator`` mode only.
+    """
+
+    feedback: str = "open_loop"
+    command_delay: int = 0
+    encoder_noise: float = 0.0
+    tracking_noise: float = 0.1
+    deadband: float = 0.5
+
+    def __post_init__(self) -> None:
+        require(
+            self.feedback in FEEDBACK_MODES,
+            "feedback",
+            f"unknown feedback mode {self.feedback!r}; choose one of: {', '.join(FEEDBACK_MODES)}",
+        )
+        require(
+            isinstance(self.command_delay, int) and not isinstance(self.command_delay, bool),
+            "command_delay",
+            f"must be a whole number of control periods, got {self.command_delay!r}",
+        )
+        require(0 <= self.command_delay <= 50, "command_delay", f"must be 0..50 periods, got {self.command_delay}")
+        require(
+            math.isfinite(self.encoder_noise) and self.encoder_noise >= 0,
+            "encoder_noise",
+            f"must be a finite number >= 0 rad/s, got {self.encoder_noise}",
+        )
+        require(
+            math.isfinite(self.deadband) and self.deadband >= 0,
+            "deadband",
+            f"must be a finite number >= 0 rad/s, got {self.deadband}",
+        )
+        require(
+            math.isfinite(self.tracking_noise) and self.tracking_noise > 0,
+            "tracking_noise",
+            f"must be a finite number > 0 rad/s, got {self.tracking_noise}",
+        )
+
+    @property
+    def gain(self) -> float:
+        """The correction gain K in [0, 1] this configuration implies."""
+        if self.feedback == "closed_loop":
+            return 1.0
+        if self.feedback == "open_loop":
+            return 0.0
+        return kalman_gain(self.tracking_noise, self.encoder_noise)
+
+
+def kalman_gain(process_std: float, measurement_std: float) -> float:
+    """Steady-state Kalman gain of a random walk (spread ``process_std`` a step) measured with ``measurement_std``."""
+    q, r = process_std**2, measurement_std**2
+    if r == 0.0:
+        return 1.0
+    # Steady-state prior variance P solves P = (P + q) r / (P + q + r) ... closed form of the Riccati equation.
+    p = 0.5 * (q + math.sqrt(q * q + 4.0 * q * r))
+    return p / (p + r)
+
+
+class StateEstimator:
+    """Predicts the wheel speeds (and twist) at which the next setpoint takes effect.
+
+    Call :meth:`predict` with each reading before the shield plans, then
+    :meth:`commit` with the setpoints the shield sent; :meth:`reset` at the
+    start of an episode. Works for one robot (arrays ``(n,)``) or a batch
+    (``(N, n)``), whatever the first reading's shape is.
+
+    Args:
+        spec: the robot (the least-squares twist of the wheel speeds).
+        config: :class:`EstimatorConfig`.
+    """
+
+    def __init__(self, spec: RobotSpec, config: EstimatorConfig | None = None) -> None:
+        self.spec = spec
+        self.config = config or EstimatorConfig()
+        self.gain = self.config.gain
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: the next reading starts the estimate (as a closed-loop one)."""
+        self._sent: deque[np.ndarray] = deque()
+        self._err: np.ndarray | None = None
+        self._last: np.ndarray | None = None
+
+    def predict(self, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(twist, wheel speeds) the shield should plan from, given this period's encoder reading.
+
+        A non-finite reading is passed through untouched (the shields stop on it)
+        and leaves the estimate as it was.
+        """
+        z = np.asarray(wheel_speeds, dtype=float)
+        if not np.isfinite(z).all():
+            return mechanics.twist_from_wheel_speeds(self.spec, z), z
+        if self._last is None or self._last.shape != z.shape:
+            # No setpoint sent yet: the drives hold the reading (the setpoints in flight are it).
+            self._last, self._err = z.copy(), np.zeros_like(z)
+            self._sent = deque([z.copy()] * (self.config.command_delay + 1))
+        reflected = self._sent[0]  # the setpoint the drives were working on when z was read
+        assert self._err is not None
+        self._err = self._err + self.gain * ((z - reflected) - self._err)
+        band = self.config.deadband if self.config.feedback == "estimator" else 0.0
+        shift = self._err if band == 0.0 else np.sign(self._err) * np.maximum(np.abs(self._err) - band, 0.0)
+        w = self._last + shift
+        return mechanics.twist_from_wheel_speeds(self.spec, w), w
+
+    def commit(self, wheel_setpoints: np.ndarray) -> None:
+        """Record the setpoints the shield sent this period."""
+        u = np.array(wheel_setpoints, dtype=float)
+        if self._last is None or not np.isfinite(u).all():
+            return
+        self._sent.append(u)
+        self._sent.popleft()
+        self._last = u
