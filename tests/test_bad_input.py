@@ -233,6 +233,24 @@ ENV_ROWS = [
     ),
     pytest.param({"shield_params": {"k_mu": 1.5}}, "k_mu: must be in (0, 1]", id="env-shield-margin-out-of-range"),
     pytest.param(
+        {"shield_params": {"feedback": "closed"}},
+        "feedback: unknown feedback mode 'closed'; choose one of: estimator, open_loop, closed_loop",
+        id="env-shield-feedback-unknown",
+    ),
+    pytest.param(
+        {"shield_params": {"command_delay": -1}}, "command_delay: must be 0..50 periods", id="env-shield-delay-negative"
+    ),
+    pytest.param(
+        {"shield_params": {"command_delay": 1.5}},
+        "command_delay: expected an integer",
+        id="env-shield-delay-fraction",
+    ),
+    pytest.param(
+        {"shield_params": {"encoder_noise": float("nan")}},
+        "encoder_noise: expected a finite number, got nan",
+        id="env-shield-noise-nan",
+    ),
+    pytest.param(
         {"shield": "none", "shield_params": {"k_mu": 0.9}}, "takes no parameters", id="env-shield-none-params"
     ),
     pytest.param({"control_dt": 0.0}, "gym.make: control_dt: must be > 0 s", id="env-control_dt-zero"),
