@@ -40,9 +40,8 @@ def main() -> None:
         if k % 10 == 0:
             jump_from = last
         if ax != jump_from:
-            print(
-                f"substep {k:2d}: plan {ax:+.1f} m/s², realised {acc:+.3f} ({(acc - jump_from) / (ax - jump_from):.1%} of the jump)"
-            )
+            share = (acc - jump_from) / (ax - jump_from)
+            print(f"substep {k:2d}: plan {ax:+.1f} m/s², realised {acc:+.3f} ({share:.1%} of the jump)")
         last = ax if k % 10 == 9 else last
 
 
