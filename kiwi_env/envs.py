@@ -355,7 +355,9 @@ class KiwiDriveEnv(gym.Env):
         self._report = self.sim.reset(pose=start)
         reset_shield = getattr(self.shield, "reset", None)
         if reset_shield is not None:
-            reset_shield()  # a shield with memory (its state estimator) starts each episode afresh
+            # A shield with memory (its state estimator) starts each episode afresh, knowing
+            # what the drives hold: the robot starts at rest, its setpoints are zero.
+            reset_shield(np.zeros(self.spec_robot.n_wheels))
         self._arm_faults()
         self._prev_action = np.zeros(3)
         self._last = {"lam": math.inf, "sigma": math.inf}

@@ -139,11 +139,23 @@ class StateEstimator:
         self.gain = self.config.gain
         self.reset()
 
-    def reset(self) -> None:
-        """Forget everything: the next reading starts the estimate (as a closed-loop one)."""
+    def reset(self, wheel_setpoints: np.ndarray | None = None) -> None:
+        """Forget everything and start over.
+
+        Args:
+            wheel_setpoints: what the drives hold now, if known (a base at rest:
+                zeros) [rad/s]. Without it the first reading stands in for them,
+                and its noise becomes part of the first plan.
+        """
         self._sent: deque[np.ndarray] = deque()
         self._err: np.ndarray | None = None
         self._last: np.ndarray | None = None
+        if wheel_setpoints is not None:
+            u = np.array(wheel_setpoints, dtype=float)
+            if u.shape[-1:] != (self.spec.n_wheels,) or not np.isfinite(u).all():
+                raise ValueError(f"wheel_setpoints must be finite with shape (..., {self.spec.n_wheels}); got {u!r}")
+            self._last, self._err = u, np.zeros_like(u)
+            self._sent = deque([u.copy()] * (self.config.command_delay + 1))
 
     def predict(self, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(twist, wheel speeds) the shield should plan from, given this period's encoder reading.

@@ -44,9 +44,13 @@ class EstimatedShield:
             raise AttributeError(name)
         return getattr(self.core, name)
 
-    def reset(self) -> None:
-        """Forget the estimate (and the core's memory, if it has any): call at every episode start."""
-        self.estimator.reset()
+    def reset(self, wheel_setpoints: np.ndarray | None = None) -> None:
+        """Forget the estimate (and the core's memory, if it has any): call at every episode start.
+
+        Args:
+            wheel_setpoints: what the drives hold now, if known (zeros for a base at rest).
+        """
+        self.estimator.reset(wheel_setpoints)
         reset = getattr(self.core, "reset", None)
         if reset is not None:
             reset()
