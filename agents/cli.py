@@ -1,4 +1,4 @@
-"""The ``kiwi`` command line: ``kiwi limits``, ``kiwi benchmark``, ``kiwi train``, ...
+"""The ``kiwi`` command line: ``kiwi limits``, ``kiwi benchmark``, ``kiwi train``, ``kiwi stress``, ...
 
 Each subcommand lives in its own module, which provides ``add_parser(subparsers)``
 registering an ``argparse`` parser whose ``func`` default runs it. Errors in
@@ -20,6 +20,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "agents.train",
     "agents.evaluate",
     "agents.perf",
+    "agents.stress",
 )
 
 

@@ -85,6 +85,9 @@ def shield_margins(spec: RobotSpec) -> Margins:
     return Margins(k_mu=GRIP_RECOVERY * ratio, k_n=1.0 - LOAD_FLOOR, k_tau=1.0 - TORQUE_HEADROOM)
 
 
+#: How the shield leaves a state that violates a limit at zero acceleration (see ReserveShield).
+RECOVERY_MODES: tuple[str, ...] = ("coast", "brake")
+
 #: Bisection steps of the end-of-period check (scale resolution 2^-12).
 _END_BISECTIONS = 12
 
@@ -286,16 +289,29 @@ class ReserveShield:
         margins: optional :class:`Margins` (k_mu, k_n, k_tau); default
             :func:`shield_margins` (derived from the spec). ``Margins()`` is the
             exact model boundary.
+        end_hold: also hold q_next with no acceleration (default; ``False`` checks
+            the end of the period with ξ' only, for ablation studies).
+        recovery: ``coast`` (default) or ``brake`` (toward rest along −q, ignoring
+            the violated rows: the earlier behaviour, for ablation studies).
     """
 
     name = "reserve"
 
-    def __init__(self, spec: RobotSpec, margins: Margins | None = None) -> None:
+    def __init__(
+        self, spec: RobotSpec, margins: Margins | None = None, end_hold: bool = True, recovery: str = "coast"
+    ) -> None:
+        if recovery not in RECOVERY_MODES:
+            raise ValueError(f"unknown recovery {recovery!r}; choose one of: {', '.join(RECOVERY_MODES)}")
         self.spec = spec
         self.margins = shield_margins(spec) if margins is None else margins
+        self.end_hold = bool(end_hold)
+        self.recovery = recovery
 
     def __repr__(self) -> str:
-        return f"ReserveShield({self.spec.name or 'robot'}, {self.margins})"
+        extra = ("" if self.end_hold else ", end_hold=False") + (
+            "" if self.recovery == "coast" else ", recovery='brake'"
+        )
+        return f"ReserveShield({self.spec.name or 'robot'}, {self.margins}{extra})"
 
     def filter(
         self,
@@ -317,7 +333,7 @@ class ReserveShield:
     def _scalar(self) -> _ScalarReserve:
         fast = self.__dict__.get("_fast")
         if fast is None:
-            fast = self.__dict__["_fast"] = _ScalarReserve(self.spec, self.margins, self._filter_batch)
+            fast = self.__dict__["_fast"] = _ScalarReserve(self.spec, self.margins, self._filter_batch, self.end_hold)
         return fast
 
     def _filter_batch(
@@ -356,7 +372,8 @@ class ReserveShield:
         """Each row at the end of the period, q_e = q + s (q_t − q): the larger of g with s ξ applied and with none."""
         q_e = q + s[..., None] * (q_t - q)
         g0, g1 = constraint_values(self.spec, q_e, xi, self.margins, mechanics.wheel_speeds(self.spec, q_e))
-        return np.maximum(g0, g0 + s[..., None] * g1)
+        applied = g0 + s[..., None] * g1
+        return np.maximum(g0, applied) if self.end_hold else applied
 
     def _end_scale(
         self, q: np.ndarray, q_t: np.ndarray, s: np.ndarray, xi: np.ndarray, infeasible: np.ndarray
@@ -384,6 +401,10 @@ class ReserveShield:
 
     def _brake(self, q: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
         """Recovery: from the coasting acceleration toward rest, as far as every limit that holds at coasting allows."""
+        if self.recovery == "brake":
+            g0, g1 = constraint_values(self.spec, q, -q / dt, self.margins, w)
+            r = np.where(g0 <= 0, _ratios(g0, g1), np.inf)
+            return q * (1.0 - np.minimum(1.0, np.min(r, axis=-1)))[..., None]
         coast = coasting_accel(self.spec, q)
         g0, g1 = constraint_values(self.spec, q, coast, self.margins, w)
         base = g0 + g1  # each row at the coasting acceleration
@@ -402,8 +423,11 @@ class _ScalarReserve:
     the batched path itself (``slow``): exact by construction and rare.
     """
 
-    def __init__(self, spec: RobotSpec, margins: Margins, slow: Callable[..., ShieldResult]) -> None:
+    def __init__(
+        self, spec: RobotSpec, margins: Margins, slow: Callable[..., ShieldResult], end_hold: bool = True
+    ) -> None:
         tab = _table(spec, margins)
+        self.hold = end_hold
         self.slow = slow
         self.jac = tuple(tuple(map(float, row)) for row in spec.jacobian)
         self.r = spec.wheel_radius
@@ -584,7 +608,7 @@ class _ScalarReserve:
             r0, r1, rc, d0, d1, d2, _ = rows[k]
             base = a0x * r0 + a0y * r1 + rc + env[k]
             v = base + s * (x0 * d0 + x1 * d1 + x2 * d2)
-            if base > v:  # the twist must also be held with no acceleration
+            if self.hold and base > v:  # the twist must also be held with no acceleration
                 v = base
             if v > worst:
                 worst, k_worst = v, k
@@ -626,7 +650,7 @@ class _ScalarReserve:
                 if env is None:
                     env = self._envelope(self._speeds(e0, e1, e2))
                 base = a0x * r0 + a0y * r1 + rc + env[k]
-            if base > 0 or base + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
+            if (self.hold and base > 0) or base + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
                 return k
         return -1
 
@@ -690,7 +714,11 @@ class _ScalarReserve:
             c1_hold = r0 * ax1 + r1 * ay1
             c2 = r0 * ax2 + r1 * ay2
             # The row with s ξ applied, and held with none: both must stay below 0.
-            for c1 in (c1_hold + (x0 * d0 + x1 * d1 + x2 * d2), c1_hold):
+            for c1 in (
+                (c1_hold + (x0 * d0 + x1 * d1 + x2 * d2), c1_hold)
+                if self.hold
+                else (c1_hold + (x0 * d0 + x1 * d1 + x2 * d2),)
+            ):
                 if _quadratic_top(c0, c1, c2, s_hi) + slack >= 0:
                     live.append(k)
                     break

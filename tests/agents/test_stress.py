@@ -1,0 +1,153 @@
+"""kiwi stress at a tiny size: its structure, worker-count independence, bad input, and a sanity check."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from agents.cli import main
+from agents.stress import (
+    RolloutTask,
+    StressConfig,
+    StressRow,
+    _with_speed_ratios,
+    format_table,
+    run_rollout,
+    run_stress,
+    write_outputs,
+)
+from kiwi_env import ConfigError, RobotSpec, load_robot
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def tiny(**over) -> StressConfig:
+    base = dict(robots=("kiwi",), generated=1, shields=("reserve", "none"), switch_every=(1,), steps=200)
+    return StressConfig(**{**base, **over})
+
+
+@pytest.fixture(scope="module")
+def result():
+    return run_stress(tiny(), progress=False)
+
+
+def test_rows_cover_every_robot_shield_and_mode_in_task_order(result):
+    names = [r.name for r in result.robots]
+    assert names == ["kiwi", "rand-0-0"]
+    keys = [(r.robot, r.switch_every, r.sensing, r.shield) for r in result.rows]
+    assert keys == [(n, 1, s, sh) for n in names for s in ("clean", "noisy") for sh in ("reserve", "none")]
+    for r in result.rows:
+        assert r.steps == 200 and r.episodes >= 1
+        assert 0 <= r.sliding_free_steps <= r.sliding_steps <= r.steps
+        assert r.tipovers + r.tipovers_collision <= r.episodes
+        assert r.mean_speed >= 0 and r.speed_ratio is None  # constant-safe is not in the run
+    assert [s.shield for s in result.summary] == ["reserve", "none"]
+    none = result.summary[1]
+    assert none.max_sliding_pct == max(r.sliding_pct for r in result.rows if r.shield == "none")
+    assert none.tipovers == sum(r.tipovers for r in result.rows if r.shield == "none")
+
+
+def test_results_identical_for_one_and_two_workers(result):
+    again = run_stress(tiny(workers=2), progress=False)
+    assert again.rows == result.rows and again.robots == result.robots
+
+
+def test_outputs_hold_config_robots_and_rows(result, tmp_path):
+    paths = write_outputs(tmp_path, result)
+    assert [p.name for p in paths] == ["results.json", "stress.png"]
+    assert (tmp_path / "stress.png").stat().st_size > 10_000
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["config"]["steps"] == 200 and doc["config"]["shields"] == ["reserve", "none"]
+    assert len(doc["rows"]) == len(result.rows) and {"sliding_pct", "speed_ratio"} <= set(doc["rows"][0])
+    generated = [r for r in doc["robots"] if r["generated"]]
+    assert [r["name"] for r in generated] == ["rand-0-0"]
+    assert RobotSpec.from_mapping(generated[0]["spec"]) == result.robots[1]
+    table = format_table(result)
+    assert table.count("\n| kiwi ") == 4 and "Worst case per shield" in table
+
+
+def test_speed_ratio_is_against_constant_safe_on_the_same_commands():
+    def row(shield: str, speed: float, switch: int = 1) -> StressRow:
+        return StressRow("kiwi", 3, shield, switch, "clean", 10, 1, 0, 0, 0, 0, 0, speed)
+
+    rows = _with_speed_ratios([row("reserve", 0.6), row("constant-safe", 0.3), row("reserve", 0.5, switch=15)])
+    assert rows[0].speed_ratio == pytest.approx(2.0) and rows[1].speed_ratio == pytest.approx(1.0)
+    assert rows[2].speed_ratio is None  # no constant-safe rollout with switch 15
+
+
+def test_without_a_shield_kiwi_tall_slides_more_than_with_reserve():
+    spec = load_robot("kiwi_tall")
+    slid = {
+        shield: run_rollout(RolloutTask(0, 0, spec, shield, 1, "clean", 200, 0)).sliding_steps
+        for shield in ("reserve", "none")
+    }
+    assert slid["none"] > slid["reserve"]
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "words"),
+    [
+        ("shields", ("reserve", "resrve"), "unknown shield 'resrve'; choose one of: reserve"),
+        ("steps", -5, "must be >= 1"),
+        ("sensing", ("foggy",), "unknown sensing mode 'foggy'; choose one of: clean, noisy"),
+        ("switch_every", (0,), "each period must be an integer >= 1"),
+        ("shield_params", {"qp": {}}, "parameters for 'qp', which is not run"),
+    ],
+)
+def test_bad_config_names_the_field(field, value, words):
+    with pytest.raises(ValueError) as info:  # FieldError; the CLI's build() turns it into a ConfigError
+        tiny(**{field: value})
+    assert str(info.value).startswith(f"{field}: ") and words in str(info.value)
+
+
+def test_bad_shield_parameter_fails_before_any_rollout():
+    with pytest.raises(ConfigError, match="k_mu"):
+        run_stress(tiny(shield_params={"reserve": {"k_mu": -1.0}}), progress=False)
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["--shields", "reserve,resrve"], "--shields: unknown shield 'resrve'; choose one of: reserve"),
+        (["--steps", "-5"], "--steps: must be >= 1"),
+        (["--sensing", "clean,foggy"], "--sensing: unknown sensing mode 'foggy'"),
+        (["--switch", "1,x"], "--switch: expected integers"),
+        (["--robots", "kiwii"], "unknown robots preset"),
+        (["--shield-param", "reserve.k_mu"], "--shield-param: expected SHIELD.KEY=VALUE"),
+    ],
+)
+def test_cli_bad_input_exits_2_with_one_line(argv, words, capsys, tmp_path):
+    assert main(["stress", *argv, "--generated", "0", "--out", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("kiwi stress: error: ") and words in lines[0]
+
+
+def test_cli_unknown_shield_exits_2_in_a_subprocess(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run(
+        [sys.executable, "-m", "agents.cli", "stress", "--shields", "resrve"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+        env=env,
+    )
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert (
+        out.stderr.strip().splitlines() == [out.stderr.strip().splitlines()[0]]
+        and "unknown shield 'resrve'" in out.stderr
+    )
+
+
+def test_cli_small_run_writes_its_outputs(tmp_path, capsys):
+    argv = ["stress", "--robots", "kiwi", "--generated", "0", "--shields", "reserve,constant-safe"]
+    argv += ["--switch", "15", "--sensing", "clean", "--steps", "60", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| kiwi " in printed and "min speed / safe" in printed
+    assert (tmp_path / "results.json").is_file() and (tmp_path / "stress.png").is_file()
