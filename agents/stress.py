@@ -45,7 +45,7 @@ import kiwi_env  # noqa: F401  (registers the envs)
 from kiwi_env.config import ConfigError, FieldError, build, require
 from kiwi_env.generate import random_robots, spec_to_mapping
 from kiwi_env.spec import RobotSpec, load_robot
-from shields import SHIELD_NAMES, make_shield
+from shields import SHIELD_NAMES, make_pipeline
 
 __all__ = [
     "DEFAULT_SHIELDS",
@@ -359,7 +359,7 @@ def _check_shields(config: StressConfig, robot: RobotSpec) -> None:
     """Build each shield once here, so a bad parameter fails before any process starts."""
     for name in config.shields:
         try:
-            make_shield(name, robot, **config.shield_params.get(name, {}))
+            make_pipeline(name, robot, **config.shield_params.get(name, {}))
         except TypeError as exc:  # a factory's unexpected keyword argument
             raise ConfigError("kiwi stress", f"shield_params.{name}", str(exc)) from None
 

@@ -114,7 +114,7 @@ _FACTORIES: dict[str, Callable[..., Shield]] = {
 SHIELD_NAMES: tuple[str, ...] = tuple(_FACTORIES)
 
 
-_ESTIMATOR_KEYS = ("feedback", "command_delay", "encoder_noise", "tracking_noise", "deadband")
+_ESTIMATOR_KEYS = ("feedback", "command_delay", "encoder_noise", "tracking_noise", "deadband", "max_jerk")
 
 
 def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
@@ -154,15 +154,20 @@ def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> E
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
         **params: the shield's own parameters (see :func:`make_shield`) and the
             estimator's (:class:`EstimatorConfig`): ``feedback`` (default
-            ``open_loop``), ``command_delay``, ``encoder_noise``, ``tracking_noise``, ``deadband``.
+            ``open_loop``), ``command_delay``, ``encoder_noise``, ``tracking_noise``, ``deadband``;
+            and ``max_jerk`` [m/s^3]: the commanded acceleration changes by at most
+            ``max_jerk`` T per period and axis (α: at the mean wheel distance).
 
     Raises:
         ConfigError: an unknown shield, parameter, feedback mode, or a bad value (names the field).
     """
-    est = {k: params.pop(k) for k in _ESTIMATOR_KEYS if k in params}
+    est = {k: params.pop(k) for k in _ESTIMATOR_KEYS if k in params and k != "max_jerk"}
+    max_jerk = params.pop("max_jerk", None)
     label = name if isinstance(name, str) else getattr(name, "name", "shield")
     config = build(EstimatorConfig, est, f"shield {label!r}")
+    if max_jerk is not None and (isinstance(max_jerk, bool) or not isinstance(max_jerk, int | float)):
+        raise ConfigError(f"shield {label!r}", "max_jerk", f"expected a number [m/s^3] or none, got {max_jerk!r}")
     core = make_shield(name, spec, **params) if isinstance(name, str) else name
     if isinstance(core, EstimatedShield):
         core = core.core
-    return EstimatedShield(core, config)
+    return EstimatedShield(core, config, None if max_jerk is None else float(max_jerk))

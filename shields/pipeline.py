@@ -8,12 +8,16 @@ records the setpoints the core sent. It holds state, so it has ``reset()``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from kiwi_env import mechanics
+from kiwi_env.config import ConfigError
 from kiwi_env.spec import RobotSpec
 from shields.base import Shield, ShieldResult
 from shields.estimator import EstimatorConfig, StateEstimator
+from shields.reserve import velocity_reserve
 
 __all__ = ["EstimatedShield"]
 
@@ -26,14 +30,21 @@ class EstimatedShield:
         config: :class:`EstimatorConfig` (feedback mode, assumed delay and noise).
     """
 
-    def __init__(self, core: Shield, config: EstimatorConfig | None = None) -> None:
+    def __init__(self, core: Shield, config: EstimatorConfig | None = None, max_jerk: float | None = None) -> None:
+        if max_jerk is not None and not (math.isfinite(max_jerk) and max_jerk > 0):
+            raise ConfigError("shield", "max_jerk", f"must be a finite number > 0 m/s^3 (or none), got {max_jerk!r}")
         self.core = core
         self.estimator = StateEstimator(core.spec, config)
         self.name: str = core.name
         self.spec: RobotSpec = core.spec
-        # Clean encoders and no delay: the prediction is the reading itself (skip the float round trip).
+        self.max_jerk = max_jerk
+        # α's limit: the same rim jerk at the mean wheel distance.
+        reach = float(np.mean(np.hypot(*core.spec.positions.T)))
+        self._jerk = None if max_jerk is None else np.array([max_jerk, max_jerk, max_jerk / reach])
+        self._accel = np.zeros(3)
+        # Clean encoders, no delay, no jerk limit: the prediction is the reading itself (skip the float round trip).
         cfg = self.estimator.config
-        self._passthrough = self.estimator.gain == 1.0 and cfg.command_delay == 0
+        self._passthrough = self.estimator.gain == 1.0 and cfg.command_delay == 0 and max_jerk is None
 
     def __repr__(self) -> str:
         return f"EstimatedShield({self.core!r}, {self.estimator.config})"
@@ -51,6 +62,7 @@ class EstimatedShield:
             wheel_setpoints: what the drives hold now, if known (zeros for a base at rest).
         """
         self.estimator.reset(wheel_setpoints)
+        self._accel = np.zeros(3)
         reset = getattr(self.core, "reset", None)
         if reset is not None:
             reset()
@@ -63,6 +75,19 @@ class EstimatedShield:
             return self.core.filter(twist, wheel_speeds, command, dt)
         z = mechanics.wheel_speeds(self.spec, np.asarray(twist, dtype=float)) if wheel_speeds is None else wheel_speeds
         q, w = self.estimator.predict(z)
+        if self._jerk is not None and np.isfinite(q).all():
+            command = self._jerk_limited(q, np.asarray(command, dtype=float), dt)
         result = self.core.filter(q, w, command, dt)
         self.estimator.commit(result.wheel_setpoints)
+        if self._jerk is not None:
+            self._accel = (result.twist - q) / dt
         return result
+
+    def _jerk_limited(self, q: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:
+        """The command moved so its acceleration differs from the last one by at most ``max_jerk`` T per axis."""
+        if not np.isfinite(command).all():
+            return command  # the core stops on it
+        lam = np.asarray(velocity_reserve(self.spec, command))
+        target = command * np.minimum(1.0, lam)[..., None]
+        step = np.clip((target - q) / dt - self._accel, -self._jerk * dt, self._jerk * dt)
+        return q + dt * (self._accel + step)

@@ -61,6 +61,8 @@ _NOMINAL = Margins()
 
 #: Grip planned below the kinetic friction, as a fraction of μ_k/μ_s (see :func:`shield_margins`).
 GRIP_RECOVERY = 0.98
+#: The most of μ_s ever planned with, however close μ_k is to μ_s (see :func:`shield_margins`).
+GRIP_CAP = 0.8
 #: The planned floor on each wheel's normal load, as a fraction of its static load.
 LOAD_FLOOR = 0.3
 #: Torque headroom left to the speed controllers' tracking error.
@@ -70,10 +72,14 @@ TORQUE_HEADROOM = 0.05
 def shield_margins(spec: RobotSpec) -> Margins:
     """The reserve shield's default margins, derived from the spec (docs/model.md, "Shield margins").
 
-    * k_mu = 0.98 μ_k/μ_s: a wheel that begins to slide has only μ_k N; a plan
-      at or below it lets the wheel grip again instead of sliding on (with
-      μ_k < μ_s the exact slip boundary is unstable: once sliding, a wheel
-      planned at 0.9 μ_s N keeps sliding).
+    * k_mu = min(0.8, 0.98 μ_k/μ_s): a wheel that begins to slide has only
+      μ_k N; a plan at or below it lets the wheel grip again instead of sliding
+      on (with μ_k < μ_s the exact slip boundary is unstable: once sliding, a
+      wheel planned at 0.9 μ_s N keeps sliding). Where μ_k ≈ μ_s the plan
+      still keeps 20 % below μ_s: commands that jump every period drive the
+      contact forces past the plan in the first substeps (measured with
+      ``kiwi stress`` on generated robots with μ_k/μ_s > 0.9: 1.2–13.7 % of
+      steps sliding at a 10 % margin, 0–2 % at 20 %).
     * k_n = 1 − 0.3: every planned normal load stays above 30 % of its static
       load, so the drives' transients and load-transfer lag never lift a wheel.
     * k_tau = 0.95: 5 % of the motor envelope is left to the speed controller,
@@ -82,7 +88,7 @@ def shield_margins(spec: RobotSpec) -> Margins:
     MODEL.md's λ and σ keep the exact boundary (``Margins()``); these are the shield's.
     """
     ratio = spec.ground.mu_kinetic / spec.ground.mu_static
-    return Margins(k_mu=GRIP_RECOVERY * ratio, k_n=1.0 - LOAD_FLOOR, k_tau=1.0 - TORQUE_HEADROOM)
+    return Margins(k_mu=min(GRIP_CAP, GRIP_RECOVERY * ratio), k_n=1.0 - LOAD_FLOOR, k_tau=1.0 - TORQUE_HEADROOM)
 
 
 #: How the shield leaves a state that violates a limit at zero acceleration (see ReserveShield).
