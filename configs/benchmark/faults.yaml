@@ -32,8 +32,8 @@ faults:
 # the `reserve` shield under every fault. Chosen from a sweep (docs/reliability.md, "Faults"):
 margins:
   exact: {k_mu: 1.0, k_n: 1.0, k_tau: 1.0}    # the model boundary: slips even with no fault (mu_k < mu_s)
-  default: {}                                  # the shield's defaults (shields.SHIELD_DEFAULT_MARGINS)
+  default: {}                                  # the shield's defaults (shields.shield_margins of the spec)
   tip75: {k_mu: 0.9, k_n: 0.75, k_tau: 1.0}   # payload: CoG height x1.3 cuts the tipover limit to 1/1.3 = 0.77
   mu80: {k_mu: 0.8, k_n: 1.0, k_tau: 1.0}     # grip margin only: slip binds before tipover on kiwi_tall
-  grip54: {k_mu: 0.54, k_n: 1.0, k_tau: 1.0}  # a 60 % grip patch: 0.9 (default) x 0.6
+  grip54: {k_mu: 0.54, k_n: 1.0, k_tau: 1.0}  # a 60 % grip patch: 0.9 x 0.6
   strong: {k_mu: 0.5, k_n: 0.6, k_tau: 0.6}   # everything at once

@@ -151,3 +151,45 @@ def test_cli_small_run_writes_its_outputs(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "| kiwi " in printed and "min speed / safe" in printed
     assert (tmp_path / "results.json").is_file() and (tmp_path / "stress.png").is_file()
+
+
+#: The robust shield's promise at a CI size: the presets and three generated robots, both switch and sensing modes.
+PROMISE = StressConfig(
+    robots=("kiwi", "kiwi_tall", "omni4"), generated=3, shields=("reserve", "constant-safe"), steps=400, workers=2
+)
+OVER_ACTUATED = (
+    "over-actuated (6 wheels, mu_k = mu_s, one wheel carries 5 % of the weight): its independent PI drives carry "
+    "internal forces the model's minimum-norm distribution does not (12 % of the force vector at the 95th "
+    "percentile), and the light wheel slides; a known miss (1.4 % of steps in the full `kiwi stress` run)"
+)
+
+
+@pytest.fixture(scope="module")
+def promise():
+    return run_stress(PROMISE, progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "robot",
+    [
+        "kiwi",
+        "kiwi_tall",
+        "omni4",
+        pytest.param("rand-0-0", marks=pytest.mark.xfail(strict=True, reason=OVER_ACTUATED)),
+        "rand-0-1",
+        "rand-0-2",
+    ],
+)
+def test_reserve_keeps_its_promise_under_aggressive_commands(promise, robot):
+    rows = [r for r in promise.rows if r.shield == "reserve" and r.robot == robot]
+    assert len(rows) == 4
+    for r in rows:
+        where = f"{r.robot}, switch {r.switch_every}, {r.sensing}"
+        # Sliding away from a wall crash (crashes are the stopping guard's to prevent), at most 0.5 % of steps.
+        assert r.sliding_free_steps <= 0.005 * r.steps, where
+        assert r.tipovers == 0, where  # no tipover without a collision
+        if (
+            r.switch_every == 15
+        ):  # faster than the box that never slides (switching every step: see docs/reliability.md)
+            assert r.speed_ratio is not None and r.speed_ratio >= 1.05, where
