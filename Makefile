@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml
 bench: $(STAMP)  ## the time-to-goal benchmark on its default config (results identical for any --workers)
 	$(BIN)/kiwi benchmark --workers 2
 
-test: $(STAMP)  ## lint, then the whole test suite
+test: $(STAMP)  ## lint, the layer contract, then the whole test suite
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 	$(BIN)/pytest -q -n 2
 
 perf: $(STAMP)  ## kiwi perf (make peer-venv first for the gym-pusht peer)

@@ -46,8 +46,8 @@ import numpy as np
 from tqdm import tqdm
 
 from agents.jsonio import write_json
-from kiwi_env.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
-from kiwi_env.spec import load_robot
+from kiwi_model.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
+from kiwi_model.spec import load_robot
 from shields import SHIELD_NAMES
 
 __all__ = ["RECORD_FIELDS", "BenchmarkConfig", "Task", "add_parser", "run_benchmark", "run_episode", "tasks_for"]
@@ -216,7 +216,7 @@ def ppo_path(agent: str) -> Path:
     inside ``kiwi_env``. So ``ppo:policies/kiwi_tall-reserve/model.zip`` works from
     any working directory.
     """
-    from kiwi_env.config import config_dir
+    from kiwi_model.config import config_dir
 
     path = Path(agent.split(":", 1)[1])
     if path.is_absolute() or _policy_exists(path):

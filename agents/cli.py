@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-from kiwi_env.config import ConfigError
+from kiwi_model.config import ConfigError
 
 #: subcommand modules, in the order ``kiwi --help`` lists them.
 SUBCOMMANDS: tuple[str, ...] = (

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.config import ConfigError
-from kiwi_env.spec import RobotSpec, load_robot
+from kiwi_model import mechanics
+from kiwi_model.config import ConfigError
+from kiwi_model.spec import RobotSpec, load_robot
 from shields import reserve as _reserve
 from shields.base import BINDING_NAMES
 from shields.constant import LimitBox, datasheet_box, safe_box

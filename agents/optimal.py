@@ -50,9 +50,9 @@ from typing import Any
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.config import config_dir
-from kiwi_env.spec import RobotSpec, load_robot
+from kiwi_model import mechanics
+from kiwi_model.config import config_dir
+from kiwi_model.spec import RobotSpec, load_robot
 from shields.reserve import Margins, acceleration_reserve, velocity_reserve
 
 __all__ = [

@@ -47,9 +47,9 @@ import gymnasium as gym
 import numpy as np
 
 import kiwi_env  # noqa: F401  (registers the envs)
-from kiwi_env import load_robot
 from kiwi_env.sim import SimConfig, Simulator
-from kiwi_env.spec import RobotSpec
+from kiwi_model import load_robot
+from kiwi_model.spec import RobotSpec
 from shields import ReserveShield, acceleration_reserve, velocity_reserve
 
 __all__ = [

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from kiwi_env.layout import OccupancyGrid
-from kiwi_env.spec import RobotSpec
+from kiwi_model.spec import RobotSpec
 from shields import ConstantLimitShield, LimitBox, ReserveShield, acceleration_reserve, datasheet_box, velocity_reserve
 from shields.constant import axis_maxima
 

@@ -42,9 +42,9 @@ import yaml
 from tqdm import tqdm
 
 import kiwi_env  # noqa: F401  (registers the envs)
-from kiwi_env.config import ConfigError, FieldError, build, require
-from kiwi_env.generate import random_robots, spec_to_mapping
-from kiwi_env.spec import RobotSpec, load_robot
+from kiwi_model.config import ConfigError, FieldError, build, require
+from kiwi_model.generate import random_robots, spec_to_mapping
+from kiwi_model.spec import RobotSpec, load_robot
 from shields import SHIELD_NAMES, make_pipeline
 
 __all__ = [

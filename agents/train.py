@@ -43,8 +43,8 @@ import numpy as np
 import yaml
 
 from agents.jsonio import json_safe, write_json
-from kiwi_env.config import ConfigError, build, load_yaml, require, resolve_config
-from kiwi_env.spec import load_robot
+from kiwi_model.config import ConfigError, build, load_yaml, require, resolve_config
+from kiwi_model.spec import load_robot
 from shields import SHIELD_NAMES
 
 __all__ = [

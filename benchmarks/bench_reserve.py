@@ -12,7 +12,7 @@ import timeit
 
 import numpy as np
 
-from kiwi_env import load_robot
+from kiwi_model import load_robot
 from shields import ReserveShield, acceleration_reserve, velocity_reserve
 
 

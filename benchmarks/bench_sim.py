@@ -23,9 +23,9 @@ import time
 import numpy as np
 import pymunk
 
-from kiwi_env import mechanics
 from kiwi_env.sim import SimConfig, Simulator
-from kiwi_env.spec import load_robot
+from kiwi_model import mechanics
+from kiwi_model.spec import load_robot
 
 
 def _setpoints(spec, steps: int, aggressive: bool) -> list[np.ndarray]:

@@ -14,9 +14,9 @@ import argparse
 
 import numpy as np
 
-from kiwi_env import mechanics
 from kiwi_env.sim import SimConfig, Simulator
-from kiwi_env.spec import load_robot
+from kiwi_model import mechanics
+from kiwi_model.spec import load_robot
 
 
 def main() -> None:

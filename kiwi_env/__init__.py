@@ -1,7 +1,11 @@
-"""kiwi_env: omniwheel (kiwi-drive) robot spec, mechanics, pymunk simulator and Gymnasium envs."""
+"""kiwi_env: the pymunk simulator and the Gymnasium envs of omniwheel (kiwi-drive) robots.
 
-from kiwi_env.config import ConfigError
-from kiwi_env.spec import RobotSpec, load_robot, robot_presets
+The robot model (spec, mechanics, config loading) lives in :mod:`kiwi_model`;
+``kiwi_env.spec``, ``kiwi_env.mechanics``, ``kiwi_env.config`` and
+``kiwi_env.generate`` are aliases of its modules.
+"""
+
+from kiwi_model import ConfigError, RobotSpec, load_robot, robot_presets
 
 __all__ = ["ConfigError", "RobotSpec", "load_robot", "robot_presets"]
 __version__ = "0.1.0"

@@ -20,11 +20,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from kiwi_env.config import ConfigError, build, load_yaml, require, resolve_config
 from kiwi_env.layout import Obstacle, random_layout
-from kiwi_env.mechanics import twist_from_wheel_speeds
 from kiwi_env.sim import SimConfig, Simulator, StepReport
-from kiwi_env.spec import RobotSpec, load_robot
+from kiwi_model.config import ConfigError, build, load_yaml, require, resolve_config
+from kiwi_model.mechanics import twist_from_wheel_speeds
+from kiwi_model.spec import RobotSpec, load_robot
 from shields import BINDING_NAMES, Shield, make_pipeline
 from shields.constant import axis_maxima
 

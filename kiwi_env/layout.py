@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiwi_env.config import require
+from kiwi_model.config import require
 
 __all__ = ["BoxObstacle", "CircleObstacle", "Obstacle", "OccupancyGrid", "random_layout"]
 

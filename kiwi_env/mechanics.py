@@ -1,25 +1,20 @@
-"""Kinematics and quasi-static dynamics of an omniwheel base (pure numpy).
+"""Alias of :mod:`kiwi_model.mechanics` (the robot model layer), kept so ``kiwi_env.mechanics`` imports still work."""
 
-The one home of MODEL.md's formulas. Every function takes a single state of
-shape ``(3,)`` or a batch ``(N, 3)`` (any leading axes broadcast), with
-
-* ``q = (v_x, v_y, ω)``: the twist of the body origin O, in body coordinates
-  [m/s, m/s, rad/s];
-* ``xi = (v̇_x, v̇_y, α)``: the time derivative of the twist's body components
-  [m/s^2, m/s^2, rad/s^2].
-
-Forces, loads and torques are affine in a scale ``t`` applied to ``xi``:
-``X(t) = X0 + t X1`` (:func:`affine_terms`); the acceleration reserve σ is
-built on that decomposition, and the plain functions below are ``t = 1``.
-"""
-
-from __future__ import annotations
-
-from typing import NamedTuple
-
-import numpy as np
-
-from kiwi_env.spec import RobotSpec
+from kiwi_model.mechanics import (
+    AffineTerms,
+    LinearMaps,
+    affine_terms,
+    cog_acceleration,
+    linear_maps,
+    matvec,
+    torque_bounds,
+    twist_from_wheel_speeds,
+    velocity_accel,
+    wheel_forces,
+    wheel_loads,
+    wheel_speeds,
+    wheel_torques,
+)
 
 __all__ = [
     "AffineTerms",
@@ -36,171 +31,3 @@ __all__ = [
     "wheel_speeds",
     "wheel_torques",
 ]
-
-
-def matvec(mat: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``x @ mat.T`` over any leading axes, summed in a fixed order.
-
-    BLAS picks different kernels for one row and for many, which changes the
-    last bits; summing the (at most three) columns explicitly keeps a batch
-    bit-identical to the same states taken one at a time.
-    """
-    x = np.asarray(x, dtype=float)
-    out = x[..., 0, None] * mat[:, 0]
-    for k in range(1, mat.shape[1]):
-        out = out + x[..., k, None] * mat[:, k]
-    return out
-
-
-def wheel_speeds(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
-    """Wheel angular speeds ω_i = J_i q / r [rad/s], shape (..., n)."""
-    return matvec(spec.jacobian, q) / spec.wheel_radius
-
-
-def twist_from_wheel_speeds(spec: RobotSpec, w: np.ndarray) -> np.ndarray:
-    """Twist from wheel speeds (least squares for n > 3), shape (..., 3)."""
-    return matvec(spec.jacobian_pinv, np.asarray(w, dtype=float) * spec.wheel_radius)
-
-
-def velocity_accel(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
-    """The velocity part a0 of the CoG acceleration, (..., 2) [m/s^2].
-
-    a = (v̇_x − ω v_y, v̇_y + ω v_x) + α ẑ × c − ω² c = a0(q) + S ξ, with
-    a0 = (−ω v_y − ω² c_x, ω v_x − ω² c_y) and S = [[1, 0, −c_y], [0, 1, c_x]].
-    """
-    q = np.asarray(q, dtype=float)
-    cx, cy = spec.cog
-    vx, vy, w = q[..., 0], q[..., 1], q[..., 2]
-    return np.stack([-w * vy - w * w * cx, w * vx - w * w * cy], axis=-1)
-
-
-def cog_acceleration(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """Inertial acceleration of the CoG in body coordinates [m/s^2], shape (..., 2)."""
-    return velocity_accel(spec, q) + matvec(linear_maps(spec).accel_xi, xi)
-
-
-class LinearMaps(NamedTuple):
-    """The model's linear pieces for one spec, built once and cached on it.
-
-    With a0 = :func:`velocity_accel` and ξ the body acceleration:
-    F = force_a0 a0 + force_xi ξ,  N = load_const + load_a0 a0 + load_xi ξ,
-    τ = r F + J_w J ξ / r = torque_a0 a0 + torque_xi ξ.
-
-    Attributes:
-        accel_xi: S, (2, 3): the ξ part of the CoG acceleration.
-        force_a0: (n, 2) [N per m/s^2].
-        force_xi: (n, 3).
-        load_const: (n,) [N], the static loads.
-        load_a0: (n, 2).
-        load_xi: (n, 3).
-        torque_a0: (n, 2) [N m per m/s^2].
-        torque_xi: (n, 3).
-    """
-
-    accel_xi: np.ndarray
-    force_a0: np.ndarray
-    force_xi: np.ndarray
-    load_const: np.ndarray
-    load_a0: np.ndarray
-    load_xi: np.ndarray
-    torque_a0: np.ndarray
-    torque_xi: np.ndarray
-
-
-def _build_maps(spec: RobotSpec) -> LinearMaps:
-    m, h, r = spec.mass, spec.cog_height, spec.wheel_radius
-    cx, cy = spec.cog
-    accel_xi = np.array([[1.0, 0.0, -cy], [0.0, 1.0, cx]])
-    # F solves A F = (m a_x, m a_y, I_z α): minimum norm via the pseudo-inverse.
-    pf = spec.force_pinv
-    force_a0 = m * pf[:, :2]
-    force_xi = pf @ np.vstack([m * accel_xi, [0.0, 0.0, spec.yaw_inertia]])
-    # N solves B N = (m g, −h m a_x, −h m a_y).
-    pl = spec.load_pinv
-    load_const = pl[:, 0] * spec.weight
-    load_a0 = -h * m * pl[:, 1:]
-    load_xi = load_a0 @ accel_xi
-    torque_a0 = r * force_a0
-    torque_xi = r * force_xi + spec.wheel_inertia * spec.jacobian / r
-    return LinearMaps(accel_xi, force_a0, force_xi, load_const, load_a0, load_xi, torque_a0, torque_xi)
-
-
-def linear_maps(spec: RobotSpec) -> LinearMaps:
-    """The cached :class:`LinearMaps` of ``spec`` (computed on first use)."""
-    maps = spec.__dict__.get("_linear_maps")
-    if maps is None:
-        maps = _build_maps(spec)
-        # The spec is frozen; the cache is derived data, so bypassing is safe.
-        object.__setattr__(spec, "_linear_maps", maps)
-    return maps
-
-
-class AffineTerms(NamedTuple):
-    """Forces, loads and torques as X0 + t X1 for a scale t on ξ, each (..., n).
-
-    Attributes:
-        force0, force1: traction forces F_i along d_i [N].
-        load0, load1: normal loads N_i [N].
-        torque0, torque1: wheel-shaft torques τ_i [N m].
-    """
-
-    force0: np.ndarray
-    force1: np.ndarray
-    load0: np.ndarray
-    load1: np.ndarray
-    torque0: np.ndarray
-    torque1: np.ndarray
-
-
-def affine_terms(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> AffineTerms:
-    """Split F, N and τ into a velocity-dependent part and a part linear in ξ.
-
-    F solves Σ F_i d_i = m a, Σ ((p_i − c) × d_i) F_i = I_z α (minimum norm for
-    n > 3); N solves Σ N_i = m g, Σ N_i (x_i − c_x) = −h m a_x,
-    Σ N_i (y_i − c_y) = −h m a_y; τ_i = r F_i + J_w J_i ξ / r.
-    """
-    mp = linear_maps(spec)
-    a0 = velocity_accel(spec, q)
-    xi = np.asarray(xi, dtype=float)
-    return AffineTerms(
-        matvec(mp.force_a0, a0),
-        matvec(mp.force_xi, xi),
-        mp.load_const + matvec(mp.load_a0, a0),
-        matvec(mp.load_xi, xi),
-        matvec(mp.torque_a0, a0),
-        matvec(mp.torque_xi, xi),
-    )
-
-
-def wheel_forces(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """Traction forces F_i along d_i needed for (q, ξ) [N], shape (..., n)."""
-    t = affine_terms(spec, q, xi)
-    return t.force0 + t.force1
-
-
-def wheel_loads(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """Quasi-static normal loads N_i with load transfer [N], shape (..., n)."""
-    t = affine_terms(spec, q, xi)
-    return t.load0 + t.load1
-
-
-def wheel_torques(spec: RobotSpec, q: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """Wheel-shaft torques τ_i = r F_i + J_w ω̇_i [N m], shape (..., n)."""
-    t = affine_terms(spec, q, xi)
-    return t.torque0 + t.torque1
-
-
-def torque_bounds(spec: RobotSpec, w: np.ndarray, k_tau: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Motor envelope (τ_lo, τ_hi) at wheel speeds ``w`` [N m], each (..., n).
-
-    The motoring side follows the torque–speed line, the braking side only the
-    current limit: for ω ≥ 0, τ_hi = min(τ_p, τ_s (1 − ω/Ω_0)), τ_lo = −τ_p;
-    mirrored for ω < 0. ``k_tau`` scales both (a shield margin).
-    """
-    mot = spec.motor
-    w = np.asarray(w, dtype=float)
-    line = np.minimum(mot.peak_torque, mot.stall_torque * (1.0 - np.abs(w) / mot.no_load_speed))
-    positive = w >= 0
-    hi = np.where(positive, line, mot.peak_torque) * k_tau
-    lo = np.where(positive, -mot.peak_torque, -line) * k_tau
-    return lo, hi

@@ -38,7 +38,7 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # pygame prints a bann
 import pygame
 import pygame.gfxdraw
 
-from kiwi_env.spec import RobotSpec
+from kiwi_model.spec import RobotSpec
 
 __all__ = ["RENDER_MODES", "RenderFrame", "Renderer"]
 
@@ -471,7 +471,7 @@ def _sample_frame(spec: RobotSpec) -> RenderFrame:
 
 def main(argv: Sequence[str] | None = None) -> None:
     """Write a sample frame to ``argv[0]`` (default ``docs/figures/render_sample.png``)."""
-    from kiwi_env.spec import load_robot
+    from kiwi_model.spec import load_robot
 
     args = list(sys.argv[1:] if argv is None else argv)
     path = Path(args[0]) if args else Path(__file__).resolve().parents[1] / "docs" / "figures" / "render_sample.png"

@@ -40,10 +40,10 @@ from typing import Any
 import numpy as np
 import pymunk
 
-from kiwi_env import mechanics
-from kiwi_env.config import ConfigError, build, require
 from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
-from kiwi_env.spec import RobotSpec
+from kiwi_model import mechanics
+from kiwi_model.config import ConfigError, build, require
+from kiwi_model.spec import RobotSpec
 
 __all__ = [
     "BoxObstacle",

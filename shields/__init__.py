@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from kiwi_env.config import ConfigError, build
-from kiwi_env.spec import RobotSpec, load_robot
+from kiwi_model.config import ConfigError, build
+from kiwi_model.spec import RobotSpec, load_robot
 from shields.base import BINDING_NAMES, Shield, ShieldReport, ShieldResult
 from shields.constant import ConstantLimitShield, LimitBox, NoShield, datasheet_box, safe_box
 from shields.estimator import FEEDBACK_MODES, EstimatorConfig, StateEstimator

@@ -13,8 +13,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.spec import RobotSpec
+from kiwi_model import mechanics
+from kiwi_model.spec import RobotSpec
 
 __all__ = [
     "BINDING_NAMES",

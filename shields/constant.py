@@ -31,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.config import require
-from kiwi_env.spec import RobotSpec
+from kiwi_model import mechanics
+from kiwi_model.config import require
+from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, ShieldResult, finish, sanitize_state
 from shields.reserve import acceleration_reserve, constraint_values, velocity_reserve
 

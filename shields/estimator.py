@@ -37,9 +37,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.config import require
-from kiwi_env.spec import RobotSpec
+from kiwi_model import mechanics
+from kiwi_model.config import require
+from kiwi_model.spec import RobotSpec
 
 __all__ = ["FEEDBACK_MODES", "EstimatorConfig", "StateEstimator", "kalman_gain"]
 

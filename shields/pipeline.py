@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.config import ConfigError
-from kiwi_env.spec import RobotSpec
+from kiwi_model import mechanics
+from kiwi_model.config import ConfigError
+from kiwi_model.spec import RobotSpec
 from shields.base import Shield, ShieldResult
 from shields.estimator import EstimatorConfig, StateEstimator
 from shields.reserve import velocity_reserve

@@ -31,8 +31,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sparse
 
-from kiwi_env.config import require
-from kiwi_env.spec import RobotSpec
+from kiwi_model.config import require
+from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, ShieldResult, finish, sanitize_state
 from shields.reserve import Margins, ReserveShield, constraint_values, velocity_reserve
 

@@ -4,7 +4,7 @@
 hits its speed limit; σ(q, ξ) says how far an acceleration can be scaled
 before a wheel slips (with load transfer), a motor leaves its torque envelope
 or a wheel lifts (tipover). Both are closed forms over the linear pieces in
-:mod:`kiwi_env.mechanics`; both take a single state or a batch.
+:mod:`kiwi_model.mechanics`; both take a single state or a batch.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.config import require
-from kiwi_env.spec import RobotSpec
+from kiwi_model import mechanics
+from kiwi_model.config import require
+from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, ShieldResult, finish, result_for_one, sanitize_state
 
 __all__ = [
@@ -423,7 +423,7 @@ class ReserveShield:
 class _ScalarReserve:
     """The same shield step for one robot in plain floats (numpy costs ~1 µs an op on 3-vectors).
 
-    Every sum runs in the order :func:`kiwi_env.mechanics.matvec` uses, so the
+    Every sum runs in the order :func:`kiwi_model.mechanics.matvec` uses, so the
     result is bit-identical to the batched path (a property test checks it).
     Inputs that are not finite, or so large that a row could overflow, take
     the batched path itself (``slow``): exact by construction and rare.

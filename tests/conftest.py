@@ -9,7 +9,7 @@ import pytest
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from kiwi_env import load_robot
+from kiwi_model import load_robot
 
 
 @pytest.fixture(scope="session")

@@ -22,8 +22,8 @@ import pytest
 import yaml
 
 import kiwi_env  # noqa: F401  (registers the env ids)
-from kiwi_env import ConfigError, load_robot
-from kiwi_env.config import config_dir
+from kiwi_model import ConfigError, load_robot
+from kiwi_model.config import config_dir
 from shields import SHIELD_NAMES, acceleration_reserve, make_shield, velocity_reserve
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -152,7 +152,7 @@ def test_short_kiwi_train_run_gives_identical_weights(tmp_path: Path) -> None:
     train = pytest.importorskip("agents.train")
     from stable_baselines3 import PPO
 
-    from kiwi_env.config import build
+    from kiwi_model.config import build
 
     cfg = build(
         train.TrainConfig,

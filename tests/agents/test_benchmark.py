@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from agents.benchmark import RECORD_FIELDS, BenchmarkConfig, format_table, run_benchmark, tasks_for, write_outputs
-from kiwi_env import ConfigError
+from kiwi_model import ConfigError
 
 
 def small_config(**over):

@@ -20,7 +20,7 @@ from agents.limits import (
     velocity_slice,
     write_figures,
 )
-from kiwi_env.config import config_dir
+from kiwi_model.config import config_dir
 from shields import BINDING_NAMES, acceleration_reserve, acceleration_reserve_detail, velocity_reserve
 
 SQRT3 = math.sqrt(3.0)

@@ -21,7 +21,7 @@ from agents.stress import (
     run_stress,
     write_outputs,
 )
-from kiwi_env import ConfigError, RobotSpec, load_robot
+from kiwi_model import ConfigError, RobotSpec, load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -16,7 +16,7 @@ from stable_baselines3 import PPO
 from agents.cli import main as kiwi
 from agents.evaluate import evaluate_model
 from agents.train import TrainConfig, latest_checkpoint, load_train_config, train
-from kiwi_env.config import ConfigError, replace
+from kiwi_model.config import ConfigError, replace
 
 ROOT = Path(__file__).resolve().parents[2]
 POLICIES = ROOT / "policies"

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import kiwi_env  # noqa: F401  (registers the ids)
-from kiwi_env import ConfigError
 from kiwi_env.envs import KiwiDriveEnv
+from kiwi_model import ConfigError
 
 IDS = ["KiwiDrive-v0", "KiwiDriveObstacles-v0"]
 CORE_SHIELDS = ["reserve", "constant-safe", "constant-datasheet", "none"]

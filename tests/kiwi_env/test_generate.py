@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-from kiwi_env import RobotSpec, load_robot, robot_presets
-from kiwi_env.generate import random_robot, random_robots, spec_to_mapping
-from kiwi_env.mechanics import linear_maps
+from kiwi_model import RobotSpec, load_robot, robot_presets
+from kiwi_model.generate import random_robot, random_robots, spec_to_mapping
+from kiwi_model.mechanics import linear_maps
 
 DRAWS = 50
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from kiwi_env import mechanics as M
+from kiwi_model import mechanics as M
 
 
 @pytest.mark.parametrize("robot", ["kiwi", "kiwi_tall"])

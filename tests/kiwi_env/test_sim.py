@@ -8,10 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from kiwi_env import mechanics
-from kiwi_env.config import ConfigError
 from kiwi_env.sim import BoxObstacle, CircleObstacle, SimConfig, Simulator, load_sim_config
-from kiwi_env.spec import load_robot
 from kiwi_env.validate import (
     K_OVER,
     K_SAFE,
@@ -23,6 +20,9 @@ from kiwi_env.validate import (
     run_accel,
     validate_accel,
 )
+from kiwi_model import mechanics
+from kiwi_model.config import ConfigError
+from kiwi_model.spec import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -367,9 +367,9 @@ def test_unrolled_three_wheel_kernel_matches_generic(tall, model_matching):
 def test_bumper_stop_cuts_the_drives_after_a_contact():
     import numpy as np
 
-    from kiwi_env import load_robot
-    from kiwi_env.mechanics import wheel_speeds
     from kiwi_env.sim import SimConfig, Simulator
+    from kiwi_model import load_robot
+    from kiwi_model.mechanics import wheel_speeds
 
     spec = load_robot("kiwi_tall")
     for stop in (True, False):

@@ -7,7 +7,7 @@ import math
 import pytest
 import yaml
 
-from kiwi_env import ConfigError, RobotSpec, load_robot, robot_presets
+from kiwi_model import ConfigError, RobotSpec, load_robot, robot_presets
 
 BASE = {
     "mass": 12.0,

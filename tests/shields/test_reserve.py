@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kiwi_env import RobotSpec
-from kiwi_env.spec import GroundSpec, MotorSpec, Wheel
+from kiwi_model import RobotSpec
+from kiwi_model.spec import GroundSpec, MotorSpec, Wheel
 from shields import (
     BINDING_NAMES,
     Margins,

@@ -1,0 +1,265 @@
+"""Strict loading of frozen config dataclasses from YAML mappings.
+
+Every config in the project (robot spec, sim settings, env options, training,
+benchmark) goes through :func:`build`: unknown keys are refused, missing
+required keys are named, every value is type-checked, and the dataclass's own
+``__post_init__`` checks ranges by raising :class:`FieldError`. Whatever goes
+wrong surfaces as one :class:`ConfigError` that names the file (or other
+source), the dotted field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range.
+
+    Attributes:
+        source: where the value came from (a file path, or e.g. ``"gym.make"``).
+        field: dotted name of the offending field (``"motor.max_speed"``).
+        problem: what is wrong and what is allowed.
+    """
+
+    def __init__(self, source: str, field: str, problem: str) -> None:
+        self.source = source
+        self.field = field
+        self.problem = problem
+        where = f"{source}: " if source else ""
+        name = f"{field}: " if field else ""
+        super().__init__(f"{where}{name}{problem}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Pickle by the three parts (the default re-calls __init__ with the message only),
+        # so an error raised in a benchmark worker process reaches the parent intact.
+        return (type(self), (self.source, self.field, self.problem))
+
+
+class FieldError(ValueError):
+    """Raised inside ``__post_init__`` checks; :func:`build` adds the source."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{field}: {problem}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.field, self.problem))
+
+
+def require(cond: bool, field: str, problem: str) -> None:
+    """Raise :class:`FieldError` for ``field`` unless ``cond`` holds."""
+    if not cond:
+        raise FieldError(field, problem)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (PyYAML keeps the last one silently)."""
+
+
+def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue  # `<<: *anchor` keys may be overridden: that is what a merge is for
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            duplicate = key in seen
+        except TypeError:  # an unhashable key: construct_mapping reports it
+            continue
+        if duplicate:
+            raise yaml.constructor.ConstructorError(None, None, f"key {key!r} is given twice", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=True)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file that must hold a mapping.
+
+    Raises:
+        ConfigError: the file is missing, does not parse, or is not a mapping.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(str(p), "", "file not found")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(p), "", f"cannot read the file as UTF-8 text: {exc}") from None
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(p), "", f"YAML does not parse: {_yaml_problem(exc)}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(str(p), "", f"expected a mapping at top level, got {type(data).__name__}")
+    return data
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """PyYAML's error on one line (its own text spans several, with a caret drawing)."""
+    problem = getattr(exc, "problem", None)
+    mark = getattr(exc, "problem_mark", None)
+    if problem is None:
+        return " ".join(str(exc).split())
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    context = getattr(exc, "context", None)
+    return f"{problem}{where}" + (f" ({context})" if context else "")
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(value: Any, tp: Any, source: str, field: str) -> Any:
+    """Check ``value`` against the annotation ``tp`` and convert it (lists to tuples)."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, source, field)
+            except ConfigError as exc:
+                errors.append(exc.problem)
+        raise ConfigError(source, field, " or ".join(errors))
+    if origin is typing.Literal:
+        allowed = typing.get_args(tp)
+        if value not in allowed:
+            raise ConfigError(source, field, f"got {value!r}; choose one of: {', '.join(map(str, allowed))}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(source, field, f"expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], source, f"{field}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(source, field, f"expected a list of {len(args)} values, got {len(value)}")
+        return tuple(_coerce(v, a, source, f"{field}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(source, field, f"expected a mapping, got {value!r}")
+        return dict(value)
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise ConfigError(source, field, f"expected a mapping, got {value!r}")
+        return build(tp, value, source, prefix=f"{field}.")
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(source, field, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(source, field, f"expected a finite number, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(source, field, f"expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(source, field, f"expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(source, field, f"expected a string, got {value!r}")
+        return value
+    if tp is Any:
+        return value
+    raise ConfigError(source, field, f"unsupported field type {_type_name(tp)}")
+
+
+def build(cls: type[T], data: Mapping[str, Any], source: str = "", prefix: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from ``data``, strictly.
+
+    Args:
+        cls: a dataclass type whose annotations drive type checking.
+        data: the mapping (from YAML or keyword arguments).
+        source: file path or origin, used in error messages.
+        prefix: dotted prefix of nested fields, used in error messages.
+
+    Raises:
+        ConfigError: an unknown or missing key, a wrong type or a value out of range.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(source, prefix.rstrip("."), f"expected a mapping, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(
+            source,
+            prefix + str(unknown[0]),
+            f"unknown key; valid keys are: {', '.join(sorted(fields))}",
+        )
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        if name in data:
+            kwargs[name] = _coerce(data[name], hints[name], source, prefix + name)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(source, prefix + name, "required key is missing")
+    try:
+        return cls(**kwargs)
+    except FieldError as exc:
+        raise ConfigError(source, prefix + exc.field, exc.problem) from None
+
+
+def replace(obj: T, source: str = "override", **changes: Any) -> T:
+    """Return a copy of a config dataclass with ``changes``, validated like :func:`build`."""
+    data = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}  # type: ignore[arg-type]
+    data.update(changes)
+    return build(type(obj), data, source)
+
+
+def config_dir() -> Path:
+    """The folder holding the shipped YAML configs (``robots/``, ``envs/``, ...).
+
+    A wheel carries them inside the package (``kiwi_model/configs``); a source or
+    editable checkout keeps them at the repository root (``configs/``).
+    """
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "configs", here.parent / "configs"):
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(f"no configs folder found next to {here}")
+
+
+def resolve_config(kind: str, name_or_path: str | Path) -> Path:
+    """Find a config by preset name (``configs/KIND/NAME.yaml``) or by path.
+
+    Raises:
+        ConfigError: neither a file nor a known preset; the message lists presets.
+    """
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.is_file():
+        if not p.is_file():
+            raise ConfigError(str(p), "", "file not found")
+        return p
+    folder = config_dir() / kind
+    candidate = folder / f"{name_or_path}.yaml"
+    if candidate.is_file():
+        return candidate
+    presets = sorted(f.stem for f in folder.glob("*.yaml"))
+    choices = f"choose one of: {', '.join(presets)}" if presets else "none are shipped"
+    raise ConfigError(str(name_or_path), "", f"unknown {kind} preset; {choices} (or give a .yaml path)")
