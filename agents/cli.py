@@ -24,6 +24,23 @@ SUBCOMMANDS: tuple[str, ...] = (
 )
 
 
+#: subcommands whose module keeps its own parser (``python -m MODULE`` works too): name -> (module, help).
+FORWARDED: dict[str, tuple[str, str]] = {
+    "validate": ("kiwi_env.validate", "the simulator against the model's sigma, on presets or generated robots"),
+    "optimal": ("agents.optimal", "precompute the time-optimal reference times"),
+    "curves": ("agents.curves", "learning curves over seeds from training records"),
+    "video": ("agents.video", "record a video of an episode, headless"),
+    "render": ("kiwi_env.render", "render one frame of an episode to a PNG"),
+}
+
+
+def _forward(module: str) -> object:
+    def run(args: argparse.Namespace) -> int:
+        return int(importlib.import_module(module).main(args.rest) or 0)
+
+    return run
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``kiwi`` parser with every subcommand whose module is importable."""
     parser = argparse.ArgumentParser(prog="kiwi", description="kiwi-reserve: shielded control of omniwheel robots")
@@ -36,6 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # subcommand not built yet
             raise
         mod.add_parser(sub)
+    for name, (module, text) in FORWARDED.items():
+        p = sub.add_parser(name, help=text, add_help=False, prefix_chars="\0")
+        p.add_argument("rest", nargs=argparse.REMAINDER, help=f"arguments of python -m {module}")
+        p.set_defaults(func=_forward(module))
     return parser
 
 

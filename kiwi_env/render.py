@@ -470,11 +470,15 @@ def _sample_frame(spec: RobotSpec) -> RenderFrame:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """Write a sample frame to ``argv[0]`` (default ``docs/figures/render_sample.png``)."""
+    """Write a sample frame (kiwi_tall among obstacles) to a PNG (default ``docs/figures/render_sample.png``)."""
+    import argparse
+
     from kiwi_model.spec import load_robot
 
-    args = list(sys.argv[1:] if argv is None else argv)
-    path = Path(args[0]) if args else Path(__file__).resolve().parents[1] / "docs" / "figures" / "render_sample.png"
+    ap = argparse.ArgumentParser(prog="kiwi render", description="Render a sample frame of the env to a PNG.")
+    default = Path(__file__).resolve().parents[1] / "docs" / "figures" / "render_sample.png"
+    ap.add_argument("path", nargs="?", type=Path, default=default, help="output PNG (default %(default)s)")
+    path = ap.parse_args(list(sys.argv[1:] if argv is None else argv)).path
     spec = load_robot("kiwi_tall")
     obstacles = [_Circle(-0.8, 1.2, 0.35), _Circle(1.9, -1.3, 0.25), _Box(1.0, 0.3, 0.9, 0.3, 0.5)]
     renderer = Renderer(spec, (6.0, 6.0), obstacles)

@@ -1,0 +1,27 @@
+"""Every entry point is a ``kiwi`` subcommand."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents.cli import FORWARDED, SUBCOMMANDS, build_parser, main
+
+
+def test_every_subcommand_is_listed():
+    names = set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+    assert {m.split(".")[-1] for m in SUBCOMMANDS} | set(FORWARDED) == names
+
+
+@pytest.mark.parametrize("name", sorted(FORWARDED))
+def test_forwarded_subcommand_reaches_its_module_parser(name, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([name, "--help"])
+    assert exc.value.code == 0
+    assert "usage:" in capsys.readouterr().out
+
+
+def test_forwarded_subcommand_passes_arguments_through(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["optimal", "--robot"])  # the module's own parser: a flag without its value
+    assert exc.value.code == 2
+    assert "--robot" in capsys.readouterr().err
