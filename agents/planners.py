@@ -179,7 +179,8 @@ class PathPlanner(GotoPlanner):
     def _remaining(self, pos: np.ndarray) -> tuple[float, np.ndarray, float]:
         """(distance left along the path, lookahead point, sharpest turn ahead [rad])."""
         path = self.path
-        assert path is not None, "call reset() after env.reset()"
+        if path is None:
+            raise RuntimeError("PathPlanner has no path: call its reset() after env.reset()")
         seg = path[1:] - path[:-1]
         lens = np.hypot(seg[:, 0], seg[:, 1])
         rel = pos - path[:-1]

@@ -393,8 +393,7 @@ class KiwiDriveEnv(gym.Env):
             raise ValueError(f"action must be finite, got {a.tolist()} (NaN or inf)")
         a = np.clip(a, -1.0, 1.0)
         self._prev_action = a
-        rep = self._report
-        assert rep is not None, "call reset() before step()"
+        self._current()  # raises ResetNeeded before the first reset
         twist, wheels = self._sensed
         result = self.shield.filter(twist, wheels, a * self._axis_max, self.cfg.control_dt)
         self._last = {"lam": float(result.report.lam), "sigma": float(result.report.sigma)}
@@ -430,8 +429,7 @@ class KiwiDriveEnv(gym.Env):
 
     def _sense(self) -> None:
         """What the robot's encoders report (with the encoder-noise fault), and the odometry twist."""
-        rep = self._report
-        assert rep is not None
+        rep = self._current()
         noise = self.cfg.faults.encoder_noise
         if noise <= 0:
             self._sensed = (rep.odom_twist, rep.wheel_speeds)
@@ -439,9 +437,14 @@ class KiwiDriveEnv(gym.Env):
         wheels = rep.wheel_speeds + self.np_random.normal(0.0, noise, size=rep.wheel_speeds.shape)
         self._sensed = (twist_from_wheel_speeds(self.spec_robot, wheels), wheels)
 
+    def _current(self) -> StepReport:
+        """The latest step report; before the first reset there is none."""
+        if self._report is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        return self._report
+
     def _goal_distance(self) -> float:
-        rep = self._report
-        assert rep is not None
+        rep = self._current()
         return math.hypot(self.goal[0] - rep.pose[0], self.goal[1] - rep.pose[1])
 
     def _succeeded(self, report: StepReport) -> bool:
@@ -463,8 +466,7 @@ class KiwiDriveEnv(gym.Env):
         return float(r)
 
     def _observation(self) -> np.ndarray:
-        rep = self._report
-        assert rep is not None
+        rep = self._current()
         x, y, th = rep.pose
         c, s = math.cos(th), math.sin(th)
         dx, dy = self.goal[0] - x, self.goal[1] - y
@@ -482,8 +484,7 @@ class KiwiDriveEnv(gym.Env):
         return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
 
     def _info(self, result: Any, success: bool) -> dict[str, Any]:
-        rep = self._report
-        assert rep is not None
+        rep = self._current()
         slipping = np.asarray(rep.sliding, dtype=bool)
         violation = bool(slipping.any() or rep.tipped or rep.collided)
         odo = rep.odom_pose
@@ -581,8 +582,7 @@ class KiwiDriveEnv(gym.Env):
                 goal_tolerance=self.cfg.goal_tolerance,
             )
         self._renderer.obstacles = self.obstacles
-        rep = self._report
-        assert rep is not None
+        rep = self._current()
         frame = RenderFrame(
             pose=tuple(float(v) for v in rep.pose),  # type: ignore[arg-type]
             goal=(float(self.goal[0]), float(self.goal[1])),

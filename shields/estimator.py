@@ -171,8 +171,8 @@ class StateEstimator:
             self._last, self._err = z.copy(), np.zeros_like(z)
             self._sent = deque([z.copy()] * (self.config.command_delay + 1))
         reflected = self._sent[0]  # the setpoint the drives were working on when z was read
-        assert self._err is not None
-        self._err = self._err + self.gain * ((z - reflected) - self._err)
+        err = np.zeros_like(z) if self._err is None else self._err
+        self._err = err + self.gain * ((z - reflected) - err)
         band = self.config.deadband if self.config.feedback == "estimator" else 0.0
         shift = self._err if band == 0.0 else np.sign(self._err) * np.maximum(np.abs(self._err) - band, 0.0)
         w = self._last + shift

@@ -406,6 +406,8 @@ def test_step_before_reset() -> None:
 
     with pytest.raises(ResetNeeded):
         gym.make("KiwiDrive-v0").step(np.zeros(3, dtype=np.float32))
+    with pytest.raises(ResetNeeded):  # the env's own check, not an assert (gone under python -O)
+        gym.make("KiwiDrive-v0").unwrapped.step(np.zeros(3, dtype=np.float32))
 
 
 # ---------------------------------------------------------------- shields given bad states
