@@ -27,7 +27,7 @@ SQRT3 = math.sqrt(3.0)
 
 
 def _closed_forms(spec):
-    """The kiwi-layout closed forms (issue 2), c = 0, wheel 0 at +x."""
+    """The kiwi-layout closed forms, c = 0, wheel 0 at +x."""
     g, mu, h = spec.gravity, spec.ground.mu_static, spec.cog_height
     L = float(np.hypot(*spec.positions[0]))
     r_omega = spec.wheel_radius * spec.motor.max_speed
