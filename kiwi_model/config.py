@@ -20,6 +20,17 @@ from typing import Any, TypeVar
 
 import yaml
 
+__all__ = [
+    "ConfigError",
+    "FieldError",
+    "build",
+    "config_dir",
+    "load_yaml",
+    "replace",
+    "require",
+    "resolve_config",
+]
+
 T = TypeVar("T")
 
 
