@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import sys
 
 from kiwi_model.config import ConfigError
@@ -41,9 +42,17 @@ def _forward(module: str) -> object:
     return run
 
 
+def _version() -> str:
+    try:
+        return importlib.metadata.version("kiwi-reserve")
+    except importlib.metadata.PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``kiwi`` parser with every subcommand whose module is importable."""
     parser = argparse.ArgumentParser(prog="kiwi", description="kiwi-reserve: shielded control of omniwheel robots")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for mod_name in SUBCOMMANDS:
         try:

@@ -25,3 +25,10 @@ def test_forwarded_subcommand_passes_arguments_through(capsys):
         main(["optimal", "--robot"])  # the module's own parser: a flag without its value
     assert exc.value.code == 2
     assert "--robot" in capsys.readouterr().err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.startswith("kiwi 0.")
