@@ -4,7 +4,7 @@ A shield's setpoint does not meet the state the encoders report now: it takes
 effect ``command_delay`` control periods later, when the drives have already
 worked through the setpoints sent before it. Planning from the raw reading
 (Nav2's ``CLOSED_LOOP``) turns encoder noise into unplanned acceleration
-(0.3 rad/s of noise is ≈ 0.9 m/s² at 50 Hz) and a delay into a plan made from
+(0.3 rad/s on a 5 cm wheel is ≈ 0.75 m/s² at 50 Hz) and a delay into a plan made from
 a stale state; planning from the last command (``OPEN_LOOP``) ignores what
 really happened (a slide, a bump, a weak motor).
 
@@ -115,7 +115,7 @@ def kalman_gain(process_std: float, measurement_std: float) -> float:
     q, r = process_std**2, measurement_std**2
     if r == 0.0:
         return 1.0
-    # Steady-state prior variance P solves P = (P + q) r / (P + q + r) ... closed form of the Riccati equation.
+    # The prior variance P of the steady state solves P = P r / (P + r) + q, i.e. P² = q P + q r.
     p = 0.5 * (q + math.sqrt(q * q + 4.0 * q * r))
     return p / (p + r)
 

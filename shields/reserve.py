@@ -78,8 +78,7 @@ def shield_margins(spec: RobotSpec) -> Margins:
       wheel planned at 0.9 μ_s N keeps sliding). Where μ_k ≈ μ_s the plan
       still keeps 20 % below μ_s: commands that jump every period drive the
       contact forces past the plan in the first substeps (measured with
-      ``kiwi stress`` on generated robots with μ_k/μ_s > 0.9: 1.2–13.7 % of
-      steps sliding at a 10 % margin, 0–2 % at 20 %).
+      ``kiwi stress``; the figures are in docs/model.md).
     * k_n = 1 − 0.3: every planned normal load stays above 30 % of its static
       load, so the drives' transients and load-transfer lag never lift a wheel.
     * k_tau = 0.95: 5 % of the motor envelope is left to the speed controller,
