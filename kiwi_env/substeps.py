@@ -1,0 +1,515 @@
+"""The simulator's substep kernels: stick/slip and motor-envelope resolution, one period at a time.
+
+:class:`SubstepKernels` is the part of :class:`kiwi_env.sim.Simulator` that
+integrates one control period in 2 ms substeps (see that module's docstring
+for the physics): ``_simulate3`` is the unrolled fast path for three wheels,
+``_simulate`` the general one, ``_resolve`` settles the wheel modes of a
+substep that leaves the all-rolling fast path, ``_solver`` caches the inverse
+of the impulse system per combination of modes. They work on the plain
+floats and tuples that ``Simulator._prepare`` precomputes; the world itself
+(the pymunk space, contacts, reset, the report) lives in :mod:`kiwi_env.sim`.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+
+import numpy as np
+import pymunk
+
+# pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call and
+# cost ~1 µs each; the hot loop reads and writes the chassis state ~6 times a substep.
+_cp = pymunk.cp
+_MAX_MODE_ITERS = 12
+
+
+class SubstepKernels:
+    """Mixin of :class:`kiwi_env.sim.Simulator`: the substep loops (attributes set by ``Simulator._prepare``)."""
+
+    _contacts: int
+    _peak: tuple[float, ...]
+
+    def _grip(self) -> list[float]:
+        """Friction scale per wheel from the grip patches under its contact point."""
+        b = self._body._body
+        p = _cp.cpBodyGetPosition(b)
+        th = _cp.cpBodyGetAngle(b)
+        ct, st = math.cos(th), math.sin(th)
+        scales = []
+        for px, py in self._pos:
+            x, y = p.x + ct * px - st * py, p.y + st * px + ct * py
+            s = 1.0
+            for patch in self._patches:
+                if (x - patch.x) ** 2 + (y - patch.y) ** 2 <= patch.radius**2:
+                    s = min(s, patch.mu_scale)
+            scales.append(s)
+        return scales
+
+    def _solver(self, key: tuple) -> tuple[tuple[float, ...], ...]:
+        """Inverse of the substep's impulse system for one combination of wheel modes.
+
+        ``key`` = (codes, mus): per wheel 0 = rolling, 1 = rolling with its motor at
+        the envelope, 2 / 3 = sliding forward / backward (P = ±μ N dt, N itself
+        depending on every P through the chassis' acceleration), 4 = unloaded (P = 0).
+        Rolling rows: (W + diag(r²/J_eff)) P = b; the matrix is constant in the body
+        frame, so each combination is inverted once and cached.
+        """
+        hit = self._solves.get(key)
+        if hit is not None:
+            return hit
+        codes, mus = key
+        n, r2, m = self._n, self._r**2, self._spec.mass
+        A = np.array(self._A)  # (n, 3)
+        L = np.array(self._L)  # (n, 2)
+        M = np.zeros((n, n))
+        for i, code in enumerate(codes):
+            if code <= 1:
+                M[i] = self._W[i]
+                M[i, i] += r2 / (self._j_unsat if code == 0 else self._jw)
+            elif code <= 3:
+                sign = 1.0 if code == 2 else -1.0
+                M[i] = -sign * mus[i] * (L[i] @ A[:, :2].T) / m
+                M[i, i] += 1.0
+            else:
+                M[i, i] = 1.0
+        inv = np.linalg.inv(M)
+        entry = tuple(tuple(float(v) for v in row) for row in inv)
+        self._solves[key] = entry
+        return entry
+
+    def _simulate(self, target: tuple[float, ...]) -> tuple:
+        """The substep loop (see the module docstring); returns per-step wheel data.
+
+        The common substep (every wheel was rolling and no motor saturated) takes a
+        fast path: one solve with the all-rolling inverse, then a check that no
+        wheel needs more than μ_s N dt and every PI torque lies in the envelope.
+        Anything else goes to :meth:`_resolve`, which settles the wheel modes.
+        """
+        cfg = self.config
+        n, nsub, dt = self._n, cfg.substeps, cfg.sim_dt
+        body = self._body._body
+        space = self._space._space
+        getv, getw, geta = _cp.cpBodyGetVelocity, _cp.cpBodyGetAngularVelocity, _cp.cpBodyGetAngle
+        setv, setw, cpstep = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity, _cp.cpSpaceStep
+        cos, sin, mul = math.cos, math.sin, operator.mul
+        A, Ax, Ay, Ak, Nc, L = self._A, self._Ax, self._Ay, self._Ak, self._Nc, self._L
+        inv_m, inv_I, r = self._inv_m, self._inv_I, self._r
+        inv_ju, r_ju = 1.0 / self._j_unsat, r / self._j_unsat
+        kp, kidt = cfg.speed_kp, cfg.speed_ki * dt
+        G = self._G
+        mus_dt = self._mu_s * dt
+        mot = self._spec.motor
+        tau_s, inv_w0 = mot.stall_torque, 1.0 / mot.no_load_speed
+        peak = self._peak
+        r0, r1, r2 = self._odo
+        inv_mdt = inv_m / dt
+        inv_roll = self._inv_roll
+        jw = self._jw
+        w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
+        s0 = self._set_prev
+        ds = [t - a for t, a in zip(target, s0, strict=True)]
+        sliding = [False] * n
+        saturated = [False] * n
+        min_load = [math.inf] * n
+        tipped = False
+        odom = self._odom
+        patches = bool(self._patches)
+        dw_prev = self._dw_prev
+        # The chassis state is read once; pymunk only changes it when it resolves a contact.
+        v = getv(body)
+        vxw, vyw = v.x, v.y
+        wz = getw(body)
+        th = geta(body)
+        contacts = self._contacts
+        P = N = tau = [0.0] * n
+        for k in range(nsub):
+            if self._contacts != contacts:
+                contacts = self._contacts
+                v = getv(body)
+                vxw, vyw = v.x, v.y
+                wz = getw(body)
+                th = geta(body)
+                peak = self._peak  # a bumper stop cuts the drives
+            # Body axes at the END of the substep (pymunk turns the body by ω_new dt after we
+            # set the velocity): rolling then holds in the frame the next substep sees, and the
+            # centripetal ω × v force is a traction impulse like any other.
+            th_end = th + (wz + dw_prev) * dt
+            ct, st = cos(th_end), sin(th_end)
+            ux = ct * vxw + st * vyw
+            uy = -st * vxw + ct * vyw
+            if G is not None:
+                # Roller axis: free rolling with a small viscous force (explicit; c dt / m is ~1e-4).
+                g0, g1, g2 = G
+                gx = g0[0] * ux + g0[1] * uy + g0[2] * wz
+                gy = g1[0] * ux + g1[1] * uy + g1[2] * wz
+                gz = g2[0] * ux + g2[1] * uy + g2[2] * wz
+                ux += gx * inv_m
+                uy += gy * inv_m
+                wz += gz * inv_I
+            else:
+                gx = gy = 0.0
+            frac = (k + 1) / nsub
+            sets = [a + d * frac for a, d in zip(s0, ds, strict=True)]
+            s = [ax * ux + ay * uy + ak * wz for ax, ay, ak in A]
+            fast = not (patches or any(was) or any(sat_side))
+            if fast:
+                wfree = [(jw * wi + dt * (kp * si + ii)) * inv_ju for wi, si, ii in zip(w, sets, integ, strict=True)]
+                rhs = [r * f - c for f, c in zip(wfree, s, strict=True)]
+                P = [sum(map(mul, row, rhs)) for row in inv_roll]
+                # Loads from the chassis' actual acceleration under these impulses.
+                ax_ = (gx + sum(map(mul, Ax, P))) * inv_mdt
+                ay_ = (gy + sum(map(mul, Ay, P))) * inv_mdt
+                N = [c + lx * ax_ + ly * ay_ for c, (lx, ly) in zip(Nc, L, strict=True)]
+                for p, ni in zip(P, N, strict=True):
+                    if abs(p) > mus_dt * ni:
+                        fast = False
+                        break
+            if fast:
+                wn = [f - r_ju * p for f, p in zip(wfree, P, strict=True)]
+                err = [a - b for a, b in zip(sets, wn, strict=True)]
+                tau = [kp * e + ii for e, ii in zip(err, integ, strict=True)]
+                for t, wi, pk in zip(tau, w, peak, strict=True):
+                    # Outside the envelope (mechanics.torque_bounds): the current limit on either
+                    # side, the torque–speed line only when motoring.
+                    if t > pk or t < -pk or ((t > 0) == (wi >= 0) and abs(t) > tau_s * (1.0 - abs(wi) * inv_w0)):
+                        fast = False
+                        break
+            if fast:
+                for i, (e, pk) in enumerate(zip(err, peak, strict=True)):
+                    ii = integ[i] + kidt * e
+                    integ[i] = pk if ii > pk else (-pk if ii < -pk else ii)
+                w[:] = wn
+            else:
+                P, N, tau, tip = self._resolve(sets, s, gx, gy, sliding, saturated)
+                tipped = tipped or tip
+            min_load = list(map(min, min_load, N))
+            fx = sum(map(mul, Ax, P))
+            fy = sum(map(mul, Ay, P))
+            dw_prev = sum(map(mul, Ak, P)) * inv_I
+            ux += fx * inv_m
+            uy += fy * inv_m
+            wz += dw_prev
+            vxw = ct * ux - st * uy
+            vyw = st * ux + ct * uy
+            setv(body, (vxw, vyw))
+            setw(body, wz)
+            th += wz * dt  # what pymunk's integrator does (re-read after a contact and every step)
+            # Wheel odometry (midpoint heading), as the base driver integrates encoder speeds.
+            ovx = sum(map(mul, r0, w))
+            ovy = sum(map(mul, r1, w))
+            ow = sum(map(mul, r2, w))
+            hm = odom[2] + 0.5 * ow * dt
+            ch, sh = cos(hm), sin(hm)
+            odom[0] += (ch * ovx - sh * ovy) * dt
+            odom[1] += (sh * ovx + ch * ovy) * dt
+            odom[2] += ow * dt
+            cpstep(space, dt)
+        self._dw_prev = dw_prev
+        forces = [p / dt for p in P]
+        return sliding, saturated, N, forces, tau, min_load, tipped
+
+    def _simulate3(self, target: tuple[float, ...]) -> tuple:
+        """:meth:`_simulate` unrolled for three wheels (the kiwi drive): same physics, same order.
+
+        Python spends ~1 µs on a 3-element comprehension and ~0.1 µs on the same
+        sum written out, so the fast path keeps every per-wheel quantity in a local.
+        """
+        cfg = self.config
+        nsub, dt = cfg.substeps, cfg.sim_dt
+        body = self._body._body
+        space = self._space._space
+        getv, getw, geta = _cp.cpBodyGetVelocity, _cp.cpBodyGetAngularVelocity, _cp.cpBodyGetAngle
+        setv, setw, cpstep = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity, _cp.cpSpaceStep
+        cos, sin = math.cos, math.sin
+        (a0x, a0y, a0k), (a1x, a1y, a1k), (a2x, a2y, a2k) = self._A
+        n0, n1, n2 = self._Nc
+        (l0x, l0y), (l1x, l1y), (l2x, l2y) = self._L
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._inv_roll
+        (o00, o01, o02), (o10, o11, o12), (o20, o21, o22) = self._odo
+        p0, p1, p2 = self._peak
+        inv_m, inv_I, r = self._inv_m, self._inv_I, self._r
+        inv_ju, r_ju = 1.0 / self._j_unsat, r / self._j_unsat
+        jw = self._jw
+        kp, kidt = cfg.speed_kp, cfg.speed_ki * dt
+        G = self._G
+        mus_dt = self._mu_s * dt
+        mot = self._spec.motor
+        tau_s, inv_w0 = mot.stall_torque, 1.0 / mot.no_load_speed
+        inv_mdt = inv_m / dt
+        w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
+        w0, w1, w2 = w
+        i0, i1, i2 = integ
+        q0, q1, q2 = self._set_prev
+        d0, d1, d2 = target[0] - q0, target[1] - q1, target[2] - q2
+        sliding = [False] * 3
+        saturated = [False] * 3
+        mn0 = mn1 = mn2 = math.inf
+        tipped = False
+        odom = self._odom
+        ox, oy, oth = odom
+        patches = bool(self._patches)
+        slow = patches or any(was) or any(sat_side)
+        dw_prev = self._dw_prev
+        # The chassis state is read once; pymunk only changes it when it resolves a contact.
+        v = getv(body)
+        vxw, vyw = v.x, v.y
+        wz = getw(body)
+        th = geta(body)
+        contacts = self._contacts
+        P0 = P1 = P2 = N0 = N1 = N2 = T0 = T1 = T2 = 0.0
+        half_dt = 0.5 * dt
+        for k in range(nsub):
+            if self._contacts != contacts:
+                contacts = self._contacts
+                v = getv(body)
+                vxw, vyw = v.x, v.y
+                wz = getw(body)
+                th = geta(body)
+                p0, p1, p2 = self._peak  # a bumper stop cuts the drives
+            th_end = th + (wz + dw_prev) * dt  # see _simulate
+            ct, st = cos(th_end), sin(th_end)
+            ux = ct * vxw + st * vyw
+            uy = -st * vxw + ct * vyw
+            if G is not None:
+                g0, g1, g2 = G
+                gx = g0[0] * ux + g0[1] * uy + g0[2] * wz
+                gy = g1[0] * ux + g1[1] * uy + g1[2] * wz
+                gz = g2[0] * ux + g2[1] * uy + g2[2] * wz
+                ux += gx * inv_m
+                uy += gy * inv_m
+                wz += gz * inv_I
+            else:
+                gx = gy = 0.0
+            frac = (k + 1) / nsub
+            e0, e1, e2 = q0 + d0 * frac, q1 + d1 * frac, q2 + d2 * frac  # the ramped setpoints
+            s0 = a0x * ux + a0y * uy + a0k * wz
+            s1 = a1x * ux + a1y * uy + a1k * wz
+            s2 = a2x * ux + a2y * uy + a2k * wz
+            fast = not slow
+            if fast:
+                f0 = (jw * w0 + dt * (kp * e0 + i0)) * inv_ju
+                f1 = (jw * w1 + dt * (kp * e1 + i1)) * inv_ju
+                f2 = (jw * w2 + dt * (kp * e2 + i2)) * inv_ju
+                b0, b1, b2 = r * f0 - s0, r * f1 - s1, r * f2 - s2
+                P0 = m00 * b0 + m01 * b1 + m02 * b2
+                P1 = m10 * b0 + m11 * b1 + m12 * b2
+                P2 = m20 * b0 + m21 * b1 + m22 * b2
+                ax = (gx + a0x * P0 + a1x * P1 + a2x * P2) * inv_mdt
+                ay = (gy + a0y * P0 + a1y * P1 + a2y * P2) * inv_mdt
+                N0 = n0 + l0x * ax + l0y * ay
+                N1 = n1 + l1x * ax + l1y * ay
+                N2 = n2 + l2x * ax + l2y * ay
+                fast = abs(P0) <= mus_dt * N0 and abs(P1) <= mus_dt * N1 and abs(P2) <= mus_dt * N2
+                if fast:
+                    wn0, wn1, wn2 = f0 - r_ju * P0, f1 - r_ju * P1, f2 - r_ju * P2
+                    T0 = kp * (e0 - wn0) + i0
+                    T1 = kp * (e1 - wn1) + i1
+                    T2 = kp * (e2 - wn2) + i2
+                    # Inside the envelope: the current limit either way, the torque–speed line when motoring.
+                    fast = (
+                        -p0 <= T0 <= p0
+                        and -p1 <= T1 <= p1
+                        and -p2 <= T2 <= p2
+                        and ((T0 > 0) != (w0 >= 0) or abs(T0) <= tau_s * (1.0 - abs(w0) * inv_w0))
+                        and ((T1 > 0) != (w1 >= 0) or abs(T1) <= tau_s * (1.0 - abs(w1) * inv_w0))
+                        and ((T2 > 0) != (w2 >= 0) or abs(T2) <= tau_s * (1.0 - abs(w2) * inv_w0))
+                    )
+                    if fast:
+                        i0 += kidt * (e0 - wn0)
+                        i1 += kidt * (e1 - wn1)
+                        i2 += kidt * (e2 - wn2)
+                        i0 = p0 if i0 > p0 else (-p0 if i0 < -p0 else i0)
+                        i1 = p1 if i1 > p1 else (-p1 if i1 < -p1 else i1)
+                        i2 = p2 if i2 > p2 else (-p2 if i2 < -p2 else i2)
+                        w0, w1, w2 = wn0, wn1, wn2
+            if not fast:
+                w[0], w[1], w[2] = w0, w1, w2
+                integ[0], integ[1], integ[2] = i0, i1, i2
+                P, N, tau, tip = self._resolve([e0, e1, e2], [s0, s1, s2], gx, gy, sliding, saturated)
+                P0, P1, P2 = P
+                N0, N1, N2 = N
+                T0, T1, T2 = tau
+                w0, w1, w2 = w
+                i0, i1, i2 = integ
+                tipped = tipped or tip
+                slow = patches or any(was) or any(sat_side)
+            if mn0 > N0:
+                mn0 = N0
+            if mn1 > N1:
+                mn1 = N1
+            if mn2 > N2:
+                mn2 = N2
+            dw_prev = (a0k * P0 + a1k * P1 + a2k * P2) * inv_I
+            ux += (a0x * P0 + a1x * P1 + a2x * P2) * inv_m
+            uy += (a0y * P0 + a1y * P1 + a2y * P2) * inv_m
+            wz += dw_prev
+            vxw = ct * ux - st * uy
+            vyw = st * ux + ct * uy
+            setv(body, (vxw, vyw))
+            setw(body, wz)
+            th += wz * dt
+            # Wheel odometry (midpoint heading).
+            ovx = o00 * w0 + o01 * w1 + o02 * w2
+            ovy = o10 * w0 + o11 * w1 + o12 * w2
+            ow = o20 * w0 + o21 * w1 + o22 * w2
+            hm = oth + ow * half_dt
+            ch, sh = cos(hm), sin(hm)
+            ox += (ch * ovx - sh * ovy) * dt
+            oy += (sh * ovx + ch * ovy) * dt
+            oth += ow * dt
+            cpstep(space, dt)
+        w[0], w[1], w[2] = w0, w1, w2
+        integ[0], integ[1], integ[2] = i0, i1, i2
+        odom[0], odom[1], odom[2] = ox, oy, oth
+        self._dw_prev = dw_prev
+        inv_dt = 1.0 / dt
+        return (
+            sliding,
+            saturated,
+            [N0, N1, N2],
+            [P0 * inv_dt, P1 * inv_dt, P2 * inv_dt],
+            [T0, T1, T2],
+            [mn0, mn1, mn2],
+            tipped,
+        )
+
+    def _resolve(
+        self,
+        sets: list[float],
+        s: list[float],
+        gx: float,
+        gy: float,
+        sliding: list[bool],
+        saturated: list[bool],
+    ) -> tuple[list[float], list[float], list[float], bool]:
+        """One substep's wheel modes, settled by active-set iteration; updates the wheel state.
+
+        Starting from the last substep's modes: solve, compute the loads, slide the
+        most overloaded rolling wheel (against its slip, with μ_k N dt), let a
+        sliding wheel roll again when kinetic friction would reverse its slip
+        within the substep, lift a wheel whose load is negative, move motors onto
+        or off the envelope, and repeat until nothing changes (at most
+        ``_MAX_MODE_ITERS`` solves). Returns (P, N, τ, tipped).
+        """
+        n, dt, r, kp, kidt, jw, j_unsat, inv_mdt = self._resolve_consts
+        rng = range(n)
+        A, Nc, L, inv_m, peak = self._A, self._Nc, self._L, self._inv_m, self._peak
+        w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
+        if self._patches:
+            grip = self._grip()
+            mus_k = tuple(self._mu_k * g for g in grip)
+            mus_s = tuple(self._mu_s * g for g in grip)
+        else:
+            mus_k, mus_s = self._mus_nominal
+        tau_s, inv_w0 = self._line
+        lo, hi = [0.0] * n, [0.0] * n
+        for i in rng:
+            # Motor envelope at the substep's start speed (mechanics.torque_bounds, per wheel).
+            wi, pk = w[i], peak[i]
+            line = tau_s * (1.0 - abs(wi) * inv_w0)
+            if line > pk:
+                line = pk
+            if wi >= 0:
+                hi[i], lo[i] = line, -pk
+            else:
+                hi[i], lo[i] = pk, -line
+        # Warm start: the last substep's modes (a sliding wheel keeps sliding unless its slip reverses).
+        side = list(sat_side)
+        code = [c if c >= 2 else (0 if sd == 0 else 1) for c, sd in zip(self._codes, side, strict=True)]
+        Wr = self._Wrows
+        P, N = [0.0] * n, [0.0] * n
+        wfree, jeff, rhs = [0.0] * n, [0.0] * n, [0.0] * n
+        for _ in range(_MAX_MODE_ITERS):
+            for i in rng:
+                c, sd = code[i], side[i]
+                if sd == 0:
+                    wfree[i] = (jw * w[i] + dt * (kp * sets[i] + integ[i])) / j_unsat
+                    jeff[i] = j_unsat
+                else:
+                    wfree[i] = w[i] + (hi[i] if sd > 0 else lo[i]) * dt / jw
+                    jeff[i] = jw
+                if c <= 1:
+                    rhs[i] = r * wfree[i] - s[i]
+                elif c <= 3:
+                    mu = mus_k[i] if c == 2 else -mus_k[i]
+                    rhs[i] = mu * (dt * Nc[i] + (L[i][0] * gx + L[i][1] * gy) * inv_m)
+                else:
+                    rhs[i] = 0.0
+            key = (tuple(code), mus_k)
+            inv = self._solves.get(key) or self._solver(key)
+            fx, fy = gx, gy
+            for i in rng:
+                P[i] = sum(map(operator.mul, inv[i], rhs))
+                fx += A[i][0] * P[i]
+                fy += A[i][1] * P[i]
+            ax, ay = fx * inv_mdt, fy * inv_mdt
+            changed = False
+            worst, worst_i = 1.0, -1
+            for i in rng:
+                Ni = Nc[i] + L[i][0] * ax + L[i][1] * ay
+                N[i] = Ni
+                c = code[i]
+                if c <= 1:
+                    # Still sliding from the last substep: kinetic friction must stop it.
+                    cap = (mus_k[i] if was[i] else mus_s[i]) * Ni * dt
+                    if abs(P[i]) > cap:
+                        ratio = abs(P[i]) / cap if cap > 0.0 else math.inf
+                        if ratio > worst or worst_i < 0:
+                            worst, worst_i = ratio, i
+                elif c <= 3:
+                    if Ni < 0.0:
+                        code[i] = 4  # the wheel lifts: no traction
+                        changed = True
+                    else:
+                        # Kinetic friction would stop the slip within this substep: try rolling.
+                        slip = r * (wfree[i] - r * P[i] / jeff[i]) - s[i] - sum(map(operator.mul, Wr[i], P))
+                        if (slip < 0.0) if c == 2 else (slip > 0.0):
+                            code[i] = 0 if side[i] == 0 else 1
+                            changed = True
+                elif Ni > 0.0:
+                    code[i] = 0 if side[i] == 0 else 1  # back on the ground
+                    changed = True
+                # The motor: the torque the PI asks for at the new wheel speed.
+                want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + integ[i]
+                sd = side[i]
+                if sd == 0:
+                    if want > hi[i] or want < lo[i]:
+                        side[i] = 1 if want > hi[i] else -1
+                        changed = True
+                elif (want <= hi[i]) if sd > 0 else (want >= lo[i]):
+                    side[i] = 0
+                    changed = True
+                if code[i] <= 1:
+                    code[i] = 0 if side[i] == 0 else 1
+            if worst_i >= 0:
+                # Slide the most overloaded wheel, against the slip (the others may then hold).
+                code[worst_i] = 4 if N[worst_i] <= 0.0 else (2 if P[worst_i] > 0 else 3)
+                changed = True
+            if not changed:
+                break
+        tau = [0.0] * n
+        tipped = False
+        for i in rng:
+            wn = wfree[i] - r * P[i] / jeff[i]
+            sd = side[i]
+            if sd == 0:
+                e = sets[i] - wn
+                tau[i] = kp * e + integ[i]
+                ii = integ[i] + kidt * e
+                pk = peak[i]
+                integ[i] = pk if ii > pk else (-pk if ii < -pk else ii)
+            else:
+                tau[i] = hi[i] if sd > 0 else lo[i]  # conditional integration: a saturated drive does not wind up
+                saturated[i] = True
+            w[i] = wn
+            sat_side[i] = sd
+            self._codes[i] = code[i]
+            was[i] = code[i] >= 2
+            if was[i]:
+                sliding[i] = True
+            if N[i] < 0.0:
+                tipped = True
+        return P, N, tau, tipped
+
+    # ------------------------------------------------------------ sensing
