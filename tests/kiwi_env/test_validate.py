@@ -1,0 +1,118 @@
+"""The validation on any robot: generated robots, step-boundary labels, drive tuning, outside-the-model cases.
+
+Sizes are CI-sized (four planar directions, no α, a four-step onset search, no
+tracking or substep checks); ``python -m kiwi_env.validate --generated 20`` runs
+the full sets.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import kiwi_env.validate as val
+from kiwi_env import mechanics
+from kiwi_env.generate import random_robots
+from kiwi_env.sim import SimConfig, Simulator
+from kiwi_env.spec import load_robot
+
+SMALL = {"n_planar": 4, "alpha": False, "onset_iters": 4, "checks": False}
+# A five-wheel robot, a three-wheel one and a heavy three-wheel one (drive gains × 7.4) of seed 0.
+GENERATED = (1, 11, 16)
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return random_robots(0, max(GENERATED) + 1)
+
+
+@pytest.mark.parametrize("index", GENERATED)
+def test_generated_robot_passes_or_is_outside_the_model(robots, index):
+    """Every case the model covers passes the bracket; anything else carries a reason."""
+    v = val.validate_robot(robots[index], **SMALL)
+    assert v.status in ("pass", "outside"), val.format_verdict(v)
+    assert not v.reasons
+    if v.status == "outside":
+        assert v.outside and all(v.outside)
+    inside = [r for r in v.all_cases if not r.outside]
+    assert inside and all(r.passed for r in inside)
+    # Four halvings of [0.5, 1.5]: the bins next to 1 are centred on 0.969 and 1.031.
+    assert all(abs(r.onset - 1.0) < 0.04 for r in inside), [(r.case.label, r.onset) for r in inside]
+
+
+def test_labels_come_from_the_step_boundary():
+    """From a cruise, the torque–speed line binds by the step's end: the label is torque, σ(q) says tipover."""
+    tall = val.tipover_variant(load_robot("kiwi_tall"))
+    res = val.validate_accel(tall, n_planar=1, alpha=False, onset_iters=0, progress=False)
+    cruise = next(r for r in res if r.case.start == "cruise")
+    sim = Simulator(tall, val.validation_config(tall))
+    b, binding, wheel = val.step_boundary_detail(
+        tall, sim.reset(twist=cruise.case.q0), np.array(cruise.case.direction), 0.02
+    )
+    assert (cruise.binding, cruise.wheel, cruise.sigma) == (binding, wheel, pytest.approx(b))
+    assert cruise.binding_start == "tipover" and cruise.binding == "torque"
+    assert cruise.sigma < cruise.sigma_start
+    assert cruise.passed and cruise.kind == "torque"
+
+
+def test_drive_gains_match_the_reference_lag(robots):
+    """kiwi_tall keeps the default gains; a heavier robot gets J_eff / Kp equal to kiwi_tall's."""
+    tall = load_robot("kiwi_tall")
+    assert val.validation_config(tall) == SimConfig(model_matching=True)
+    heavy = robots[16]
+    cfg = val.validation_config(heavy, realistic=True)
+    assert not cfg.model_matching
+    assert cfg.speed_kp > 2 * SimConfig().speed_kp
+    assert cfg.speed_ki / cfg.speed_kp == pytest.approx(SimConfig().speed_ki / SimConfig().speed_kp)
+    assert val.reflected_inertia(heavy) / cfg.speed_kp == pytest.approx(val.reference_drive_lag())
+
+
+def test_default_gains_on_a_heavy_robot_miss_the_command(robots):
+    """Negative control: without the gain scaling the heavy robot's drives lag and k = 0.95 misses by > 5%."""
+    heavy = robots[16]
+    res = val.validate_accel(
+        heavy, SimConfig(model_matching=True), n_planar=2, alpha=False, onset_iters=0, progress=False
+    )
+    assert res and all(r.failed and r.safe.max_err > val.ACCEL_TOL for r in res)
+    tuned = val.validate_accel(heavy, n_planar=2, alpha=False, onset_iters=0, progress=False)
+    assert all(r.passed for r in tuned)
+
+
+def test_wheel_directions_probe_every_wheel(robots):
+    """Toward, away from and lifting each wheel; the lifting one asks that wheel for no traction."""
+    spec = robots[1]
+    dirs = dict(val.wheel_directions(spec))
+    mp = mechanics.linear_maps(spec)
+    for i in range(spec.n_wheels):
+        toward, away, lift = dirs[f"→w{i}"], dirs[f"←w{i}"], dirs[f"lift w{i}"]
+        rel = spec.positions[i] - np.asarray(spec.cog)
+        assert toward[0] * rel[1] - toward[1] * rel[0] == pytest.approx(0.0, abs=1e-12) and toward[:2] @ rel > 0
+        assert away == pytest.approx(-toward)
+        assert mp.force_xi[i] @ lift == pytest.approx(0.0, abs=1e-9)
+        assert mp.load_xi[i] @ lift < 0  # it unloads wheel i
+
+
+def test_a_start_the_robot_cannot_hold_is_outside_the_model(monkeypatch):
+    """On ice, a spinning cruise needs more centripetal grip than there is: classified, with the reason, not failed."""
+    kiwi = load_robot("kiwi")
+    ice = dataclasses.replace(kiwi, ground=dataclasses.replace(kiwi.ground, mu_static=0.05, mu_kinetic=0.05))
+    monkeypatch.setattr(val, "cruise_twist", lambda spec: (0.5, 0.0, 2.0))
+    v = val.validate_robot(ice, n_planar=2, alpha=False, onset_iters=0, checks=False)
+    cruise = [r for r in v.results if r.case.start == "cruise"]
+    assert cruise and all("cannot hold it against its own velocity terms" in r.outside for r in cruise)
+    assert all(not r.failed and not r.passed for r in cruise)
+    assert v.status == "outside" and "velocity terms" in v.outside[0]
+    assert all(r.passed for r in v.results if r.case.start == "rest")
+
+
+def test_generated_cli_reports_each_robot(monkeypatch, capsys):
+    """``--generated N --seed S``: one verdict per robot and a summary; exit 0 when nothing fails."""
+    small = val.validate_robot
+    monkeypatch.setattr(val, "validate_robot", lambda spec, **kw: small(spec, **{**SMALL, "onset_iters": 0}))
+    status = val.main(["--generated", "1", "--seed", "0", "--quick"])
+    out = capsys.readouterr().out
+    assert "rand-0-0" in out and "pass" in out
+    assert "1 pass, 0 outside the model, 0 FAIL of 1 robots" in out
+    assert status == 0
