@@ -114,6 +114,9 @@ class EnvConfig:
         ray_range: range sensor reach [m].
         reward: the reward weights.
         faults: injected faults (:class:`FaultConfig`), for robustness studies.
+        chassis_radius, speed_kp, speed_ki, wall_friction, bumper_stop: the
+            simulator's settings of the same names (:class:`kiwi_env.sim.SimConfig`,
+            whose defaults and checks apply).
     """
 
     control_dt: float = 0.02
@@ -131,6 +134,12 @@ class EnvConfig:
     ray_range: float = 3.0
     reward: RewardWeights = field(default_factory=RewardWeights)
     faults: FaultConfig = field(default_factory=FaultConfig)
+    # The remaining simulator settings, with SimConfig's own defaults and rules (one source for both).
+    chassis_radius: float = SimConfig.chassis_radius
+    speed_kp: float = SimConfig.speed_kp
+    speed_ki: float = SimConfig.speed_ki
+    wall_friction: float = SimConfig.wall_friction
+    bumper_stop: bool = SimConfig.bumper_stop
 
     def __post_init__(self) -> None:
         require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
@@ -151,6 +160,7 @@ class EnvConfig:
         require(0 <= self.obstacles[0] <= self.obstacles[1], "obstacles", f"need 0 <= min <= max, got {self.obstacles}")
         require(self.n_rays >= 1, "n_rays", f"must be >= 1, got {self.n_rays}")
         require(self.ray_range > 0, "ray_range", f"must be > 0 m, got {self.ray_range}")
+        self.sim_config  # noqa: B018 (the simulator settings' own checks, each naming its field)
 
     @property
     def sim_config(self) -> SimConfig:
@@ -159,8 +169,13 @@ class EnvConfig:
             control_dt=self.control_dt,
             sim_dt=self.sim_dt,
             arena_size=self.arena_size,
-            model_matching=self.model_matching,
+            chassis_radius=self.chassis_radius,
             roller_damping=self.roller_damping,
+            model_matching=self.model_matching,
+            speed_kp=self.speed_kp,
+            speed_ki=self.speed_ki,
+            wall_friction=self.wall_friction,
+            bumper_stop=self.bumper_stop,
         )
 
     @classmethod

@@ -253,6 +253,11 @@ ENV_ROWS = [
     pytest.param(
         {"shield": "none", "shield_params": {"k_mu": 0.9}}, "takes no parameters", id="env-shield-none-params"
     ),
+    pytest.param({"speed_kp": 0.0}, "gym.make: speed_kp: must be > 0 N m s/rad", id="env-speed_kp-zero"),
+    pytest.param(
+        {"chassis_radius": -0.1}, "gym.make: chassis_radius: must be >= 0 m", id="env-chassis_radius-negative"
+    ),
+    pytest.param({"bumper_stop": "no"}, "gym.make: bumper_stop: expected", id="env-bumper_stop-string"),
     pytest.param({"control_dt": 0.0}, "gym.make: control_dt: must be > 0 s", id="env-control_dt-zero"),
     pytest.param({"control_dt": -0.02}, "gym.make: control_dt: must be > 0 s", id="env-control_dt-negative"),
     pytest.param({"control_dt": "fast"}, "gym.make: control_dt: expected a number", id="env-control_dt-string"),

@@ -221,3 +221,17 @@ def test_env_config_preset_matches_defaults():
     assert EnvConfig.load("default") == EnvConfig()
     env = gym.make("KiwiDrive-v0", config="default", goal_tolerance=0.1)
     assert env.unwrapped.cfg.goal_tolerance == 0.1
+
+
+def test_every_simulator_setting_reaches_the_simulator():
+    import gymnasium as gym
+
+    from kiwi_env.sim import SimConfig
+
+    opts = dict(speed_kp=160.0, speed_ki=900.0, wall_friction=0.1, bumper_stop=False, chassis_radius=0.4)
+    env = gym.make("KiwiDrive-v0", **opts).unwrapped
+    assert {k: getattr(env.sim.config, k) for k in opts} == opts
+    env.close()
+    # Defaults come from SimConfig itself, not a second copy.
+    env = gym.make("KiwiDrive-v0").unwrapped
+    assert env.sim.config == SimConfig(chassis_radius=env.cfg.chassis_radius)
