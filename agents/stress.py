@@ -42,6 +42,8 @@ import yaml
 from tqdm import tqdm
 
 import kiwi_env  # noqa: F401  (registers the envs)
+from kiwi_env.sim import SimConfig
+from kiwi_env.validate import drive_gain_scale
 from kiwi_model.config import ConfigError, FieldError, build, require
 from kiwi_model.generate import random_robots, spec_to_mapping
 from kiwi_model.spec import RobotSpec, load_robot
@@ -94,6 +96,11 @@ class StressConfig:
         seed: seeds the generated robots, the actions and the first resets (>= 0).
         workers: processes running rollouts (the results do not depend on it).
         shield_params: per shield name, the ``shield_params`` of ``gym.make``.
+        tune_drives: give each robot wheel drives tuned to it, as
+            ``kiwi validate`` does (:func:`kiwi_env.validate.drive_gain_scale`:
+            the PI gains scaled with the robot's reflected inertia so its drive
+            lag is no slower than the presets'; the presets keep the defaults).
+            Off: every robot gets the default gains, tuned for kiwi_tall.
     """
 
     robots: tuple[str, ...] = PRESETS
@@ -105,6 +112,7 @@ class StressConfig:
     seed: int = 0
     workers: int = 1
     shield_params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    tune_drives: bool = True
 
     def __post_init__(self) -> None:
         for name in ("robots", "shields", "switch_every", "sensing"):
@@ -160,6 +168,7 @@ class RolloutTask:
         steps: control steps.
         seed: the run's seed.
         shield_params: ``gym.make``'s ``shield_params``.
+        drive_gain: factor on the simulator's default speed_kp and speed_ki.
     """
 
     index: int
@@ -171,6 +180,7 @@ class RolloutTask:
     steps: int
     seed: int
     shield_params: dict[str, Any] = field(default_factory=dict)
+    drive_gain: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -273,7 +283,13 @@ class StressResult:
             "config": asdict(self.config),
             "sensing_faults": SENSING_FAULTS,
             "robots": [
-                {"name": r.name, "generated": r.name in generated, "spec": spec_to_mapping(r)} for r in self.robots
+                {
+                    "name": r.name,
+                    "generated": r.name in generated,
+                    "drive_gain": drive_gain_scale(r) if self.config.tune_drives else 1.0,
+                    "spec": spec_to_mapping(r),
+                }
+                for r in self.robots
             ],
             "rows": [
                 {**asdict(r), "sliding_pct": r.sliding_pct, "sliding_free_pct": r.sliding_free_pct} for r in self.rows
@@ -297,6 +313,8 @@ def run_rollout(task: RolloutTask) -> StressRow:
         shield=task.shield,
         shield_params=task.shield_params,
         faults=SENSING_FAULTS[task.sensing],
+        speed_kp=SimConfig.speed_kp * task.drive_gain,
+        speed_ki=SimConfig.speed_ki * task.drive_gain,
         time_limit=1e9,  # no truncation by time: the rollout length is `steps`
         max_episode_steps=task.steps + 1,  # TimeLimit never fires either (None keeps the registered 1000)
     )
@@ -345,12 +363,15 @@ def _robots(config: StressConfig) -> list[RobotSpec]:
 def _tasks(config: StressConfig, robots: Sequence[RobotSpec]) -> list[RolloutTask]:
     tasks: list[RolloutTask] = []
     for i, robot in enumerate(robots):
+        gain = drive_gain_scale(robot) if config.tune_drives else 1.0
         for switch in config.switch_every:
             for sensing in config.sensing:
                 for shield in config.shields:
                     params = config.shield_params.get(shield, {})
                     tasks.append(
-                        RolloutTask(len(tasks), i, robot, shield, switch, sensing, config.steps, config.seed, params)
+                        RolloutTask(
+                            len(tasks), i, robot, shield, switch, sensing, config.steps, config.seed, params, gain
+                        )
                     )
     return tasks
 
@@ -622,6 +643,7 @@ _FLAGS = {
     "seed": "--seed",
     "workers": "--workers",
     "shield_params": "--shield-param",
+    "tune_drives": "--default-drives",
 }
 
 
@@ -655,6 +677,11 @@ def add_parser(sub: Any) -> None:
         default=[],
         metavar="SHIELD.KEY=VALUE",
         help="a shield parameter, e.g. reserve.k_mu=0.8 (repeatable; VALUE is YAML)",
+    )
+    p.add_argument(
+        "--default-drives",
+        action="store_true",
+        help="every robot with the simulator's default drive gains (default: tuned to each robot, as kiwi validate)",
     )
     p.add_argument("--out", default="out/stress", help="output folder (default out/stress)")
     p.add_argument("--quick", action="store_true", help="a small run: 2 generated robots, 300 steps")
@@ -707,6 +734,7 @@ def config_from_args(args: argparse.Namespace) -> StressConfig:
         "seed": args.seed,
         "workers": args.workers,
         "shield_params": _shield_params(args.shield_param),
+        "tune_drives": not args.default_drives,
     }
     data = {k: v for k, v in data.items() if v is not None}
     try:
