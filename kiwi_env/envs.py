@@ -299,7 +299,16 @@ class KiwiDriveEnv(gym.Env):
         shield_params: Mapping[str, Any] | None = None,
         **options: Any,
     ) -> None:
-        self.cfg = EnvConfig.load(config, **options)
+        try:
+            self.cfg = EnvConfig.load(config, **options)
+        except ConfigError as exc:
+            typo = exc.problem.startswith("unknown key; valid keys are:") and "." not in exc.field
+            if typo and exc.source == "gym.make":
+                # A typo among gym.make's own arguments lists those too, not only EnvConfig's fields.
+                own = ("config", "render_mode", "robot", "shield", "shield_params")
+                keys = sorted({*own, *(f for f in EnvConfig.__dataclass_fields__)})
+                raise ConfigError(exc.source, exc.field, f"unknown key; valid keys are: {', '.join(keys)}") from None
+            raise
         self.spec_robot: RobotSpec = load_robot(robot)
         n = self.spec_robot.n_wheels
         if self.cfg.faults.weak_wheel >= n:

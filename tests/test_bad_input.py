@@ -283,6 +283,11 @@ ENV_ROWS = [
     pytest.param({"observe_reserves": "yes"}, "observe_reserves: expected true or false", id="env-flag-not-bool"),
     pytest.param({"warp_speed": 9}, "gym.make: warp_speed: unknown key; valid keys are: ", id="env-unknown-option"),
     pytest.param(
+        {"sheild": "none"},
+        "gym.make: sheild: unknown key; valid keys are: arena_size, bumper_stop, chassis_radius, config, control_dt",
+        id="env-typo-lists-gym-make-arguments",
+    ),
+    pytest.param(
         {"reward": {"sucess": 1.0}}, "reward.sucess: unknown key; valid keys are: ", id="env-reward-unknown-key"
     ),
     pytest.param({"reward": 3}, "gym.make: reward: expected a mapping, got 3", id="env-reward-not-mapping"),
