@@ -23,6 +23,7 @@ import yaml
 
 from agents.jsonio import write_json
 from agents.train import _check_choices, evaluate_policy, make_env, require_cli
+from kiwi_model.config import ConfigError
 
 __all__ = ["add_parser", "evaluate_model", "trained_with"]
 
@@ -66,6 +67,15 @@ def evaluate_model(
     torch.set_num_threads(1)
     policy = PPO.load(path, device="cpu")
     env = make_env(robot, shield, env_id, shield_params=params)
+    want, got = policy.observation_space.shape, env.observation_space.shape
+    if want != got:
+        env.close()
+        raise ConfigError(
+            "kiwi evaluate",
+            "--robot",
+            f"the policy reads observations of shape {want}, but {robot!r} on {env_id} gives {got} "
+            "(the observation holds one speed per wheel: evaluate on a robot with the wheel count it was trained on)",
+        )
     try:
         result = evaluate_policy(policy, env, episodes, seed)
     finally:

@@ -581,6 +581,11 @@ def _bench(tmp: Path, extra: str) -> str:
 # (argv builder, words in the one-line error)
 CLI_ROWS = [
     pytest.param(
+        lambda t: ["evaluate", str(ROOT / "policies" / "kiwi_tall-reserve" / "model.zip"), "--robot", "omni4"],
+        "--robot: the policy reads observations of shape (13,), but 'omni4' on KiwiDrive-v0 gives (14,)",
+        id="cli-evaluate-policy-robot-mismatch",
+    ),
+    pytest.param(
         lambda t: ["limits", "--robot", "nosuch"], f"unknown robots preset; {PRESETS}", id="cli-limits-unknown-robot"
     ),
     pytest.param(
