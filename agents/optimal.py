@@ -15,10 +15,11 @@ Two references for the time-to-goal benchmark:
   acceleration reserve σ. A feasible (so slower or equal) check on the first.
 
 :func:`reference_time` caches either by a hash of the robot's physical fields
-and the scenario in ``configs/benchmark/reference_cache.json``, so the
-benchmark does not re-solve. The committed cache was made with::
+and the scenario: it reads the committed ``configs/benchmark/reference_cache.json``
+and the user's cache (:func:`user_cache_path`), and writes new times to the
+user's, never into the package. The committed cache was made with::
 
-    .venv/bin/python -m agents.optimal --robot kiwi --robot kiwi_tall
+    kiwi optimal --robot kiwi --robot kiwi_tall --cache configs/benchmark/reference_cache.json
 
 which solves the default scenarios (:func:`default_scenarios`: from rest,
 start heading 0, goals every 15° at 1 m and 3 m) and prints a table. On this
@@ -65,6 +66,7 @@ __all__ = [
     "scenario_key",
     "straight_line_optimal",
     "time_optimal",
+    "user_cache_path",
 ]
 
 #: what :func:`reference_time` can compute.
@@ -360,8 +362,22 @@ def time_optimal(
 
 # ------------------------------------------------------------------ cache
 def default_cache_path() -> Path:
-    """``configs/benchmark/reference_cache.json``: the committed cache."""
+    """``configs/benchmark/reference_cache.json``: the committed cache (read-only for the benchmark)."""
     return config_dir() / "benchmark" / "reference_cache.json"
+
+
+def user_cache_path() -> Path:
+    """Where new reference times go: the user's cache folder (``KIWI_CACHE_DIR`` overrides it).
+
+    The benchmark never writes into the package or the checkout: times for a
+    robot or scenario the committed cache lacks are solved once and kept here.
+    """
+    import os
+
+    import platformdirs
+
+    folder = os.environ.get("KIWI_CACHE_DIR") or platformdirs.user_cache_dir("kiwi-reserve")
+    return Path(folder) / "reference_cache.json"
 
 
 def _plain(value: Any) -> Any:
@@ -469,18 +485,26 @@ def reference_time(
         start_heading: heading at the start [rad].
         method: ``"collocation"`` (:func:`time_optimal`) or ``"straight_line"``.
         n_intervals: collocation intervals.
-        cache_path: the JSON cache (default :func:`default_cache_path`).
+        cache_path: the JSON cache to read and write; default: read the committed
+            cache (:func:`default_cache_path`), then the user's
+            (:func:`user_cache_path`), and write new times to the user's.
 
     Returns:
         The time [s]. A collocation solve that fails is stored and returned as
         the straight-line time, with the solver's status beside it.
     """
     spec = load_robot(spec)
-    path = Path(cache_path) if cache_path is not None else default_cache_path()
     key = scenario_key(spec, goal_world_xy, start_heading, method, n_intervals)
-    hit = _read_cache(path).get(key)
-    if hit is not None:
-        return float(hit["time"])
+    if cache_path is not None:
+        path = Path(cache_path)
+        reads = [path]
+    else:
+        path = user_cache_path()
+        reads = [default_cache_path(), path]
+    for candidate in reads:
+        hit = _read_cache(candidate).get(key)
+        if hit is not None:
+            return float(hit["time"])
     scenario = _scenario(goal_world_xy, start_heading, method, n_intervals)
     start = _time.perf_counter()
     value, status = _solve(spec, scenario)
@@ -575,7 +599,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--n-intervals", type=int, default=_DEFAULT_INTERVALS, help="collocation intervals")
     parser.add_argument(
-        "--cache", type=Path, default=None, help="cache file (default: configs/benchmark/reference_cache.json)"
+        "--cache",
+        type=Path,
+        default=None,
+        help="cache file to read and write (default: the committed one, then the user's for new times)",
     )
     args = parser.parse_args(argv)
     rows = precompute(args.robot or ["kiwi", "kiwi_tall"], default_scenarios(), args.n_intervals, args.cache)

@@ -12,6 +12,12 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 from kiwi_model import load_robot
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _private_reference_cache(tmp_path_factory):
+    """New reference times go to a folder of the test run's own, not the user's cache."""
+    os.environ["KIWI_CACHE_DIR"] = str(tmp_path_factory.mktemp("kiwi-cache"))
+
+
 @pytest.fixture(scope="session")
 def kiwi():
     return load_robot("kiwi")

@@ -11,7 +11,7 @@ distances: [1.0, 3.0]     # [m]
 heading_deg: 0.0          # start heading; start and goal symmetric about the arena centre
 obstacle_layouts: 10      # KiwiDriveObstacles-v0 seeds obstacle_seed .. obstacle_seed + 9
 obstacle_seed: 1000
-reference: true           # time-optimal reference (cached in configs/benchmark/reference_cache.json)
+reference: true           # time-optimal reference (committed cache; new times in the user cache)
 reference_method: collocation
 time_limit: 20.0          # [s]
 trace_scenario: [180.0, 3.0]   # direction [deg], distance [m] whose paths and lambda/sigma are plotted

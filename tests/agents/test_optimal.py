@@ -159,3 +159,16 @@ def test_cache_key_follows_physics_not_name(kiwi):
 def test_unknown_method_lists_choices(kiwi):
     with pytest.raises(ValueError, match="collocation, straight_line"):
         scenario_key(kiwi, (1.0, 0.0), method="rrt")
+
+
+def test_new_reference_times_go_to_the_user_cache_never_the_package(tmp_path, monkeypatch, kiwi):
+    from agents.optimal import default_cache_path, reference_time, user_cache_path
+    from kiwi_model.config import replace
+
+    monkeypatch.setenv("KIWI_CACHE_DIR", str(tmp_path))
+    shipped = default_cache_path().read_bytes()
+    heavier = replace(kiwi, mass=kiwi.mass * 1.1)  # a robot the committed cache does not hold
+    t = reference_time(heavier, (1.0, 0.0), 0.0, method="straight_line")
+    assert default_cache_path().read_bytes() == shipped
+    assert user_cache_path() == tmp_path / "reference_cache.json" and user_cache_path().is_file()
+    assert reference_time(heavier, (1.0, 0.0), 0.0, method="straight_line") == t  # read back from there
