@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.metadata
+import re
 import sys
 
 from kiwi_model.config import ConfigError
@@ -33,6 +34,15 @@ FORWARDED: dict[str, tuple[str, str]] = {
     "video": ("agents.video", "record a video of an episode, headless"),
     "render": ("kiwi_env.render", "render one frame of an episode to a PNG"),
 }
+
+
+def plain(text: str | None) -> str | None:
+    """A docstring as ``--help`` shows it: reStructuredText roles and literals as plain text."""
+    if text is None:
+        return None
+    text = re.sub(r":[a-z]+:`~?([^`<]+?)(?: <[^>]+>)?`", r"\1", text)  # :func:`x` -> x
+    text = text.replace("``", "")
+    return text.replace("::\n", ":\n")
 
 
 def _forward(module: str) -> object:
@@ -62,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # subcommand not built yet
             raise
         mod.add_parser(sub)
+    for p in sub.choices.values():
+        p.description = plain(p.description)
     for name, (module, text) in FORWARDED.items():
         p = sub.add_parser(name, help=text, add_help=False, prefix_chars="\0")
         p.add_argument("rest", nargs=argparse.REMAINDER, help=f"arguments of python -m {module}")

@@ -1,9 +1,9 @@
-"""Record a video of the goto planner under a shield: ``python -m agents.video``.
+"""Record a video of the goto planner under a shield: ``kiwi video`` (or ``python -m agents.video``).
 
 Uses Gymnasium's ``RecordVideo`` on a headless ``rgb_array`` env, so it runs
-with no display. Example (the sample in docs/media was made with this)::
+with no display. Example::
 
-    python -m agents.video --robot kiwi_tall --shield reserve --seed 3 --out docs/media
+    kiwi video --robot kiwi_tall --shield reserve --seed 3 --out out/media
 """
 
 from __future__ import annotations

@@ -32,3 +32,11 @@ def test_version(capsys):
         main(["--version"])
     assert exc.value.code == 0
     assert capsys.readouterr().out.startswith("kiwi 0.")
+
+
+@pytest.mark.parametrize("name", ["stress", "train", "benchmark", "limits", "evaluate", "perf"])
+def test_help_shows_no_restructuredtext(name, capsys):
+    with pytest.raises(SystemExit):
+        main([name, "--help"])
+    out = capsys.readouterr().out
+    assert "``" not in out and ":class:`" not in out and ":func:`" not in out, out
