@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml
 bench: $(STAMP)  ## the time-to-goal benchmark on its default config (results identical for any --workers)
 	$(BIN)/kiwi benchmark --workers 2
 
-test: $(STAMP)  ## lint, the layer contract, then the whole test suite
+test: $(STAMP)  ## lint, types, the layer contract, then the whole test suite
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 	$(BIN)/lint-imports
 	$(BIN)/pytest -q -n 2
 

@@ -40,6 +40,7 @@ import textwrap
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -330,7 +331,7 @@ def shield_rows(cfg: PerfConfig, dt: float = 0.02) -> list[Row]:
         qb, qcb = _states(spec, n, cfg.seed + n)
         xib = (qcb - qb) / dt
         number = max(1, 20_000 // n)
-        s = _time_calls(lambda qb=qb, xib=xib: acceleration_reserve(spec, qb, xib, shield.margins), number, reps)
+        s = _time_calls(partial(acceleration_reserve, spec, qb, xib, shield.margins), number, reps)
         rows.append(
             Row(
                 f"shield.acceleration_reserve.{n}",
@@ -340,7 +341,7 @@ def shield_rows(cfg: PerfConfig, dt: float = 0.02) -> list[Row]:
                 "µs/robot",
             )
         )
-        s = _time_calls(lambda qb=qb, qcb=qcb: shield.filter(qb, None, qcb, dt), number, reps)
+        s = _time_calls(partial(shield.filter, qb, None, qcb, dt), number, reps)
         target, met = ("≤ 5 ms/batch", _at_most(s * 1e3, 5.0)) if n == 10_000 else ("", None)
         rows.append(
             Row(
@@ -424,7 +425,7 @@ def step_breakdown(cfg: PerfConfig, shield: str = "reserve") -> dict[str, float]
     env = gym.make("KiwiDrive-v0", robot=cfg.robot, shield=shield)
     env.reset(seed=cfg.seed)
     env.action_space.seed(cfg.seed)
-    core = env.unwrapped
+    core: Any = env.unwrapped
     shield_sw, sim_sw = _Stopwatch(core.shield.filter), _Stopwatch(core.sim.step)
     core.shield.filter, core.sim.step = shield_sw, sim_sw  # instance attributes shadow the methods
     actions = [env.action_space.sample() for _ in range(cfg.share_steps)]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import operator
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -29,6 +30,47 @@ class SubstepKernels:
 
     _contacts: int
     _peak: tuple[float, ...]
+    # Everything else the kernels read is precomputed by Simulator._prepare and reset (see there).
+    _A: Any
+    _Ak: Any
+    _Ax: Any
+    _Ay: Any
+    _G: Any
+    _L: Any
+    _Nc: Any
+    _W: Any
+    _Wrows: Any
+    _body: Any
+    _codes: Any
+    _cog: Any
+    _dw_prev: Any
+    _hit: Any
+    _integ: Any
+    _inv_I: Any  # noqa: N815 (the yaw inertia I, as in sim.py)
+    _inv_m: Any
+    _inv_roll: Any
+    _j_unsat: Any
+    _jw: Any
+    _line: Any
+    _mu_k: Any
+    _mu_s: Any
+    _mus_nominal: Any
+    _n: Any
+    _odo: Any
+    _odom: Any
+    _patches: Any
+    _pos: Any
+    _q_last: Any
+    _r: Any
+    _resolve_consts: Any
+    _sat_side: Any
+    _set_prev: Any
+    _solves: Any
+    _space: Any
+    _spec: Any
+    _w: Any
+    _was_sliding: Any
+    config: Any
 
     def _grip(self) -> list[float]:
         """Friction scale per wheel from the grip patches under its contact point."""

@@ -9,7 +9,7 @@ simulator. Every shield accepts a single robot (arrays of shape ``(3,)`` and
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -200,7 +200,7 @@ def result_for_one(
     return result
 
 
-def _unbox(x: np.ndarray) -> np.ndarray | float | bool | int:
-    """Scalars for a single robot, arrays for a batch."""
+def _unbox(x: np.ndarray) -> Any:
+    """Scalars for a single robot, arrays for a batch (typed Any: which one depends on the input's shape)."""
     a = np.asarray(x)
     return a.item() if a.ndim == 0 else a

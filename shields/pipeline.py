@@ -85,8 +85,8 @@ class EstimatedShield:
 
     def _jerk_limited(self, q: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:
         """The command moved so its acceleration differs from the last one by at most ``max_jerk`` T per axis."""
-        if not np.isfinite(command).all():
-            return command  # the core stops on it
+        if not np.isfinite(command).all() or self._jerk is None:
+            return command  # the core stops on a non-finite command
         lam = np.asarray(velocity_reserve(self.spec, command))
         target = command * np.minimum(1.0, lam)[..., None]
         step = np.clip((target - q) / dt - self._accel, -self._jerk * dt, self._jerk * dt)
