@@ -13,9 +13,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["plot_all"]
+__all__ = ["SHIELD_COLOURS", "plot_all", "shield_colour"]
 
-_COLOURS = {
+#: One colour per shield in every figure the project draws.
+SHIELD_COLOURS = {
     "reserve": "#1b7837",
     "constant-safe": "#2166ac",
     "constant-datasheet": "#d6604d",
@@ -24,8 +25,9 @@ _COLOURS = {
 }
 
 
-def _colour(shield: str) -> str:
-    return _COLOURS.get(shield, "#555555")
+def shield_colour(shield: str) -> str:
+    """The colour of a shield in every figure (grey for one without its own)."""
+    return SHIELD_COLOURS.get(shield, "#555555")
 
 
 def _label(shield: str, agent: str) -> str:
@@ -42,7 +44,7 @@ def plot_time_to_goal(out: Path, records: Sequence[dict[str, Any]]) -> Path:
         rs = [r for r in records if r["robot"] == robot]
         keys = sorted(
             {(r["shield"], r["agent"]) for r in rs},
-            key=lambda k: (k[1], list(_COLOURS).index(k[0]) if k[0] in _COLOURS else 9),
+            key=lambda k: (k[1], list(SHIELD_COLOURS).index(k[0]) if k[0] in SHIELD_COLOURS else 9),
         )
         data, labels, colours = [], [], []
         for shield, agent in keys:
@@ -52,7 +54,7 @@ def plot_time_to_goal(out: Path, records: Sequence[dict[str, Any]]) -> Path:
             slips = sum(r["slip_steps"] > 0 for r in sel)
             data.append(ttg or [math.nan])
             labels.append(f"{_label(shield, agent)}\n{len(ttg)}/{len(sel)} ok, {slips} slip, {bad} crash")
-            colours.append(_colour(shield))
+            colours.append(shield_colour(shield))
         parts = ax.boxplot(data, patch_artist=True, showfliers=True)
         for patch, c in zip(parts["boxes"], colours, strict=True):
             patch.set_facecolor(c)
@@ -90,7 +92,9 @@ def plot_direction(out: Path, records: Sequence[dict[str, Any]]) -> Path:
                 )
                 th = [math.radians(r["direction_deg"]) for r in rs]
                 ttg = [r["time_to_goal"] if r["success"] else math.nan for r in rs]
-                ax.plot([*th, th[0]], [*ttg, ttg[0]], "o-", ms=3, color=_colour(shield), label=_label(shield, agent))
+                ax.plot(
+                    [*th, th[0]], [*ttg, ttg[0]], "o-", ms=3, color=shield_colour(shield), label=_label(shield, agent)
+                )
             ref = sorted((r for r in sel if r["shield"] == sel[0]["shield"]), key=lambda r: r["direction_deg"])
             if any(r["reference_time"] is not None and not math.isnan(r["reference_time"]) for r in ref):
                 th = [math.radians(r["direction_deg"]) for r in ref]
@@ -112,8 +116,8 @@ def plot_traces(out: Path, traces: Sequence[dict[str, Any]]) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6, 5))
     for tr in traces:
         t = tr["trace"]
-        ax.plot(t["x"], t["y"], "-", color=_colour(tr["shield"]), label=_label(tr["shield"], tr["agent"]))
-        ax.plot(t["x"][-1:], t["y"][-1:], "o", color=_colour(tr["shield"]))
+        ax.plot(t["x"], t["y"], "-", color=shield_colour(tr["shield"]), label=_label(tr["shield"], tr["agent"]))
+        ax.plot(t["x"][-1:], t["y"][-1:], "o", color=shield_colour(tr["shield"]))
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -130,7 +134,9 @@ def plot_traces(out: Path, traces: Sequence[dict[str, Any]]) -> list[Path]:
         t = tr["trace"]
         for ax, key in zip(axes, ("lambda", "sigma"), strict=True):
             vals = np.array([np.nan if v is None else v for v in t[key]], dtype=float)
-            ax.plot(t["t"], np.clip(vals, 0, 5), color=_colour(tr["shield"]), label=_label(tr["shield"], tr["agent"]))
+            ax.plot(
+                t["t"], np.clip(vals, 0, 5), color=shield_colour(tr["shield"]), label=_label(tr["shield"], tr["agent"])
+            )
     for ax, name in zip(axes, ("λ of the command", "σ of the requested acceleration"), strict=True):
         ax.axhline(1.0, color="k", lw=0.8, ls="--")
         ax.set_ylabel(f"{name}\n(clipped at 5)", fontsize=8)

@@ -508,13 +508,12 @@ def format_table(result: StressResult) -> str:
     return "\n".join(lines)
 
 
-_COLOURS = {  # the benchmark figures' colours, so a shield looks the same everywhere
-    "reserve": "#1b7837",
-    "constant-safe": "#2166ac",
-    "constant-datasheet": "#d6604d",
-    "none": "#762a83",
-    "qp": "#bf812d",
-}
+def _colour(shield: str) -> str:
+    from agents.benchmark_plots import shield_colour  # matplotlib only when drawing
+
+    return shield_colour(shield)
+
+
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X")
 _LEGEND_TITLES = ("shield", "action switched every", "sensing")
 
@@ -565,7 +564,7 @@ def _plot_chunk(ax_s: Any, ax_v: Any, result: StressResult, robots: Sequence[Rob
             continue
         slot = cfg.shields.index(row.shield) * len(modes) + modes.index((row.switch_every, row.sensing))
         x = x_of[row.robot] + (slot - (slots - 1) / 2) * step
-        colour = _COLOURS.get(row.shield, "#555555")
+        colour = _colour(row.shield)
         style = {
             "marker": _MARKERS[cfg.switch_every.index(row.switch_every) % len(_MARKERS)],
             "color": colour,
@@ -597,9 +596,7 @@ def _legend_handles(cfg: StressConfig, line: Any) -> list[Any]:
 
     shield_t, switch_t, sensing_t = _LEGEND_TITLES
     handles = [title(shield_t)]
-    handles += [
-        line([], [], color=_COLOURS.get(s, "#555555"), marker="o", linestyle="none", label=s) for s in cfg.shields
-    ]
+    handles += [line([], [], color=_colour(s), marker="o", linestyle="none", label=s) for s in cfg.shields]
     handles.append(title(switch_t))
     handles += [
         line(
