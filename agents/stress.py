@@ -42,8 +42,7 @@ import yaml
 from tqdm import tqdm
 
 import kiwi_env  # noqa: F401  (registers the envs)
-from kiwi_env.sim import SimConfig
-from kiwi_env.validate import drive_gain_scale
+from kiwi_env.sim import SimConfig, drive_gain_scale
 from kiwi_model.config import ConfigError, FieldError, build, require
 from kiwi_model.generate import random_robots, spec_to_mapping
 from kiwi_model.spec import RobotSpec, load_robot
@@ -97,7 +96,7 @@ class StressConfig:
         workers: processes running rollouts (the results do not depend on it).
         shield_params: per shield name, the ``shield_params`` of ``gym.make``.
         tune_drives: give each robot wheel drives tuned to it, as
-            ``kiwi validate`` does (:func:`kiwi_env.validate.drive_gain_scale`:
+            ``kiwi validate`` does (:func:`kiwi_env.sim.drive_gain_scale`:
             the PI gains scaled with the robot's reflected inertia so its drive
             lag is no slower than the presets'; the presets keep the defaults).
             Off: every robot gets the default gains, tuned for kiwi_tall.

@@ -31,6 +31,7 @@ more than the physics); numpy arrays are built only for the :class:`StepReport`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import operator
 from collections.abc import Sequence
@@ -43,16 +44,19 @@ from kiwi_env.sim_types import GripPatch, SimConfig, StepReport, _as_patch, load
 from kiwi_env.substeps import SubstepKernels
 from kiwi_model import mechanics
 from kiwi_model.config import build
-from kiwi_model.spec import RobotSpec
+from kiwi_model.spec import RobotSpec, load_robot
 
 __all__ = [
+    "LAG_REFERENCE",
     "BoxObstacle",
     "CircleObstacle",
     "GripPatch",
     "SimConfig",
     "Simulator",
     "StepReport",
+    "drive_gain_scale",
     "load_sim_config",
+    "reference_drive_lag",
 ]
 
 # pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call and
@@ -63,6 +67,27 @@ _ROBOT_CATEGORY = 0b10
 _SCENERY = pymunk.ShapeFilter(categories=0b01)
 _RAYS = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ _ROBOT_CATEGORY)
 _MAX_MODE_ITERS = 12
+
+
+#: The preset whose drive lag J_eff / Kp the default PI gains were tuned to.
+LAG_REFERENCE = "kiwi_tall"
+
+
+@functools.cache
+def reference_drive_lag() -> float:
+    """J_eff / Kp [s] of :data:`LAG_REFERENCE` with the default drive gains."""
+    return mechanics.reflected_inertia(load_robot(LAG_REFERENCE)) / SimConfig().speed_kp
+
+
+def drive_gain_scale(spec: RobotSpec, base: SimConfig | None = None) -> float:
+    """Factor on both PI gains of ``base`` so the robot's drives lag no more than the reference's (>= 1).
+
+    Scaling Kp and Ki alike keeps the poles of J_eff s² + Kp s + Ki where the
+    reference robot has them: a drive tuned to its robot. Robots no heavier on
+    their wheels than the reference keep the gains (factor 1).
+    """
+    kp = (base or SimConfig()).speed_kp
+    return max(1.0, mechanics.reflected_inertia(spec) / (reference_drive_lag() * kp))
 
 
 class Simulator(SubstepKernels):
@@ -273,8 +298,7 @@ class Simulator(SubstepKernels):
             (float(e[i, 0]), float(e[i, 1]), float(rel[i, 0] * e[i, 1] - rel[i, 1] * e[i, 0])) for i in range(n)
         )
         self._inv_m, self._inv_I = 1.0 / spec.mass, 1.0 / spec.yaw_inertia
-        minv = np.diag([self._inv_m, self._inv_m, self._inv_I])
-        self._W = A.T @ minv @ A  # contact-speed change per unit impulse (chassis part)
+        self._W = mechanics.mobility(spec)  # contact-speed change per unit impulse (chassis part)
         self._Wrows = tuple(tuple(float(v) for v in row) for row in self._W)
         jw = spec.wheel_inertia
         self._jw = max(jw, 1e-9)  # J_w = 0 is allowed: keep a tiny inertia so the solve stays finite

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
 import math
 import sys
 import time
@@ -54,9 +53,9 @@ from pathlib import Path
 
 import numpy as np
 
-from kiwi_env import mechanics
-from kiwi_env.sim import SimConfig, Simulator, StepReport
-from kiwi_env.spec import RobotSpec, load_robot
+from kiwi_env.sim import SimConfig, Simulator, StepReport, drive_gain_scale
+from kiwi_model import mechanics
+from kiwi_model.spec import RobotSpec, load_robot
 from shields.base import BINDING_NAMES
 from shields.reserve import (
     Margins,
@@ -80,7 +79,6 @@ __all__ = [
     "directions",
     "exceeded_kinds",
     "main",
-    "reflected_inertia",
     "run_accel",
     "step_boundary",
     "step_boundary_detail",
@@ -104,7 +102,6 @@ MANOEUVRE_MARGINS = Margins(0.9, 0.9, 0.9)
 # two), where "within 5% of the command" loses meaning: the drives' tracking
 # error stays at ~1% of the run's largest command while the command vanishes.
 COLLAPSE = 0.25
-LAG_REFERENCE = "kiwi_tall"  # the preset whose drive lag J_eff / Kp the validation gains reproduce
 # n > 3: the model's forces are the minimum-norm solution; the part of the
 # simulator's forces outside it (internal forces, wheels pushing against each
 # other) must stay below this fraction of ‖F‖ at k = 0.95.
@@ -255,35 +252,6 @@ class CaseResult:
         if not self.over_ok:
             parts.append(f"at k = {K_OVER}: no {'/'.join(self.expected or (self.binding,))} event")
         return "; ".join(parts)
-
-
-def reflected_inertia(spec: RobotSpec) -> float:
-    """The largest inertia a wheel drive sees when the robot moves rigidly [kg m²].
-
-    With W = Aᵀ M⁻¹ A the contact-speed change per unit traction impulse (A the
-    force matrix, M = diag(m, m, I_z)), rigid motions need wheel torques
-    τ = (J_w I + r² W⁺) ω̇ (the minimum-norm forces, MODEL.md), so the modes'
-    inertias are J_w + r² / μ_k over W's non-zero eigenvalues μ_k (W's null
-    space, n > 3, moves no chassis). The largest is the slowest mode: a PI
-    drive with proportional gain Kp follows it with a lag of about J_eff / Kp.
-    """
-    A = spec.force_matrix
-    W = A.T @ np.diag([1.0 / spec.mass, 1.0 / spec.mass, 1.0 / spec.yaw_inertia]) @ A
-    eig = np.linalg.eigvalsh(W)
-    mu_min = float(np.min(eig[eig > 1e-9 * eig.max()]))
-    return spec.wheel_inertia + spec.wheel_radius**2 / mu_min
-
-
-@functools.cache
-def reference_drive_lag() -> float:
-    """J_eff / Kp [s] of ``kiwi_tall`` with the default drive gains: the lag the presets were tuned to."""
-    return reflected_inertia(load_robot(LAG_REFERENCE)) / SimConfig().speed_kp
-
-
-def drive_gain_scale(spec: RobotSpec, base: SimConfig | None = None) -> float:
-    """Factor on both PI gains of ``base`` so the robot's drives lag no more than the reference's (>= 1)."""
-    kp = (base or SimConfig()).speed_kp
-    return max(1.0, reflected_inertia(spec) / (reference_drive_lag() * kp))
 
 
 def validation_config(spec: RobotSpec, realistic: bool = False, base: SimConfig | None = None) -> SimConfig:
@@ -1074,7 +1042,9 @@ def _print_robot(v: RobotVerdict, realistic: bool, out: Path | None) -> None:
         ok = slid and drift > 0.02
         print(f"NoShield full-speed step: slid={slid}, odometry drift {drift * 100:.1f} cm after 1 s {_pf(ok)}")
     if v.gain_scale != 1.0:
-        print(f"drive gains scaled ×{v.gain_scale:.2f} (reflected inertia {reflected_inertia(spec):.4f} kg m²)")
+        print(
+            f"drive gains scaled ×{v.gain_scale:.2f} (reflected inertia {mechanics.reflected_inertia(spec):.4f} kg m²)"
+        )
     print(format_verdict(v))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

@@ -28,6 +28,8 @@ __all__ = [
     "cog_acceleration",
     "linear_maps",
     "matvec",
+    "mobility",
+    "reflected_inertia",
     "torque_bounds",
     "twist_from_wheel_speeds",
     "velocity_accel",
@@ -204,3 +206,28 @@ def torque_bounds(spec: RobotSpec, w: np.ndarray, k_tau: float = 1.0) -> tuple[n
     hi = np.where(positive, line, mot.peak_torque) * k_tau
     lo = np.where(positive, -mot.peak_torque, -line) * k_tau
     return lo, hi
+
+
+def mobility(spec: RobotSpec) -> np.ndarray:
+    """W = Aᵀ M⁻¹ A, shape (n, n): the change of every contact's speed along d_i per unit traction impulse.
+
+    A is the force matrix and M = diag(m, m, I_z), so this is the chassis'
+    side of the contact problem (the simulator solves its impulses through it).
+    """
+    inv_m, inv_i = 1.0 / spec.mass, 1.0 / spec.yaw_inertia
+    A = spec.force_matrix
+    return A.T @ np.diag([inv_m, inv_m, inv_i]) @ A
+
+
+def reflected_inertia(spec: RobotSpec) -> float:
+    """The largest inertia a wheel drive sees when the robot moves rigidly [kg m²].
+
+    Rigid motions need wheel torques τ = (J_w I + r² W⁺) ω̇ with W the
+    :func:`mobility` (the minimum-norm forces of MODEL.md), so the modes'
+    inertias are J_w + r² / μ_k over W's non-zero eigenvalues μ_k (W's null
+    space, n > 3, moves no chassis). The largest is the slowest mode: a PI
+    drive with proportional gain Kp follows it with a lag of about J_eff / Kp.
+    """
+    eig = np.linalg.eigvalsh(mobility(spec))
+    mu_min = float(np.min(eig[eig > 1e-9 * eig.max()]))
+    return spec.wheel_inertia + spec.wheel_radius**2 / mu_min

@@ -15,7 +15,7 @@ import pytest
 import kiwi_env.validate as val
 from kiwi_env import mechanics
 from kiwi_env.generate import random_robots
-from kiwi_env.sim import SimConfig, Simulator
+from kiwi_env.sim import SimConfig, Simulator, reference_drive_lag
 from kiwi_env.spec import load_robot
 
 SMALL = {"n_planar": 4, "alpha": False, "onset_iters": 4, "checks": False}
@@ -66,7 +66,7 @@ def test_drive_gains_match_the_reference_lag(robots):
     assert not cfg.model_matching
     assert cfg.speed_kp > 2 * SimConfig().speed_kp
     assert cfg.speed_ki / cfg.speed_kp == pytest.approx(SimConfig().speed_ki / SimConfig().speed_kp)
-    assert val.reflected_inertia(heavy) / cfg.speed_kp == pytest.approx(val.reference_drive_lag())
+    assert mechanics.reflected_inertia(heavy) / cfg.speed_kp == pytest.approx(reference_drive_lag())
 
 
 def test_default_gains_on_a_heavy_robot_miss_the_command(robots):
