@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from kiwi_model.config import ConfigError
-from kiwi_model.spec import RobotSpec
+from kiwi_model.spec import RobotSpec, convex_hull, load_solver
 
 __all__ = ["random_robot", "random_robots", "spec_to_mapping"]
 
@@ -204,27 +204,17 @@ def _draw_mapping(rng: np.random.Generator, n: int, kiwi: bool) -> dict[str, Any
     return data
 
 
-def _hull_edges(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Outward unit normals and offsets (n · x <= offset inside) of the points' convex hull."""
-    normals, offsets = [], []
-    for i, a in enumerate(points):
-        for j, b in enumerate(points):
-            if i == j:
-                continue
-            e = b - a
-            rel = points - a
-            if np.all(e[0] * rel[:, 1] - e[1] * rel[:, 0] >= -1e-12):  # every point left of a→b: a hull edge
-                nrm = np.array([e[1], -e[0]]) / math.hypot(e[0], e[1])
-                normals.append(nrm)
-                offsets.append(float(nrm @ a))
-    return np.array(normals), np.array(offsets)
-
-
 def _ray_to_edge(points: np.ndarray, u: np.ndarray) -> float:
     """Distance from the centre (strictly inside the hull) to the hull's edge along the unit vector ``u``."""
-    normals, offsets = _hull_edges(points)
-    along = normals @ u
-    return float(np.min(offsets[along > 1e-12] / along[along > 1e-12]))
+    hull = convex_hull(points)  # counter-clockwise: the outward normal of a→b is (e_y, −e_x)
+    normals, offsets = [], []
+    for a, b in zip(hull, hull[1:] + hull[:1], strict=True):
+        e = np.subtract(b, a)
+        nrm = np.array([e[1], -e[0]]) / math.hypot(e[0], e[1])
+        normals.append(nrm)
+        offsets.append(float(nrm @ np.asarray(a)))
+    along = np.array(normals) @ u
+    return float(np.min(np.array(offsets)[along > 1e-12] / along[along > 1e-12]))
 
 
 def _tip_distance(points: np.ndarray, cog: np.ndarray) -> float:
@@ -234,6 +224,5 @@ def _tip_distance(points: np.ndarray, cog: np.ndarray) -> float:
     unloads first along its own row, at |a| = g P_i0 / (h |P_i,1:|). Negative
     when some wheel carries a negative static load (possible for n > 3).
     """
-    rel = points - cog
-    P = np.linalg.pinv(np.vstack([np.ones(len(points)), rel[:, 0], rel[:, 1]]))
+    P = load_solver(points, cog)
     return float(np.min(P[:, 0] / np.linalg.norm(P[:, 1:], axis=1)))

@@ -18,7 +18,7 @@ import numpy as np
 
 from kiwi_model.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
 
-__all__ = ["GroundSpec", "MotorSpec", "RobotSpec", "Wheel", "load_robot", "robot_presets"]
+__all__ = ["GroundSpec", "MotorSpec", "RobotSpec", "Wheel", "convex_hull", "load_robot", "load_solver", "robot_presets"]
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ def _parse_wheels(raw: Any, source: str) -> tuple[Wheel, ...]:
     return tuple(wheels)
 
 
-def _convex_hull(points: np.ndarray) -> list[tuple[float, float]]:
+def convex_hull(points: np.ndarray) -> list[tuple[float, float]]:
     """Counter-clockwise convex hull (Andrew's monotone chain)."""
     pts = sorted({(float(x), float(y)) for x, y in points})
 
@@ -149,7 +149,7 @@ def _convex_hull(points: np.ndarray) -> list[tuple[float, float]]:
 
 def _strictly_inside_hull(points: np.ndarray, c: np.ndarray) -> bool:
     """True when ``c`` lies strictly inside the convex hull of ``points`` (2-D)."""
-    hull = _convex_hull(points)
+    hull = convex_hull(points)
     if len(hull) < 3:
         return False
     for k, a in enumerate(hull):
@@ -158,6 +158,15 @@ def _strictly_inside_hull(points: np.ndarray, c: np.ndarray) -> bool:
         if cross / max(math.hypot(b[0] - a[0], b[1] - a[1]), 1e-12) <= 1e-9:
             return False
     return True
+
+
+def load_solver(positions: np.ndarray, cog: np.ndarray) -> np.ndarray:
+    """Minimum-norm solver of MODEL.md's load-transfer equations, shape (n, 3).
+
+    Columns multiply (m g, −h m a_x, −h m a_y): N = P (m g, −h m a_x, −h m a_y).
+    """
+    rel = np.asarray(positions) - np.asarray(cog)
+    return np.linalg.pinv(np.vstack([np.ones(len(rel)), rel[:, 0], rel[:, 1]]))
 
 
 @dataclass(frozen=True)
@@ -255,8 +264,7 @@ class RobotSpec:
 
         Columns multiply (m g, −h m a_x, −h m a_y).
         """
-        rel = self.positions - np.asarray(self.cog)
-        return np.linalg.pinv(np.vstack([np.ones(self.n_wheels), rel[:, 0], rel[:, 1]]))
+        return load_solver(self.positions, np.asarray(self.cog))
 
     @property
     def weight(self) -> float:
