@@ -299,16 +299,13 @@ class KiwiDriveEnv(gym.Env):
         shield_params: Mapping[str, Any] | None = None,
         **options: Any,
     ) -> None:
-        try:
-            self.cfg = EnvConfig.load(config, **options)
-        except ConfigError as exc:
-            typo = exc.problem.startswith("unknown key; valid keys are:") and "." not in exc.field
-            if typo and exc.source == "gym.make":
-                # A typo among gym.make's own arguments lists those too, not only EnvConfig's fields.
-                own = ("config", "render_mode", "robot", "shield", "shield_params")
-                keys = sorted({*own, *(f for f in EnvConfig.__dataclass_fields__)})
-                raise ConfigError(exc.source, exc.field, f"unknown key; valid keys are: {', '.join(keys)}") from None
-            raise
+        unknown = sorted(set(options) - set(EnvConfig.__dataclass_fields__))
+        if unknown:  # a typo among gym.make's keywords: list the env's own arguments too, not only EnvConfig's
+            keys = sorted(
+                {"config", "render_mode", "robot", "shield", "shield_params", *EnvConfig.__dataclass_fields__}
+            )
+            raise ConfigError("gym.make", unknown[0], f"unknown key; valid keys are: {', '.join(keys)}")
+        self.cfg = EnvConfig.load(config, **options)
         self.spec_robot: RobotSpec = load_robot(robot)
         n = self.spec_robot.n_wheels
         if self.cfg.faults.weak_wheel >= n:
