@@ -9,14 +9,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from kiwi_model.config import ConfigError, build
+from kiwi_model.config import ConfigError, FieldError, build
 from kiwi_model.spec import RobotSpec, load_robot
 from shields.base import BINDING_NAMES, Shield, ShieldReport, ShieldResult
 from shields.constant import ConstantLimitShield, LimitBox, NoShield, datasheet_box, safe_box
 from shields.estimator import FEEDBACK_MODES, EstimatorConfig, StateEstimator
 from shields.pipeline import EstimatedShield
 from shields.reserve import (
-    RECOVERY_MODES,
     Margins,
     ReserveShield,
     acceleration_reserve,
@@ -56,17 +55,9 @@ __all__ = [
 def _reserve(spec: RobotSpec, **params: Any) -> Shield:
     margins = params.pop("margins", None)
     # Ablation switches of the shield step (both on by default); the rest are margins.
-    steps = {k: params.pop(k) for k in ("end_hold", "recovery") if k in params}
-    if "end_hold" in steps and not isinstance(steps["end_hold"], bool):
-        raise ConfigError("make_shield('reserve')", "end_hold", f"expected true or false, got {steps['end_hold']!r}")
-    if "recovery" in steps and steps["recovery"] not in RECOVERY_MODES:
-        raise ConfigError(
-            "make_shield('reserve')",
-            "recovery",
-            f"unknown recovery {steps['recovery']!r}; choose one of: {', '.join(RECOVERY_MODES)}",
-        )
+    steps: dict[str, Any] = {k: params.pop(k) for k in ("end_hold", "recovery") if k in params}
     if margins is None and not params:
-        return ReserveShield(spec, None, **steps)  # the shield's default margins
+        return _reserve_shield(spec, None, steps)  # the shield's default margins
     if margins is None or isinstance(margins, dict):
         default = shield_margins(spec)
         base = {"k_mu": default.k_mu, "k_n": default.k_n, "k_tau": default.k_tau}
@@ -75,7 +66,14 @@ def _reserve(spec: RobotSpec, **params: Any) -> Shield:
         raise ConfigError(
             "make_shield('reserve')", next(iter(params)), "give margins either as Margins or as k_mu/k_n/k_tau"
         )
-    return ReserveShield(spec, margins, **steps)
+    return _reserve_shield(spec, margins, steps)
+
+
+def _reserve_shield(spec: RobotSpec, margins: Margins | None, steps: dict[str, Any]) -> Shield:
+    try:
+        return ReserveShield(spec, margins, **steps)
+    except FieldError as exc:  # ReserveShield's own checks, with the source added
+        raise ConfigError("make_shield('reserve')", exc.field, exc.problem) from None
 
 
 def _constant(preset: str) -> Callable[..., Shield]:

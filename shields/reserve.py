@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from kiwi_model import mechanics
+from kiwi_model.config import require
 from kiwi_model.spec import RobotSpec
 from shields.base import ShieldResult, finish, sanitize_state
 from shields.constraints import (
@@ -162,11 +163,15 @@ class ReserveShield:
     def __init__(
         self, spec: RobotSpec, margins: Margins | None = None, end_hold: bool = True, recovery: str = "coast"
     ) -> None:
-        if recovery not in RECOVERY_MODES:
-            raise ValueError(f"unknown recovery {recovery!r}; choose one of: {', '.join(RECOVERY_MODES)}")
+        require(isinstance(end_hold, bool), "end_hold", f"expected true or false, got {end_hold!r}")
+        require(
+            recovery in RECOVERY_MODES,
+            "recovery",
+            f"unknown recovery {recovery!r}; choose one of: {', '.join(RECOVERY_MODES)}",
+        )
         self.spec = spec
         self.margins = shield_margins(spec) if margins is None else margins
-        self.end_hold = bool(end_hold)
+        self.end_hold = end_hold
         self.recovery = recovery
 
     def __repr__(self) -> str:
