@@ -170,6 +170,9 @@ class StateEstimator:
             # No setpoint sent yet: the drives hold the reading (the setpoints in flight are it).
             self._last, self._err = z.copy(), np.zeros_like(z)
             self._sent = deque([z.copy()] * (self.config.command_delay + 1))
+        if self.gain == 0.0:  # open loop: the plan starts where the drives' next ramp starts, whatever z says
+            w = self._last + 0.0  # a copy (and the +0.0 the corrector's sum would give)
+            return mechanics.twist_from_wheel_speeds(self.spec, w), w
         reflected = self._sent[0]  # the setpoint the drives were working on when z was read
         err = np.zeros_like(z) if self._err is None else self._err
         self._err = err + self.gain * ((z - reflected) - err)
