@@ -527,7 +527,7 @@ def write_outputs(out: Path, cfg: BenchmarkConfig, records: list[dict[str, Any]]
         writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["robot"])
         writer.writeheader()
         writer.writerows(rows)
-    from agents.benchmark_plots import plot_all
+    from kiwi_tools.benchmark_plots import plot_all
 
     plot_all(out, records, traces)
 

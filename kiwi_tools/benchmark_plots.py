@@ -31,7 +31,7 @@ def shield_colour(shield: str) -> str:
 
 
 def _label(shield: str, agent: str) -> str:
-    from agents.benchmark import agent_label
+    from kiwi_tools.benchmark import agent_label
 
     return shield if agent == "goto" else f"{shield} / {agent_label(agent)}"
 

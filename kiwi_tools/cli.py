@@ -17,21 +17,21 @@ from kiwi_model.config import ConfigError
 
 #: subcommand modules, in the order ``kiwi --help`` lists them.
 SUBCOMMANDS: tuple[str, ...] = (
-    "agents.limits",
-    "agents.benchmark",
+    "kiwi_tools.limits",
+    "kiwi_tools.benchmark",
     "agents.train",
     "agents.evaluate",
-    "agents.perf",
-    "agents.stress",
+    "kiwi_tools.perf",
+    "kiwi_tools.stress",
 )
 
 
 #: subcommands whose module keeps its own parser (``python -m MODULE`` works too): name -> (module, help).
 FORWARDED: dict[str, tuple[str, str]] = {
-    "validate": ("kiwi_env.validate", "the simulator against the model's sigma, on presets or generated robots"),
+    "validate": ("kiwi_tools.validate", "the simulator against the model's sigma, on presets or generated robots"),
     "optimal": ("agents.optimal", "precompute the time-optimal reference times"),
-    "curves": ("agents.curves", "learning curves over seeds from training records"),
-    "video": ("agents.video", "record a video of an episode, headless"),
+    "curves": ("kiwi_tools.curves", "learning curves over seeds from training records"),
+    "video": ("kiwi_tools.video", "record a video of an episode, headless"),
     "render": ("kiwi_env.render", "render one frame of an episode to a PNG"),
 }
 

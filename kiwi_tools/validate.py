@@ -31,8 +31,8 @@ Also: feasible twists are tracked in steady state within 1%; halving the substep
 moves the final pose of a 3 s manoeuvre by less than 1 cm; the raw robot
 (NoShield) on a full-speed step slips, and its odometry drifts (``kiwi_tall``).
 
-Run ``python -m kiwi_env.validate --robot kiwi_tall [--out DIR] [--quick]``, or
-``python -m kiwi_env.validate --generated N --seed S [--quick] [--jobs J]`` for
+Run ``python -m kiwi_tools.validate --robot kiwi_tall [--out DIR] [--quick]``, or
+``python -m kiwi_tools.validate --generated N --seed S [--quick] [--jobs J]`` for
 the random robots of :func:`kiwi_env.generate.random_robots` (each reported as
 pass, fail with the reasons, or outside the model with the reason). The exit
 status is non-zero if any check fails. The accelerations are compared in the

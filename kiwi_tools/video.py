@@ -1,4 +1,4 @@
-"""Record a video of the goto planner under a shield: ``kiwi video`` (or ``python -m agents.video``).
+"""Record a video of the goto planner under a shield: ``kiwi video`` (or ``python -m kiwi_tools.video``).
 
 Uses Gymnasium's ``RecordVideo`` on a headless ``rgb_array`` env, so it runs
 with no display. Example::

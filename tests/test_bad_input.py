@@ -545,7 +545,7 @@ BENCH_ROWS = [
 
 @pytest.mark.parametrize(("text", "words"), BENCH_ROWS)
 def test_benchmark_config(tmp_path: Path, text: str | None, words: str) -> None:
-    from agents.benchmark import BenchmarkConfig
+    from kiwi_tools.benchmark import BenchmarkConfig
 
     path = tmp_path / ("missing.yaml" if text is None else "bench.yaml")
     if text is not None:
@@ -669,7 +669,12 @@ def test_cli_one_line_exit_2(tmp_path: Path, argv: Any, words: str) -> None:
         pytest.importorskip(f"agents.{args[0]}")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
-        [sys.executable, "-m", "agents.cli", *args], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env
+        [sys.executable, "-m", "kiwi_tools.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+        env=env,
     )
     assert out.returncode == 2, out.stderr
     assert "Traceback" not in out.stderr

@@ -1,4 +1,5 @@
-"""The layers run one way: the robot model and the shields import neither the simulator nor Gymnasium."""
+"""The layers run one way: the robot model and the shields import neither the simulator nor Gymnasium;
+every shipped package sits in the layer contract."""
 
 from __future__ import annotations
 
@@ -26,3 +27,25 @@ def test_the_old_kiwi_env_paths_are_the_model_layer():
     assert kiwi_env.spec.RobotSpec is kiwi_model.RobotSpec
     assert kiwi_env.config.ConfigError is kiwi_model.ConfigError
     assert kiwi_env.mechanics.wheel_speeds is kiwi_model.mechanics.wheel_speeds
+
+
+def _pyproject():
+    import tomllib
+    from pathlib import Path
+
+    return tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+
+
+def test_every_shipped_package_is_in_the_layer_contract():
+    """A package added to the wheel but left out of the contract would escape it."""
+    conf = _pyproject()
+    shipped = conf["tool"]["hatch"]["build"]["targets"]["wheel"]["packages"]
+    contract = conf["tool"]["importlinter"]["contracts"][0]
+    assert contract["layers"] == ["kiwi_tools", "agents", "kiwi_env", "shields", "kiwi_model"]
+    assert sorted(shipped) == sorted(contract["layers"])
+    assert sorted(conf["tool"]["importlinter"]["root_packages"]) == sorted(shipped)
+    assert sorted(conf["tool"]["mypy"]["packages"]) == sorted(shipped)
+
+
+def test_the_kiwi_command_is_the_tools_cli():
+    assert _pyproject()["project"]["scripts"]["kiwi"] == "kiwi_tools.cli:main"

@@ -118,7 +118,7 @@ def test_benchmark_results_identical_across_worker_counts(tmp_path: Path) -> Non
     results = []
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
-        cmd = [sys.executable, "-m", "agents.cli", "benchmark", "--config", str(cfg), "--workers", str(workers)]
+        cmd = [sys.executable, "-m", "kiwi_tools.cli", "benchmark", "--config", str(cfg), "--workers", str(workers)]
         subprocess.run([*cmd, "--out", str(out)], check=True, capture_output=True, env=env, timeout=600)
         results.append((out / "results.json").read_bytes())
     assert results[0] == results[1]

@@ -1,4 +1,4 @@
-"""kiwi train / kiwi evaluate / agents.curves: smoke training, determinism, resume, shipped policies."""
+"""kiwi train / kiwi evaluate / kiwi_tools.curves: smoke training, determinism, resume, shipped policies."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ pytest.importorskip("stable_baselines3")
 import torch
 from stable_baselines3 import PPO
 
-from agents.cli import main as kiwi
 from agents.evaluate import evaluate_model
 from agents.train import TrainConfig, latest_checkpoint, load_train_config, train
 from kiwi_model.config import ConfigError, replace
+from kiwi_tools.cli import main as kiwi
 
 ROOT = Path(__file__).resolve().parents[2]
 POLICIES = ROOT / "policies"
@@ -143,7 +143,7 @@ def test_evaluate_cli_prints_the_figures(smoke, capsys):
 
 
 def test_curves_figure(smoke, tmp_path):
-    from agents.curves import main as curves
+    from kiwi_tools.curves import main as curves
 
     out, _ = smoke
     png = tmp_path / "curves.png"

@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 
 from kiwi_env.sim import BoxObstacle, CircleObstacle, SimConfig, Simulator, load_sim_config
-from kiwi_env.validate import (
+from kiwi_model import mechanics
+from kiwi_model.config import ConfigError
+from kiwi_model.spec import load_robot
+from kiwi_tools.validate import (
     K_OVER,
     K_SAFE,
     check_noshield,
@@ -20,9 +23,6 @@ from kiwi_env.validate import (
     run_accel,
     validate_accel,
 )
-from kiwi_model import mechanics
-from kiwi_model.config import ConfigError
-from kiwi_model.spec import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -156,7 +156,7 @@ def test_sigma_bracket(robot, start, index):
     dirs = directions(spec, n_planar=8)
     label, u = dirs[index]
     q0 = (0.0, 0.0, 0.0) if start == "rest" else (1.0, 0.0, 0.0)
-    from kiwi_env.validate import _boundary
+    from kiwi_tools.validate import _boundary
 
     _, binding, _ = _boundary(spec, sim.reset(twist=q0), u)
     safe = run_accel(sim, q0, u, K_SAFE)
@@ -189,7 +189,7 @@ def test_bracket_can_fail(tall):
 
 def test_tipover_bound_direction_tips(tall):
     """On a higher-CoG variant, tipover binds toward wheel 0: 0.95 holds, 1.10 tips."""
-    from kiwi_env.validate import tipover_variant
+    from kiwi_tools.validate import tipover_variant
 
     variant = tipover_variant(tall)
     assert variant is not None and variant.cog_height > tall.cog_height
@@ -224,7 +224,7 @@ def test_noshield_full_speed_step_slips_and_odometry_drifts(tall):
 
 def test_validate_cli_quick_runs_and_reports(tmp_path, capsys, monkeypatch):
     """The script's table and plot; exit status 0 when every check passes."""
-    import kiwi_env.validate as v
+    import kiwi_tools.validate as v
 
     monkeypatch.setattr(v, "directions", lambda spec, n, alpha: directions(spec, 3, alpha=False))
     status = main(["--robot", "kiwi", "--quick", "--out", str(tmp_path)])

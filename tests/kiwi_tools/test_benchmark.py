@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agents.benchmark import RECORD_FIELDS, BenchmarkConfig, format_table, run_benchmark, tasks_for, write_outputs
 from kiwi_model import ConfigError
+from kiwi_tools.benchmark import RECORD_FIELDS, BenchmarkConfig, format_table, run_benchmark, tasks_for, write_outputs
 
 
 def small_config(**over):
@@ -93,7 +93,7 @@ def test_cli_quick_run(tmp_path):
         [
             sys.executable,
             "-m",
-            "agents.cli",
+            "kiwi_tools.cli",
             "benchmark",
             "--robot",
             "kiwi",
@@ -110,7 +110,7 @@ def test_cli_quick_run(tmp_path):
     )
     assert "episodes in" in out.stdout and (tmp_path / "results.json").exists()
     bad = subprocess.run(
-        [sys.executable, "-m", "agents.cli", "benchmark", "--robot", "nosuch"], capture_output=True, text=True
+        [sys.executable, "-m", "kiwi_tools.cli", "benchmark", "--robot", "nosuch"], capture_output=True, text=True
     )
     assert bad.returncode == 2 and "choose one of" in bad.stderr and "Traceback" not in bad.stderr
 
@@ -134,7 +134,7 @@ def test_ppo_agent_runs_with_the_robot_and_shield_it_was_trained_with(tmp_path):
 
 
 def test_agent_labels_are_short():
-    from agents.benchmark import agent_label
+    from kiwi_tools.benchmark import agent_label
 
     assert agent_label("goto") == "goto"
     assert agent_label("ppo:policies/kiwi_tall-reserve/model.zip") == "ppo:kiwi_tall-reserve"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from agents.cli import FORWARDED, SUBCOMMANDS, build_parser, main
+from kiwi_tools.cli import FORWARDED, SUBCOMMANDS, build_parser, main
 
 
 def test_every_subcommand_is_listed():

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
-from agents.cli import main
-from agents.limits import (
+from kiwi_model.config import config_dir
+from kiwi_tools.cli import main
+from kiwi_tools.limits import (
     FIGURE_NAMES,
     accel_boundary,
     format_table,
@@ -20,7 +21,6 @@ from agents.limits import (
     velocity_slice,
     write_figures,
 )
-from kiwi_model.config import config_dir
 from shields import BINDING_NAMES, acceleration_reserve, acceleration_reserve_detail, velocity_reserve
 
 SQRT3 = math.sqrt(3.0)

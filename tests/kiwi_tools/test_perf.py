@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from agents import cli, perf
-from agents.perf import PEER_MISSING, PerfConfig, format_table, measure
+from kiwi_tools import cli, perf
+from kiwi_tools.perf import PEER_MISSING, PerfConfig, format_table, measure
 
 TINY = PerfConfig(
     env_steps=20,

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from agents.cli import main
-from agents.stress import (
+from kiwi_model import ConfigError, RobotSpec, load_robot
+from kiwi_tools.cli import main
+from kiwi_tools.stress import (
     RolloutTask,
     StressConfig,
     StressRow,
@@ -21,7 +22,6 @@ from agents.stress import (
     run_stress,
     write_outputs,
 )
-from kiwi_model import ConfigError, RobotSpec, load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -130,7 +130,7 @@ def test_cli_bad_input_exits_2_with_one_line(argv, words, capsys, tmp_path):
 def test_cli_unknown_shield_exits_2_in_a_subprocess(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
-        [sys.executable, "-m", "agents.cli", "stress", "--shields", "resrve"],
+        [sys.executable, "-m", "kiwi_tools.cli", "stress", "--shields", "resrve"],
         capture_output=True,
         text=True,
         timeout=120,

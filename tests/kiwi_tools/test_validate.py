@@ -1,7 +1,7 @@
 """The validation on any robot: generated robots, step-boundary labels, drive tuning, outside-the-model cases.
 
 Sizes are CI-sized (four planar directions, no α, a four-step onset search, no
-tracking or substep checks); ``python -m kiwi_env.validate --generated 20`` runs
+tracking or substep checks); ``python -m kiwi_tools.validate --generated 20`` runs
 the full sets.
 """
 
@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-import kiwi_env.validate as val
+import kiwi_tools.validate as val
 from kiwi_env import mechanics
 from kiwi_env.generate import random_robots
 from kiwi_env.sim import SimConfig, Simulator, reference_drive_lag
