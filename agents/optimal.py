@@ -592,8 +592,8 @@ def _print_table(rows: list[dict[str, Any]]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m agents.optimal --robot NAME_OR_PATH ...``: precompute and print the table."""
-    parser = argparse.ArgumentParser(prog="python -m agents.optimal", description=__doc__.splitlines()[0])
+    """``kiwi optimal --robot NAME_OR_PATH ...``: precompute and print the table."""
+    parser = argparse.ArgumentParser(prog="kiwi optimal", description=__doc__.splitlines()[0])
     parser.add_argument(
         "--robot", action="append", help="preset name or YAML path (repeatable; default: kiwi, kiwi_tall)"
     )

@@ -19,7 +19,7 @@ ship:
     ``info`` over every training step, and the wall time and steps/s.
 ``curves.json``
     at every periodic evaluation: timesteps, success rate, mean time-to-goal
-    and the cumulative violations so far (``python -m kiwi_tools.curves`` draws them).
+    and the cumulative violations so far (``kiwi curves`` draws them).
 
 TensorBoard logs and checkpoints go to ``--logdir`` (default ``OUT/logs``,
 keep it out of a shipped folder with ``--logdir runs/NAME``); ``--resume``

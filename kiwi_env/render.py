@@ -18,7 +18,7 @@ The gauges fill as ``v / (1 + v)``, so the tick at half length is v = 1, an
 infinite reserve fills the bar (and reads "∞"), and a value below 1 turns the
 bar and its number orange. NaN reads "–" with an empty bar.
 
-``python -m kiwi_env.render [path.png]`` writes a sample frame (default
+``kiwi render [path.png]`` writes a sample frame (default
 ``docs/figures/render_sample.png``).
 """
 

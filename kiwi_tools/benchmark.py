@@ -213,7 +213,7 @@ def ppo_path(agent: str) -> Path:
     """The policy file of a ``ppo:PATH`` agent: PATH as given, else beside the shipped configs.
 
     A source checkout keeps ``policies/`` next to ``configs/``; a wheel carries both
-    inside ``kiwi_env``. So ``ppo:policies/kiwi_tall-reserve/model.zip`` works from
+    inside ``kiwi_model``. So ``ppo:policies/kiwi_tall-reserve/model.zip`` works from
     any working directory.
     """
     from kiwi_model.config import config_dir

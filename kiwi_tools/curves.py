@@ -1,4 +1,4 @@
-"""Learning curves of ``kiwi train`` runs: ``python -m kiwi_tools.curves RUN_DIR ...``.
+"""Learning curves of ``kiwi train`` runs: ``kiwi curves RUN_DIR ...``.
 
 Reads the ``curves.json`` that ``kiwi train`` writes in every run folder and
 draws three panels against training timesteps: the periodic evaluation's
@@ -105,9 +105,9 @@ def _fmt(x: float | None) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``python -m kiwi_tools.curves [RUN_DIR ...] [--out PNG]``."""
+    """Command line: ``kiwi curves [RUN_DIR ...] [--out PNG]``."""
     p = argparse.ArgumentParser(
-        prog="python -m kiwi_tools.curves", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="kiwi curves", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("runs", nargs="*", help="kiwi train output folders (default: policies/* and runs/curves/*)")
     p.add_argument("--out", default="docs/figures/learning_curves.png", help="PNG to write")

@@ -31,8 +31,8 @@ Also: feasible twists are tracked in steady state within 1%; halving the substep
 moves the final pose of a 3 s manoeuvre by less than 1 cm; the raw robot
 (NoShield) on a full-speed step slips, and its odometry drifts (``kiwi_tall``).
 
-Run ``python -m kiwi_tools.validate --robot kiwi_tall [--out DIR] [--quick]``, or
-``python -m kiwi_tools.validate --generated N --seed S [--quick] [--jobs J]`` for
+Run ``kiwi validate --robot kiwi_tall [--out DIR] [--quick]``, or
+``kiwi validate --generated N --seed S [--quick] [--jobs J]`` for
 the random robots of :func:`kiwi_env.generate.random_robots` (each reported as
 pass, fail with the reasons, or outside the model with the reason). The exit
 status is non-zero if any check fails. The accelerations are compared in the
@@ -1055,7 +1055,7 @@ def _print_robot(v: RobotVerdict, realistic: bool, out: Path | None) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status (0 = every check inside the model passed)."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="kiwi validate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--robot", action="append", help="robot preset or YAML (repeatable; default kiwi_tall and kiwi)")
     ap.add_argument("--generated", type=int, default=None, metavar="N", help="validate N random robots instead")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random robots (with --generated)")

@@ -1,4 +1,4 @@
-"""Record a video of the goto planner under a shield: ``kiwi video`` (or ``python -m kiwi_tools.video``).
+"""Record a video of the goto planner under a shield: ``kiwi video``.
 
 Uses Gymnasium's ``RecordVideo`` on a headless ``rgb_array`` env, so it runs
 with no display. Example::
@@ -46,7 +46,9 @@ def record(robot: str, shield: str, seed: int, out: Path, obstacles: bool = Fals
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="kiwi video", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--robot", default="kiwi_tall")
     ap.add_argument("--shield", default="reserve")
     ap.add_argument("--seed", type=int, default=3)

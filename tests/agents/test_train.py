@@ -1,4 +1,4 @@
-"""kiwi train / kiwi evaluate / kiwi_tools.curves: smoke training, determinism, resume, shipped policies."""
+"""kiwi train / kiwi evaluate / kiwi curves: smoke training, determinism, resume, shipped policies."""
 
 from __future__ import annotations
 

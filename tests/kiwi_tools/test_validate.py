@@ -1,7 +1,7 @@
 """The validation on any robot: generated robots, step-boundary labels, drive tuning, outside-the-model cases.
 
 Sizes are CI-sized (four planar directions, no α, a four-step onset search, no
-tracking or substep checks); ``python -m kiwi_tools.validate --generated 20`` runs
+tracking or substep checks); ``kiwi validate --generated 20`` runs
 the full sets.
 """
 
