@@ -93,6 +93,9 @@ RECOVERY_MODES: tuple[str, ...] = ("coast", "brake")
 #: Bisection steps of the end-of-period check (scale resolution 2^-12).
 _END_BISECTIONS = 12
 
+#: λ of a state past the velocity limit by more than rounding (a clamped twist can sit 1 ulp past it).
+_OUTSIDE = 1.0 - 1e-9
+
 
 @dataclass(frozen=True)
 class _Table:

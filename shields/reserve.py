@@ -22,6 +22,7 @@ from shields.base import ShieldResult, finish, sanitize_state
 from shields.constraints import (
     _END_BISECTIONS,
     _NOMINAL,
+    _OUTSIDE,
     _WHEEL_SPEED,
     RECOVERY_MODES,
     Margins,
@@ -225,15 +226,42 @@ class ReserveShield:
             wheel = np.where(bound, tab.wheel[np.maximum(end_row, 0)], wheel)
         if np.any(infeasible):
             q_next = np.where(infeasible[..., None], self._brake(q, w, dt), q_next)
-        # The velocity limit is hard: an odometry twist outside the polytope is pulled back in.
-        lam_next = np.asarray(velocity_reserve(spec, q_next))
-        q_next = q_next * np.minimum(1.0, lam_next)[..., None]
+        q_next = self._pull_in(q, w, q_next, infeasible, dt)
         speed_bound = (sigma >= 1.0) & (lam < 1.0)
         if np.any(speed_bound):
             top = np.argmax(np.abs(mechanics.wheel_speeds(spec, qc)), axis=-1)
             binding = np.where(speed_bound, _WHEEL_SPEED, binding)
             wheel = np.where(speed_bound, top, wheel)
         return finish(spec, qc, q_next, bad, lam, sigma, binding, wheel, infeasible)
+
+    def _pull_in(
+        self, q: np.ndarray, w: np.ndarray, q_next: np.ndarray, infeasible: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """The velocity limit: a twist outside the polytope is pulled back in, as fast as the other limits allow.
+
+        Only a state already outside the wheel-speed polytope (an odometry
+        reading past it) needs more than a rounding fix. The pull back onto the
+        polytope is an acceleration like any other: it is scaled by its own σ
+        and end-of-period check, so it never slips a wheel to obey the speed
+        limit; what remains is pulled in on the next steps. From a state that
+        violates a limit at zero acceleration nothing is feasible, so the pull
+        is applied whole, as before.
+        """
+        lam_next = np.asarray(velocity_reserve(self.spec, q_next))
+        q_in = q_next * np.minimum(1.0, lam_next)[..., None]
+        # From inside the polytope (or on it, to rounding) q_next is past it by rounding at most:
+        # the clamp alone fixes that.
+        over = (lam_next < 1.0) & ~infeasible
+        if not np.any(over):
+            return q_in
+        over &= np.asarray(velocity_reserve(self.spec, q)) < _OUTSIDE
+        if not np.any(over):
+            return q_in
+        xi = (q_in - q) / dt
+        sigma, _, _, _ = acceleration_reserve_detail(self.spec, q, xi, self.margins, w)
+        scale, _ = self._end_scale(q, q_in, np.minimum(1.0, sigma), xi, infeasible)
+        partial = over & (scale < 1.0)
+        return np.where(partial[..., None], q + scale[..., None] * (q_in - q), q_in)
 
     def _end_violation(self, q: np.ndarray, q_t: np.ndarray, s: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Each row at the end of the period, q_e = q + s (q_t − q): the larger of g with s ξ applied and with none."""

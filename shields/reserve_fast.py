@@ -16,7 +16,7 @@ import numpy as np
 
 from kiwi_model.spec import RobotSpec
 from shields.base import ShieldResult, result_for_one
-from shields.constraints import _END_BISECTIONS, _WHEEL_SPEED, Margins, _table
+from shields.constraints import _END_BISECTIONS, _OUTSIDE, _WHEEL_SPEED, Margins, _table
 
 __all__: list[str] = []
 
@@ -167,11 +167,15 @@ class _ScalarReserve:
             binding, wheel = self.kind[k_best], self.wheel[k_best]
         else:
             binding, wheel = 0, -1
-        # The velocity limit is hard: an odometry twist outside the polytope is pulled back in.
         wn = self._speeds(n0, n1, n2)
         peak = max(map(abs, wn))
         if peak > 0 and self.w_max / peak < 1.0:
-            ln = self.w_max / peak
+            peak_q = max(map(abs, self._speeds(q0, q1, q2)))
+            if peak_q > 0 and self.w_max / peak_q < _OUTSIDE:
+                # The state itself is past the velocity limit (an odometry reading): the batched
+                # path pulls it back in, its acceleration checked like any other.
+                return self.slow(twist, wheel_speeds, command, dt)
+            ln = self.w_max / peak  # past it by rounding only
             n0, n1, n2 = n0 * ln, n1 * ln, n2 * ln
             wn = self._speeds(n0, n1, n2)
         if sigma >= 1.0 and lam < 1.0:

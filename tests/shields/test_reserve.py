@@ -151,6 +151,22 @@ def test_shield_output_is_feasible(spec, frac, cmd):
         assert acceleration_reserve(spec, q, xi) >= 1 - 1e-9
 
 
+@settings(max_examples=200, deadline=None)
+@given(spec=specs(), frac=vec, cmd=vec, over=st.floats(1.001, 1.5))
+def test_pull_back_inside_the_speed_limit_is_a_checked_acceleration(spec, frac, cmd, over):
+    # A reading past the wheel-speed limit (noise, a push): the pull back in must not slip a wheel.
+    if not np.any(frac):
+        return
+    q = frac * (over * velocity_reserve(spec, frac))
+    shield = ReserveShield(spec)
+    if (constraint_values(spec, q, np.zeros(3), shield.margins)[0] > 0).any():
+        return  # infeasible even at rest: the recovery branch, tested below
+    res = shield.filter(q, None, cmd, DT)
+    assert acceleration_reserve(spec, q, (res.twist - q) / DT, shield.margins) >= 1 - 1e-9
+    assert velocity_reserve(spec, res.twist) >= velocity_reserve(spec, q) * (1 - 1e-12)
+    assert np.array_equal(res.twist, shield.filter(q[None], None, cmd[None], DT).twist[0])
+
+
 @settings(max_examples=100, deadline=None)
 @given(spec=specs(), frac=vec, direction=vec)
 def test_feasible_command_passes_unchanged(spec, frac, direction):
