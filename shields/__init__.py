@@ -1,7 +1,10 @@
 """Shields: every command passes through one before it reaches the wheels.
 
 ``make_shield(name, spec, **params)`` builds one by name; the names are
-:data:`SHIELD_NAMES`.
+:data:`SHIELD_NAMES`. A name with ``+stop`` (``reserve+stop``) puts the stop
+guard (:class:`StopGuard`) in front: it slows the command so the robot can
+stop before what its range sensor sees; ``+stop-const`` is the same guard
+with one deceleration for every direction (Nav2's model).
 """
 
 from __future__ import annotations
@@ -24,10 +27,13 @@ from shields.reserve import (
     shield_margins,
     velocity_reserve,
 )
+from shields.stop_guard import GUARD_MODELS, StopGuard
+from shields.stopping import StopEstimate, stopping_distance
 
 __all__ = [
     "BINDING_NAMES",
     "FEEDBACK_MODES",
+    "GUARD_MODELS",
     "SHIELD_NAMES",
     "ConstantLimitShield",
     "EstimatedShield",
@@ -40,6 +46,8 @@ __all__ = [
     "ShieldReport",
     "ShieldResult",
     "StateEstimator",
+    "StopEstimate",
+    "StopGuard",
     "acceleration_reserve",
     "acceleration_reserve_detail",
     "coasting_accel",
@@ -48,6 +56,7 @@ __all__ = [
     "make_shield",
     "safe_box",
     "shield_margins",
+    "stopping_distance",
     "velocity_reserve",
 ]
 
@@ -108,8 +117,39 @@ _FACTORIES: dict[str, Callable[..., Shield]] = {
     "qp": _qp,
 }
 
-#: Valid names for :func:`make_shield`.
-SHIELD_NAMES: tuple[str, ...] = tuple(_FACTORIES)
+_GUARD_SUFFIXES = {"+stop": "reserve", "+stop-const": "constant"}
+
+#: Valid names for :func:`make_shield`: the shields, and the reserve shield behind the stop guard
+#: (any shield takes ``+stop`` or ``+stop-const``).
+SHIELD_NAMES: tuple[str, ...] = (*_FACTORIES, "reserve+stop", "reserve+stop-const")
+
+#: The stop guard's parameters and :class:`StopGuard`'s arguments.
+_GUARD_KEYS = {
+    "stop_clearance": "clearance",
+    "stop_rays": "n_rays",
+    "stop_radius": "radius",
+    "stop_decel": "max_decel",
+    "stop_reaction": "reaction_time",
+}
+
+
+def _split_guard(name: str, params: dict[str, Any]) -> tuple[str, dict[str, Any] | None]:
+    """(base shield name, StopGuard keyword arguments or None), taking the guard's keys out of ``params``."""
+    model: Any = params.pop("stop_guard", None)
+    for suffix, guard_model in _GUARD_SUFFIXES.items():
+        if name.endswith(suffix) and name[: -len(suffix)] in _FACTORIES:
+            name, model = name[: -len(suffix)], guard_model if model in (None, True) else model
+    if model is True:
+        model = "reserve"
+    given = [key for key in _GUARD_KEYS if key in params]
+    guard = {_GUARD_KEYS[key]: params.pop(key) for key in given}
+    if model in (None, False):
+        if given:
+            raise ConfigError(f"shield {name!r}", given[0], "a stop-guard option: use a +stop shield or stop_guard")
+        return name, None
+    if not isinstance(model, str):
+        raise ConfigError(f"shield {name!r}", "stop_guard", f"expected true, false, reserve or constant, got {model!r}")
+    return name, {"model": model, **guard}
 
 
 _ESTIMATOR_KEYS = ("feedback", "command_delay", "encoder_noise", "tracking_noise", "deadband", "max_jerk")
@@ -132,7 +172,9 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
     Raises:
         ConfigError: an unknown name (the message lists the valid ones) or parameter.
     """
-    if name not in _FACTORIES:
+    params = dict(params)
+    base, guard = _split_guard(name, params) if isinstance(name, str) else (name, None)
+    if base not in _FACTORIES:
         raise ConfigError("shield", "", f"unknown shield {name!r}; choose one of: {', '.join(SHIELD_NAMES)}")
     for key in _ESTIMATOR_KEYS:
         if key in params:
@@ -141,10 +183,11 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
                 key,
                 "a state-estimator option: give it to make_pipeline or the env's shield_params",
             )
-    return _FACTORIES[name](load_robot(spec), **params)
+    core = _FACTORIES[base](load_robot(spec), **params)
+    return core if guard is None else StopGuard(core, **guard)
 
 
-def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> EstimatedShield:
+def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> EstimatedShield | StopGuard:
     """A shield behind its state estimator: what runs on a robot every control period (and in the env).
 
     Args:
@@ -155,6 +198,13 @@ def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> E
             ``open_loop``), ``command_delay``, ``encoder_noise``, ``tracking_noise``, ``deadband``;
             and ``max_jerk`` [m/s^3]: the commanded acceleration changes by at most
             ``max_jerk`` T per period and axis (α: at the mean wheel distance).
+            The stop guard's (a ``+stop`` name, or ``stop_guard`` true, ``reserve``
+            or ``constant``): ``stop_clearance`` [m], ``stop_rays``, ``stop_radius``
+            [m], ``stop_decel`` [m/s^2, constant model], ``stop_reaction`` [s].
+
+    Returns:
+        The :class:`EstimatedShield`; with a stop guard, the :class:`StopGuard`
+        in front of it (it needs ``sense(ranges)`` every period).
 
     Raises:
         ConfigError: an unknown shield, parameter, feedback mode, or a bad value (names the field).
@@ -165,7 +215,13 @@ def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> E
     config = build(EstimatorConfig, est, f"shield {label!r}")
     if max_jerk is not None and (isinstance(max_jerk, bool) or not isinstance(max_jerk, int | float)):
         raise ConfigError(f"shield {label!r}", "max_jerk", f"expected a number [m/s^3] or none, got {max_jerk!r}")
+    guard = None
+    if isinstance(name, str):
+        name, guard = _split_guard(name, params)
+        if name not in _FACTORIES:
+            raise ConfigError("shield", "", f"unknown shield {label!r}; choose one of: {', '.join(SHIELD_NAMES)}")
     core = make_shield(name, spec, **params) if isinstance(name, str) else name
     if isinstance(core, EstimatedShield):
         core = core.core
-    return EstimatedShield(core, config, None if max_jerk is None else float(max_jerk))
+    pipeline = EstimatedShield(core, config, None if max_jerk is None else float(max_jerk))
+    return pipeline if guard is None else StopGuard(pipeline, **guard)

@@ -26,8 +26,8 @@ __all__ = [
     "sanitize_state",
 ]
 
-#: What can bind, by code: the report's ``binding`` holds the index.
-BINDING_NAMES: tuple[str, ...] = ("none", "wheel_speed", "slip", "tipover", "torque", "box")
+#: What can bind, by code: the report's ``binding`` holds the index (``stop``: the stop guard).
+BINDING_NAMES: tuple[str, ...] = ("none", "wheel_speed", "slip", "tipover", "torque", "box", "stop")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,226 @@
+"""The stop guard: slow the command so the robot can always stop before what its range sensor sees.
+
+Every period the guard takes a ring of range readings (body frame, from the
+body origin) and the command q_c. Along the command's direction of travel d
+it finds the free distance F: the distance the robot's disk (radius plus
+``clearance``, widened by half the gap between two rays at that range, so an
+obstacle between rays still counts) can go before it touches a reading.
+Readings beside the path do not count, so sliding along a wall stays free.
+It then scales q_c by the largest β in [0, 1] with
+
+    stopping distance(β q_c) <= F
+
+where the stopping distance is |v| t_r plus the braking distance:
+
+* ``model="reserve"``: braking at the acceleration reserve along −q
+  (:mod:`shields.stopping`), the robot's real braking in that direction with
+  the shield's margins: weaker toward the side where load transfer unloads
+  the braking wheels, stronger elsewhere;
+* ``model="constant"``: Nav2's model, one deceleration ``max_decel`` for
+  every direction (v² / 2a); its default is the weakest braking direction at
+  rest, the largest constant that is safe everywhere.
+
+t_r is the reaction time: the command delay the estimator assumes, the period
+the command takes to apply and one more for the sampled check, unless given.
+The guarded command then goes through the inner shield (reserve, a box, ...),
+which keeps every acceleration feasible; when the robot is faster than the
+guard allows, the inner shield brakes as hard as the reserve allows.
+
+Bad readings fail safe: a NaN, infinite or negative range is taken as an
+obstacle touching the robot in that ray's direction, so the robot does not
+move toward it (it can still move away). A filter call before any reading
+raises ``RuntimeError``; the env senses every period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from kiwi_model.config import ConfigError
+from kiwi_model.spec import RobotSpec
+from shields.base import BINDING_NAMES, Shield, ShieldResult
+from shields.reserve import acceleration_reserve, velocity_reserve
+from shields.stopping import braking_profile
+
+__all__ = ["GUARD_MODELS", "StopGuard"]
+
+#: Braking models of the guard.
+GUARD_MODELS: tuple[str, ...] = ("reserve", "constant")
+
+_STOP = BINDING_NAMES.index("stop")
+
+
+class StopGuard:
+    """``inner`` behind a direction-aware stopping-distance limit on the command.
+
+    Args:
+        inner: the shield (or pipeline) the guarded command goes through.
+        model: ``reserve`` (braking at σ by direction) or ``constant`` (one deceleration).
+        clearance: distance to keep from every reading [m].
+        n_rays: readings in the ring, evenly spaced from the body's +x axis.
+        radius: the robot's footprint radius [m]; default the farthest wheel
+            contact plus 3 cm (the simulator's chassis rule). The env sets its own.
+        max_decel: the constant model's deceleration [m/s^2] (Nav2's
+            ``max_decel``; its sign is ignored); default the weakest braking
+            direction at rest.
+        reaction_time: [s]; default (2 + command delay) control periods.
+    """
+
+    def __init__(
+        self,
+        inner: Shield,
+        model: str = "reserve",
+        clearance: float = 0.05,
+        n_rays: int = 24,
+        radius: float | None = None,
+        max_decel: float | None = None,
+        reaction_time: float | None = None,
+    ) -> None:
+        src = f"shield {inner.name}+stop"
+        if model not in GUARD_MODELS:
+            raise ConfigError(src, "stop_model", f"unknown model {model!r}; choose one of: {', '.join(GUARD_MODELS)}")
+        _positive(src, "stop_clearance", clearance, allow_zero=True)
+        if isinstance(n_rays, bool) or not isinstance(n_rays, int) or n_rays < 3:
+            raise ConfigError(src, "stop_rays", f"expected a whole number >= 3, got {n_rays!r}")
+        if radius is not None:
+            _positive(src, "stop_radius", radius)
+        if max_decel is not None:
+            if model != "constant":
+                raise ConfigError(src, "stop_decel", "only the constant model takes a deceleration")
+            _positive(src, "stop_decel", abs(max_decel) if isinstance(max_decel, int | float) else max_decel)
+        if reaction_time is not None:
+            _positive(src, "stop_reaction", reaction_time, allow_zero=True)
+        self.inner = inner
+        self.spec: RobotSpec = inner.spec
+        self.model = model
+        self.name: str = inner.name + ("+stop" if model == "reserve" else "+stop-const")
+        self.clearance = float(clearance)
+        self.ray_angles = np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)
+        self._unit = np.stack([np.cos(self.ray_angles), np.sin(self.ray_angles)], axis=-1)
+        self._half_gap = math.sin(math.pi / n_rays)
+        reach = float(np.max(np.hypot(*self.spec.positions.T)))
+        self.radius = reach + 0.03 if radius is None else float(radius)
+        self.margins = getattr(inner, "margins", None)
+        self.max_decel = _weakest_brake(self.spec, self.margins) if max_decel is None else abs(float(max_decel))
+        self.reaction_time = None if reaction_time is None else float(reaction_time)
+        self._ranges: np.ndarray | None = None
+        self.last_scale = 1.0
+
+    def __repr__(self) -> str:
+        return f"StopGuard({self.inner!r}, model={self.model!r}, clearance={self.clearance})"
+
+    def __getattr__(self, name: str) -> object:
+        # The inner shield's settings (margins, box, estimator, ...) read through the guard.
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def reset(self, wheel_setpoints: np.ndarray | None = None) -> None:
+        """Forget the readings and reset the inner shield: call at every episode start."""
+        self._ranges = None
+        self.last_scale = 1.0
+        inner_reset = getattr(self.inner, "reset", None)
+        if inner_reset is not None:
+            inner_reset(wheel_setpoints)
+
+    def sense(self, ranges: np.ndarray) -> None:
+        """Take this period's range readings [m], one per :attr:`ray_angles` (bad ones fail safe)."""
+        r = np.array(ranges, dtype=float)
+        if r.shape != self.ray_angles.shape:
+            raise ValueError(f"ranges must have shape {self.ray_angles.shape} (one per ray), got {r.shape}")
+        # NaN, inf or negative: an obstacle at the robot in that direction.
+        self._ranges = np.where(np.isfinite(r) & (r >= 0), r, 0.0)
+
+    def free_distance(self, direction: np.ndarray) -> float:
+        """How far the body origin can go along the unit body-frame ``direction`` before the disk meets a reading."""
+        if self._ranges is None:
+            raise RuntimeError(f"{self.name} has no range readings: call sense(ranges) every period before filter")
+        r = np.maximum(self._ranges, 1e-9)  # a zero reading still has a direction
+        px, py = r * self._unit[:, 0], r * self._unit[:, 1]
+        ahead = px * direction[0] + py * direction[1]
+        side = np.abs(px * direction[1] - py * direction[0])
+        width = self.radius + self.clearance + r * self._half_gap
+        # In front by direction, not by rounding: a zero reading beside the path does not block it.
+        toward = self._unit @ direction > 1e-12
+        blocked = toward & (side < width)
+        if not np.any(blocked):
+            return math.inf
+        room = ahead[blocked] - np.sqrt(width[blocked] ** 2 - side[blocked] ** 2)
+        return max(0.0, float(np.min(room)))
+
+    def scale(self, command: np.ndarray, dt: float) -> float:
+        """The largest β in [0, 1] with the stopping distance of β q_c within the free distance."""
+        c = np.asarray(command, dtype=float)
+        lam = float(velocity_reserve(self.spec, c))
+        c = c * min(1.0, lam)
+        v = math.hypot(c[0], c[1])
+        if not v > 0:
+            return 1.0
+        room = self.free_distance(c[:2] / v)
+        t_r = self._reaction(dt)
+        if self.model == "constant":
+            a = self.max_decel
+            # β v t_r + (β v)² / 2a = room, solved for β v.
+            reach = -t_r * a + math.sqrt((t_r * a) ** 2 + 2.0 * a * room) if math.isfinite(room) else math.inf
+            return min(1.0, reach / v) * min(1.0, lam)
+        prof = braking_profile(self.spec, c, self.margins)
+        need = prof.u * v * t_r + prof.distance  # stopping distance from u c, on the grid
+        return _largest_within(prof.u, need, room) * min(1.0, lam)
+
+    def filter(
+        self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
+    ) -> ShieldResult:
+        """Guard the command, then the inner shield; see :class:`shields.base.Shield` (one robot)."""
+        c = np.asarray(command, dtype=float)
+        if c.shape != (3,):
+            raise ValueError(f"the stop guard runs one robot: command must have shape (3,), got {c.shape}")
+        if not np.isfinite(c).all():
+            c = np.zeros(3)  # as every shield does: an unknown command is a stop
+        beta = self.scale(c, dt)
+        lam = float(velocity_reserve(self.spec, c))
+        beta_cmd = beta / min(1.0, lam)  # the guard's own factor, past the speed limit's
+        self.last_scale = beta_cmd
+        if beta_cmd >= 1.0:
+            return self.inner.filter(twist, wheel_speeds, c, dt)
+        res = self.inner.filter(twist, wheel_speeds, c * beta, dt)
+        rep = res.report
+        correction = float(np.linalg.norm(c - res.twist))
+        if int(rep.binding) == 0 or float(rep.sigma) >= 1.0:
+            rep = replace(rep, binding=_STOP, binding_wheel=-1)
+        return ShieldResult(res.twist, res.wheel_setpoints, replace(rep, intervened=True, correction=correction))
+
+    def _reaction(self, dt: float) -> float:
+        if self.reaction_time is not None:
+            return self.reaction_time
+        estimator = getattr(self.inner, "estimator", None)
+        delay = estimator.config.command_delay if estimator is not None else 0
+        return (2 + delay) * dt
+
+
+def _largest_within(u: np.ndarray, need: np.ndarray, room: float) -> float:
+    """Largest β on [0, 1] with the piecewise-linear ``need(β)`` (increasing, grid ``u``) at most ``room``."""
+    if need[-1] <= room:
+        return 1.0
+    k = int(np.argmax(need > room))  # first grid point past room; need[0] = 0 <= room
+    lo, hi = need[k - 1], need[k]
+    if not math.isfinite(hi):
+        return float(u[k - 1])
+    return float(u[k - 1] + (room - lo) / (hi - lo) * (u[k] - u[k - 1]))
+
+
+def _weakest_brake(spec: RobotSpec, margins: object) -> float:
+    """The smallest translational deceleration the robot can brake with at rest, over 72 directions [m/s^2]."""
+    a = np.linspace(0.0, 2.0 * math.pi, 72, endpoint=False)
+    dirs = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=-1)
+    sigma = np.asarray(acceleration_reserve(spec, np.zeros_like(dirs), dirs, margins), dtype=float)  # type: ignore[arg-type]
+    return float(np.min(sigma))
+
+
+def _positive(src: str, field: str, value: object, allow_zero: bool = False) -> None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value >= 0 if allow_zero else value > 0)  # type: ignore[operator]
+    if not ok:
+        raise ConfigError(src, field, f"expected a finite number {'>= 0' if allow_zero else '> 0'}, got {value!r}")
