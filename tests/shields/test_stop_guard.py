@@ -150,11 +150,14 @@ def test_bad_readings_fail_safe(kiwi):
 
 def test_report_names_the_guard(kiwi_tall):
     ranges = np.full(24, 3.0)
-    ranges[0] = 0.35
+    ranges[0] = 0.5
     g = _guard(kiwi_tall, ranges=ranges)
-    q = np.array([0.3, 0.0, 0.0])
-    rep = g.filter(q, None, np.array([0.31, 0.0, 0.0]), DT).report
+    c = np.array([1.0, 0.0, 0.0])
+    beta = g.scale(c, DT)
+    assert 0 < beta < 1
+    rep = g.filter(0.99 * beta * c, None, c, DT).report  # near the guard's speed: only the guard binds
     assert rep.intervened and rep.binding_name == "stop"
+    assert rep.correction == pytest.approx(1.0 - beta)
 
 
 def test_names_and_parameters(kiwi):
