@@ -1,16 +1,18 @@
 """The stop guard: slow the command so the robot can always stop before what its range sensor sees.
 
 Every period the guard takes a ring of range readings (body frame, from the
-body origin) and the command q_c. Along the command's direction of travel d
-it finds the free distance F: the distance the robot's disk (radius plus
+body origin) and the command q_c. Along the command's path it finds the free
+distance F: the distance the robot's disk (radius plus
 ``clearance``, widened by half the gap between two rays at that range, so an
 obstacle between rays still counts) can go before it touches a reading.
 Readings beside the path do not count, so sliding along a wall stays free.
-It then scales q_c by the largest β in [0, 1] with
+A turning command's path is a circle (a twist scaled down keeps its path:
+it turns by the same angle per metre), so F is measured along it. The guard
+scales q_c by the largest β in [0, 1] with
 
     stopping distance(β q_c) <= F
 
-where the stopping distance is |v| t_r plus the braking distance:
+where the stopping distance is β |v| t_r plus the braking distance:
 
 * ``model="reserve"``: braking at the acceleration reserve along −q
   (:mod:`shields.stopping`), the robot's real braking in that direction with
@@ -51,6 +53,8 @@ __all__ = ["GUARD_MODELS", "StopGuard"]
 GUARD_MODELS: tuple[str, ...] = ("reserve", "constant")
 
 _STOP = BINDING_NAMES.index("stop")
+#: Sampling of a curved path for contacts [m], and at most this many samples.
+_ARC_STEP, _ARC_SAMPLES = 0.01, 600
 
 
 class StopGuard:
@@ -134,41 +138,85 @@ class StopGuard:
         # NaN, inf or negative: an obstacle at the robot in that direction.
         self._ranges = np.where(np.isfinite(r) & (r >= 0), r, 0.0)
 
-    def free_distance(self, direction: np.ndarray) -> float:
-        """How far the body origin can go along the unit body-frame ``direction`` before the disk meets a reading."""
+    def free_distance(self, direction: np.ndarray, curvature: float = 0.0, reach: float = math.inf) -> float:
+        """Path length the body origin can go before the disk meets a reading [m] (inf: nothing within ``reach``).
+
+        The path starts along the unit body-frame ``direction`` and bends at
+        ``curvature`` ω/|v| [1/m] (a scaled twist keeps its path: it turns at the
+        same rate per metre). A reading already inside the disk blocks only a
+        path that heads toward it.
+        """
         if self._ranges is None:
             raise RuntimeError(f"{self.name} has no range readings: call sense(ranges) every period before filter")
         r = np.maximum(self._ranges, 1e-9)  # a zero reading still has a direction
         px, py = r * self._unit[:, 0], r * self._unit[:, 1]
-        ahead = px * direction[0] + py * direction[1]
-        side = np.abs(px * direction[1] - py * direction[0])
         width = self.radius + self.clearance + r * self._half_gap
         # In front by direction, not by rounding: a zero reading beside the path does not block it.
         toward = self._unit @ direction > 1e-12
-        blocked = toward & (side < width)
-        if not np.any(blocked):
+        if abs(curvature) * min(reach, 2.0 * float(np.max(r))) < 1e-3:
+            ahead = px * direction[0] + py * direction[1]
+            side = np.abs(px * direction[1] - py * direction[0])
+            blocked = toward & (side < width)
+            if not np.any(blocked):
+                return math.inf
+            room = ahead[blocked] - np.sqrt(width[blocked] ** 2 - side[blocked] ** 2)
+            return max(0.0, float(np.min(room)))
+        return self._free_along_arc(px, py, width, toward, direction, curvature, reach)
+
+    def _free_along_arc(
+        self,
+        px: np.ndarray,
+        py: np.ndarray,
+        width: np.ndarray,
+        toward: np.ndarray,
+        direction: np.ndarray,
+        curvature: float,
+        reach: float,
+    ) -> float:
+        """First contact along a circular path, from the disk's clearance sampled every :data:`_ARC_STEP` metres."""
+        horizon = min(reach, 2.0 * math.pi / abs(curvature), float(np.max(np.hypot(px, py))) + 1.0)
+        s = np.linspace(0.0, horizon, max(2, min(_ARC_SAMPLES, math.ceil(horizon / _ARC_STEP) + 1)))
+        th = curvature * s
+        along, left = np.sin(th) / curvature, (1.0 - np.cos(th)) / curvature
+        x = along * direction[0] - left * direction[1]
+        y = along * direction[1] + left * direction[0]
+        gap = np.hypot(x[:, None] - px[None, :], y[:, None] - py[None, :]) - width[None, :]  # (samples, readings)
+        inside = gap[0] < 0
+        if np.any(inside & toward):
+            return 0.0
+        gap = gap[:, ~inside]
+        hit = gap < 0
+        if not np.any(hit):
             return math.inf
-        room = ahead[blocked] - np.sqrt(width[blocked] ** 2 - side[blocked] ** 2)
-        return max(0.0, float(np.min(room)))
+        rows = np.argmax(hit, axis=0)  # first contact sample per reading (0 where none)
+        cols = np.flatnonzero(hit.any(axis=0))
+        j = rows[cols]
+        g0, g1 = gap[j - 1, cols], gap[j, cols]
+        first = s[j - 1] + (s[j] - s[j - 1]) * g0 / (g0 - g1)
+        return max(0.0, float(np.min(first)))
 
     def scale(self, command: np.ndarray, dt: float) -> float:
-        """The largest β in [0, 1] with the stopping distance of β q_c within the free distance."""
+        """The largest β in [0, 1] such that β q_c can stop within the free distance along its path.
+
+        The factor includes the wheel-speed limit's λ (when q_c is past it).
+        """
         c = np.asarray(command, dtype=float)
-        lam = float(velocity_reserve(self.spec, c))
-        c = c * min(1.0, lam)
+        lam = min(1.0, float(velocity_reserve(self.spec, c)))
+        c = c * lam
         v = math.hypot(c[0], c[1])
         if not v > 0:
             return 1.0
-        room = self.free_distance(c[:2] / v)
         t_r = self._reaction(dt)
         if self.model == "constant":
             a = self.max_decel
+            room = self.free_distance(c[:2] / v, c[2] / v, v * t_r + v * v / (2.0 * a))
             # β v t_r + (β v)² / 2a = room, solved for β v.
             reach = -t_r * a + math.sqrt((t_r * a) ** 2 + 2.0 * a * room) if math.isfinite(room) else math.inf
-            return min(1.0, reach / v) * min(1.0, lam)
+            return min(1.0, reach / v) * lam
         prof = braking_profile(self.spec, c, self.margins)
         need = prof.u * v * t_r + prof.distance  # stopping distance from u c, on the grid
-        return _largest_within(prof.u, need, room) * min(1.0, lam)
+        room = self.free_distance(c[:2] / v, c[2] / v, float(need[-1]))
+        return _largest_within(prof.u, need, room) * lam
 
     def filter(
         self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
@@ -180,8 +228,8 @@ class StopGuard:
         if not np.isfinite(c).all():
             c = np.zeros(3)  # as every shield does: an unknown command is a stop
         beta = self.scale(c, dt)
-        lam = float(velocity_reserve(self.spec, c))
-        beta_cmd = beta / min(1.0, lam)  # the guard's own factor, past the speed limit's
+        lam = min(1.0, float(velocity_reserve(self.spec, c)))
+        beta_cmd = beta / lam  # the guard's own factor, past the speed limit's
         self.last_scale = beta_cmd
         if beta_cmd >= 1.0:
             return self.inner.filter(twist, wheel_speeds, c, dt)

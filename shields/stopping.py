@@ -68,12 +68,21 @@ class BrakingProfile:
     speed: np.ndarray
 
 
-def braking_profile(spec: RobotSpec, twist: np.ndarray, margins: Margins | None = None) -> BrakingProfile:
-    """Braking distance and time from every u q, u on the grid, to rest (batched over twists)."""
+def braking_profile(
+    spec: RobotSpec, twist: np.ndarray, margins: Margins | None = None, keep_spin: bool = False
+) -> BrakingProfile:
+    """Braking distance and time from every u q, u on the grid, to rest (batched over twists).
+
+    With ``keep_spin`` only the translation brakes (states (u v, ω), acceleration
+    (−v, 0)) and the robot keeps turning: the stop a guard needs, and often a
+    shorter one than braking the spin along with it.
+    """
     q = np.asarray(twist, dtype=float)
     u = np.linspace(0.0, 1.0, GRID + 1)
-    states = u[:, None] * q[..., None, :]  # (..., GRID + 1, 3)
-    xi = np.broadcast_to(-q[..., None, :], states.shape)
+    scale = np.stack([u, u, np.ones_like(u) if keep_spin else u], axis=-1)  # (GRID + 1, 3)
+    states = scale * q[..., None, :]  # (..., GRID + 1, 3)
+    brake = np.concatenate([-q[..., :2], np.zeros_like(q[..., 2:]) if keep_spin else -q[..., 2:]], axis=-1)
+    xi = np.broadcast_to(brake[..., None, :], states.shape)
     sigma = np.asarray(acceleration_reserve(spec, states[..., 1:, :], xi[..., 1:, :], margins), dtype=float)
     with np.errstate(divide="ignore"):
         inv = np.where(sigma > 0, 1.0 / np.where(sigma > 0, sigma, 1.0), np.inf)  # σ = inf (q = 0) gives 0
