@@ -1,0 +1,70 @@
+"""``kiwi limits``: the command line (arguments, checking ``--twist``, printing, writing the figures)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kiwi_model.config import ConfigError
+from kiwi_model.spec import RobotSpec, load_robot
+from shields.reserve import velocity_reserve
+
+from .plots import write_figures
+from .table import limits_table
+from .text import format_table, twist_text
+
+
+def _check_twist(spec: RobotSpec, twist: list[float] | None) -> np.ndarray | None:
+    if twist is None:
+        return None
+    q = np.asarray(twist, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise ConfigError("--twist", "", f"expected three finite numbers VX VY W, got {twist}")
+    lam = float(velocity_reserve(spec, q))
+    if lam < 1.0:
+        raise ConfigError(
+            "--twist",
+            "",
+            f"{twist_text(q)} is beyond the wheel speed limit (λ = {lam:.3f} < 1); "
+            f"the fastest twist in that direction is {np.round(lam * q, 3).tolist()}",
+        )
+    return q
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the table and (unless ``--no-plots``) write the figures."""
+    spec = load_robot(args.robot)
+    twist = _check_twist(spec, args.twist)
+    print(format_table(limits_table(spec, twist)))
+    if not args.no_plots:
+        out = Path(args.out) if args.out else Path("out") / "limits" / (spec.name or "robot")
+        paths = write_figures(spec, out, twist)
+        print("\nFigures:")
+        for p in paths:
+            print(f"  {p}")
+    return 0
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``kiwi limits``."""
+    p = subparsers.add_parser(
+        "limits",
+        help="print a robot's speed/acceleration limits and draw its velocity and acceleration spaces",
+        description="Top speeds (λ), acceleration limits (σ) with what binds, tipover limits and the "
+        "constant-limit boxes of a robot; writes phase-space PNGs.",
+    )
+    p.add_argument("--robot", required=True, metavar="NAME_OR_PATH", help="a preset name or a robot YAML path")
+    p.add_argument(
+        "--twist",
+        nargs=3,
+        type=float,
+        metavar=("VX", "VY", "W"),
+        help="also give acceleration limits at this twist [m/s, m/s, rad/s] (default: rest only)",
+    )
+    p.add_argument("--out", metavar="DIR", help="folder for the PNGs (default: out/limits/<robot>)")
+    p.add_argument("--no-plots", action="store_true", help="print the table only")
+    p.set_defaults(func=run)
+    return p
