@@ -14,6 +14,7 @@ import pytest
 
 from kiwi_tools import cli, perf
 from kiwi_tools.perf import PEER_MISSING, PerfConfig, format_table, measure
+from kiwi_tools.perf import cli as perf_cli
 
 TINY = PerfConfig(
     env_steps=20,
@@ -98,7 +99,7 @@ def test_cli_writes_table_and_json(tiny_result, tmp_path, monkeypatch, capsys):
         seen.update(cfg=cfg, peer=peer_python)
         return tiny_result
 
-    monkeypatch.setattr(perf, "measure", fake_measure)
+    monkeypatch.setattr(perf_cli, "measure", fake_measure)  # the name the subcommand calls
     code = cli.main(["perf", "--quick", "--out", str(tmp_path), "--peer-python", str(tmp_path / "missing")])
     assert code == 0
     assert seen["cfg"] == PerfConfig.quick() and seen["cfg"].batches == (100, 10_000)

@@ -1,0 +1,66 @@
+"""``kiwi perf``: what the env, the shields and the simulator cost, beside the alternatives, in one run.
+
+One process run measures and prints a table (and writes ``DIR/perf.json``):
+
+* env steps/s of ``KiwiDrive-v0`` with every shield and of
+  ``KiwiDriveObstacles-v0`` (reserve), random actions (sampled before the
+  clock starts), resets included, median of the repeats;
+* the same for Gymnasium's ``CartPole-v1`` (a floor: almost no physics) and
+  for gym-pusht's ``PushT-v0`` (a pymunk env, state observations), the peer,
+  run in a subprocess with another interpreter (``--peer-python``) because
+  gym-pusht 0.1.8 pins pymunk < 7; the ratio ours/peer;
+* :func:`shields.acceleration_reserve` and the whole :class:`ReserveShield`
+  step, µs per call for one robot and per robot for batches;
+* :class:`shields.qp.QPShield` (an OSQP projection onto the same set) per call
+  and its ratio to the reserve shield;
+* :class:`kiwi_env.sim.Simulator` per control step and per substep (constant
+  wheel setpoints);
+* where an env step's time goes (shield, simulator, the rest).
+
+Every figure is a wall-clock median (``time.perf_counter``) with the process
+pinned to one core; the table's header gives the core and the load average,
+because on a shared machine both matter. These are measurements, not tests.
+
+Modules: :mod:`~kiwi_tools.perf.config` (the run's sizes, a table row),
+:mod:`~kiwi_tools.perf.timing` (medians, the pinned core),
+:mod:`~kiwi_tools.perf.envs` (env steps/s, the step breakdown, the profile),
+:mod:`~kiwi_tools.perf.peer` (PushT-v0 in its own interpreter),
+:mod:`~kiwi_tools.perf.costs` (shields and simulator per call),
+:mod:`~kiwi_tools.perf.result` (one run), :mod:`~kiwi_tools.perf.text` (the
+table) and :mod:`~kiwi_tools.perf.cli` (the ``kiwi perf`` arguments).
+"""
+
+from __future__ import annotations
+
+from kiwi_tools.perf.cli import add_parser, run
+from kiwi_tools.perf.config import PEER_ENV, PEER_MISSING, SHIELDS, PerfConfig, Row
+from kiwi_tools.perf.costs import qp_rows, shield_rows, sim_rows
+from kiwi_tools.perf.envs import env_rate, env_rows, profile_env, share_rows, step_breakdown
+from kiwi_tools.perf.peer import peer_rate, peer_rows
+from kiwi_tools.perf.result import PerfResult, measure
+from kiwi_tools.perf.text import format_table
+from kiwi_tools.perf.timing import one_core
+
+__all__ = [
+    "PEER_ENV",
+    "PEER_MISSING",
+    "SHIELDS",
+    "PerfConfig",
+    "PerfResult",
+    "Row",
+    "add_parser",
+    "env_rate",
+    "env_rows",
+    "format_table",
+    "measure",
+    "one_core",
+    "peer_rate",
+    "peer_rows",
+    "profile_env",
+    "qp_rows",
+    "run",
+    "share_rows",
+    "shield_rows",
+    "sim_rows",
+    "step_breakdown",
+]

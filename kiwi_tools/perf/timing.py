@@ -1,0 +1,96 @@
+"""How ``kiwi perf`` times things: wall-clock medians on one pinned core, goals checked.
+
+Every figure is a median of ``time.perf_counter`` differences; measurements,
+not tests.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import statistics
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+
+def median(xs: list[float]) -> float:
+    """The median of ``xs`` as a float."""
+    return float(statistics.median(xs))
+
+
+def time_calls(fn: Callable[[], object], number: int, repeats: int) -> float:
+    """Median seconds per call of ``fn`` over ``repeats`` runs of ``number`` calls."""
+    per = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        per.append((time.perf_counter() - t0) / number)
+    return median(per)
+
+
+def at_least(value: float | None, goal: float) -> bool | None:
+    """Whether ``value`` meets a lower goal; None when there is no finite value to judge."""
+    return None if value is None or not math.isfinite(value) else value >= goal
+
+
+def at_most(value: float | None, goal: float) -> bool | None:
+    """Whether ``value`` meets an upper goal; None when there is no finite value to judge."""
+    return None if value is None or not math.isfinite(value) else value <= goal
+
+
+@contextlib.contextmanager
+def one_core() -> Iterator[dict[str, Any]]:
+    """Pin this process to one core of its affinity set for the measurements (restored after)."""
+    info: dict[str, Any] = {"cpus_available": os.cpu_count()}
+    if not hasattr(os, "sched_getaffinity"):
+        info["pinned"] = None
+        yield info
+        return
+    before = os.sched_getaffinity(0)
+    core = min(before)
+    info.update(affinity_before=sorted(before), pinned=core)
+    try:
+        os.sched_setaffinity(0, {core})
+    except OSError as exc:
+        info["pinned"] = f"not pinned: {exc}"
+    try:
+        yield info
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def single_us(
+    fn: Callable[[np.ndarray, np.ndarray], object], q: np.ndarray, qc: np.ndarray, calls: int, reps: int
+) -> float:
+    """Median µs per call of fn(q_k, qc_k), cycling through the states (the loop's own cost taken off)."""
+    pairs = [(q[i % len(q)], qc[i % len(q)]) for i in range(calls)]
+
+    def loop(f: Callable[[np.ndarray, np.ndarray], object]) -> float:
+        t0 = time.perf_counter()
+        for a, b in pairs:
+            f(a, b)
+        return (time.perf_counter() - t0) / calls
+
+    per = [loop(fn) for _ in range(reps)]
+    empty = min(loop(lambda a, b: None) for _ in range(reps))
+    return (median(per) - empty) * 1e6
+
+
+class Stopwatch:
+    """Wraps a callable and adds up the wall time spent in it."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.fn = fn
+        self.total = 0.0
+
+    def __call__(self, *args: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*args)
+        finally:
+            self.total += time.perf_counter() - t0
