@@ -28,6 +28,7 @@ Modules: :mod:`~kiwi_tools.perf.config` (the run's sizes, a table row),
 :mod:`~kiwi_tools.perf.costs` (shields and simulator per call),
 :mod:`~kiwi_tools.perf.result` (one run), :mod:`~kiwi_tools.perf.text` (the
 table) and :mod:`~kiwi_tools.perf.cli` (the ``kiwi perf`` arguments).
+``benchmarks/bench_reserve.py`` runs the shield section alone (``measure(..., sections=("shields",))``).
 """
 
 from __future__ import annotations
@@ -37,13 +38,14 @@ from kiwi_tools.perf.config import PEER_ENV, PEER_MISSING, SHIELDS, PerfConfig, 
 from kiwi_tools.perf.costs import qp_rows, shield_rows, sim_rows
 from kiwi_tools.perf.envs import env_rate, env_rows, profile_env, share_rows, step_breakdown
 from kiwi_tools.perf.peer import peer_rate, peer_rows
-from kiwi_tools.perf.result import PerfResult, measure
+from kiwi_tools.perf.result import SECTIONS, PerfResult, measure
 from kiwi_tools.perf.text import format_table
 from kiwi_tools.perf.timing import one_core
 
 __all__ = [
     "PEER_ENV",
     "PEER_MISSING",
+    "SECTIONS",
     "SHIELDS",
     "PerfConfig",
     "PerfResult",

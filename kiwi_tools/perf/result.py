@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,10 +37,46 @@ class PerfResult:
         return {"schema": 1, "config": asdict(self.config), "meta": self.meta, "rows": [asdict(r) for r in self.rows]}
 
 
+#: The measurements of one run, in table order (the names :func:`measure` takes in ``sections``).
+SECTIONS: tuple[str, ...] = ("envs", "peer", "shields", "qp", "simulator", "step breakdown")
+
+
+def _sections(cfg: PerfConfig, peer_python: str | Path | None, res: PerfResult) -> dict[str, Callable[[], list[Row]]]:
+    """Each section's measurement; the ratios read what earlier sections put in ``res`` (None if not run)."""
+    return {
+        "envs": lambda: env_rows(cfg),
+        "peer": lambda: peer_rows(cfg, peer_python, _value(res, "env.KiwiDrive-v0.reserve")),
+        "shields": lambda: shield_rows(cfg),
+        "qp": lambda: qp_rows(cfg, _value(res, "shield.reserve.1")),
+        "simulator": lambda: sim_rows(cfg),
+        "step breakdown": lambda: share_rows(cfg),
+    }
+
+
 def measure(
-    cfg: PerfConfig, peer_python: str | Path | None = None, log: Callable[[str], None] | None = None
+    cfg: PerfConfig,
+    peer_python: str | Path | None = None,
+    log: Callable[[str], None] | None = None,
+    sections: Iterable[str] = SECTIONS,
 ) -> PerfResult:
-    """Run every measurement of ``cfg`` on one core; ``log`` hears progress."""
+    """Run the measurements of ``cfg`` on one core.
+
+    Args:
+        cfg: the sizes of the run.
+        peer_python: the interpreter holding gym-pusht (the peer is reported missing without it).
+        log: hears progress, one line per section.
+        sections: which of :data:`SECTIONS` to run (default: all); they run in table order.
+
+    Returns:
+        The rows with the machine's state (versions, cores, load average, seconds per section).
+
+    Raises:
+        ValueError: a section name not in :data:`SECTIONS`.
+    """
+    wanted = set(sections)
+    unknown = sorted(wanted - set(SECTIONS))
+    if unknown:
+        raise ValueError(f"unknown perf section(s) {', '.join(map(repr, unknown))}; choose from: {', '.join(SECTIONS)}")
     say = log or (lambda _msg: None)
     res = PerfResult(cfg)
     res.meta = {
@@ -52,15 +88,9 @@ def measure(
     }
     with one_core() as cores:
         res.meta["cores"] = cores
-        steps = [
-            ("envs", lambda: env_rows(cfg)),
-            ("peer", lambda: peer_rows(cfg, peer_python, _value(res, "env.KiwiDrive-v0.reserve"))),
-            ("shields", lambda: shield_rows(cfg)),
-            ("qp", lambda: qp_rows(cfg, _value(res, "shield.reserve.1"))),
-            ("simulator", lambda: sim_rows(cfg)),
-            ("step breakdown", lambda: share_rows(cfg)),
-        ]
-        for name, fn in steps:
+        for name, fn in _sections(cfg, peer_python, res).items():
+            if name not in wanted:
+                continue
             say(f"measuring {name} ...")
             t0 = time.perf_counter()
             res.rows.extend(fn())

@@ -109,3 +109,12 @@ def test_cli_writes_table_and_json(tiny_result, tmp_path, monkeypatch, capsys):
     doc = json.loads((tmp_path / "perf.json").read_text())
     assert doc["config"]["env_steps"] == TINY.env_steps
     assert {r["key"] for r in doc["rows"]} >= {"shield.reserve.1", "qp.1", "sim.substep"}
+
+
+def test_one_section_alone_gives_the_same_rows_as_the_full_run(tiny_result):
+    """benchmarks/bench_reserve.py runs the shield section alone: the same rows, nothing else."""
+    alone = measure(TINY, peer_python="/nonexistent/python", sections=("shields",))
+    assert [r.key for r in alone.rows] == [r.key for r in tiny_result.rows if r.section == "shield"]
+    assert list(alone.meta["seconds"]) == ["shields"]
+    with pytest.raises(ValueError, match="unknown perf section.*'shield'.*choose from: envs"):
+        measure(TINY, sections=("shield",))
