@@ -9,6 +9,12 @@ space with one body and the arena walls, stepped the same number of substeps:
 the floor under any pymunk simulator). Then a cProfile summary of ``cruise``.
 Times are CPU time of this process (``time.process_time``), best of three, so other
 load on the machine inflates them less than wall-clock time would.
+
+``kiwi perf`` gives the simulator's cost in one steady scenario
+(:func:`kiwi_tools.perf.sim_rows`: constant setpoints on a circle, wall clock, in the
+same run as the env and shield rows). This script is the closer look at the simulator
+alone: a varying drive that rolls, one that slides, the bare-pymunk floor, CPU time,
+and a profile; none of these is a ``kiwi perf`` row.
 """
 
 from __future__ import annotations
@@ -25,10 +31,10 @@ import pymunk
 
 from kiwi_env.sim import SimConfig, Simulator
 from kiwi_model import mechanics
-from kiwi_model.spec import load_robot
+from kiwi_model.spec import RobotSpec, load_robot
 
 
-def _setpoints(spec, steps: int, aggressive: bool) -> list[np.ndarray]:
+def _setpoints(spec: RobotSpec, steps: int, aggressive: bool) -> list[np.ndarray]:
     out = []
     for k in range(steps):
         if aggressive:
