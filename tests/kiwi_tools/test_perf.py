@@ -116,5 +116,5 @@ def test_one_section_alone_gives_the_same_rows_as_the_full_run(tiny_result):
     alone = measure(TINY, peer_python="/nonexistent/python", sections=("shields",))
     assert [r.key for r in alone.rows] == [r.key for r in tiny_result.rows if r.section == "shield"]
     assert list(alone.meta["seconds"]) == ["shields"]
-    with pytest.raises(ValueError, match="unknown perf section.*'shield'.*choose from: envs"):
+    with pytest.raises(ValueError, match=r"unknown perf section.*'shield'.*choose from: envs"):
         measure(TINY, sections=("shield",))
