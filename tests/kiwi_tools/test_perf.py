@@ -14,6 +14,7 @@ import pytest
 
 from kiwi_tools import cli, perf
 from kiwi_tools.perf import PEER_MISSING, PerfConfig, format_table, measure
+from kiwi_tools.perf import cli as perf_cli
 
 TINY = PerfConfig(
     env_steps=20,
@@ -98,7 +99,7 @@ def test_cli_writes_table_and_json(tiny_result, tmp_path, monkeypatch, capsys):
         seen.update(cfg=cfg, peer=peer_python)
         return tiny_result
 
-    monkeypatch.setattr(perf, "measure", fake_measure)
+    monkeypatch.setattr(perf_cli, "measure", fake_measure)  # the name the subcommand calls
     code = cli.main(["perf", "--quick", "--out", str(tmp_path), "--peer-python", str(tmp_path / "missing")])
     assert code == 0
     assert seen["cfg"] == PerfConfig.quick() and seen["cfg"].batches == (100, 10_000)
@@ -108,3 +109,12 @@ def test_cli_writes_table_and_json(tiny_result, tmp_path, monkeypatch, capsys):
     doc = json.loads((tmp_path / "perf.json").read_text())
     assert doc["config"]["env_steps"] == TINY.env_steps
     assert {r["key"] for r in doc["rows"]} >= {"shield.reserve.1", "qp.1", "sim.substep"}
+
+
+def test_one_section_alone_gives_the_same_rows_as_the_full_run(tiny_result):
+    """benchmarks/bench_reserve.py runs the shield section alone: the same rows, nothing else."""
+    alone = measure(TINY, peer_python="/nonexistent/python", sections=("shields",))
+    assert [r.key for r in alone.rows] == [r.key for r in tiny_result.rows if r.section == "shield"]
+    assert list(alone.meta["seconds"]) == ["shields"]
+    with pytest.raises(ValueError, match=r"unknown perf section.*'shield'.*choose from: envs"):
+        measure(TINY, sections=("shield",))
