@@ -44,10 +44,11 @@ import numpy as np
 from kiwi_model.config import ConfigError
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, Shield, ShieldResult
+from shields.constraints import Margins
 from shields.reserve import acceleration_reserve, velocity_reserve
 from shields.stopping import braking_profile
 
-__all__ = ["GUARD_MODELS", "StopGuard"]
+__all__ = ["GUARD_MODELS", "StopGuard", "weakest_brake"]
 
 #: Braking models of the guard.
 GUARD_MODELS: tuple[str, ...] = ("reserve", "constant")
@@ -108,7 +109,7 @@ class StopGuard:
         reach = float(np.max(np.hypot(*self.spec.positions.T)))
         self.radius = reach + 0.03 if radius is None else float(radius)
         self.margins = getattr(inner, "margins", None)
-        self.max_decel = _weakest_brake(self.spec, self.margins) if max_decel is None else abs(float(max_decel))
+        self.max_decel = weakest_brake(self.spec, self.margins) if max_decel is None else abs(float(max_decel))
         self.reaction_time = None if reaction_time is None else float(reaction_time)
         self._ranges: np.ndarray | None = None
         self.last_scale = 1.0
@@ -259,11 +260,15 @@ def _largest_within(u: np.ndarray, need: np.ndarray, room: float) -> float:
     return float(u[k - 1] + (room - lo) / (hi - lo) * (u[k] - u[k - 1]))
 
 
-def _weakest_brake(spec: RobotSpec, margins: object) -> float:
-    """The smallest translational deceleration the robot can brake with at rest, over 72 directions [m/s^2]."""
+def weakest_brake(spec: RobotSpec, margins: Margins | None = None) -> float:
+    """The smallest translational deceleration the robot can brake with at rest, over 72 directions [m/s^2].
+
+    The constant model's default: the largest one deceleration that holds in
+    every direction at rest (not at speed, where σ is smaller).
+    """
     a = np.linspace(0.0, 2.0 * math.pi, 72, endpoint=False)
     dirs = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=-1)
-    sigma = np.asarray(acceleration_reserve(spec, np.zeros_like(dirs), dirs, margins), dtype=float)  # type: ignore[arg-type]
+    sigma = np.asarray(acceleration_reserve(spec, np.zeros_like(dirs), dirs, margins), dtype=float)
     return float(np.min(sigma))
 
 

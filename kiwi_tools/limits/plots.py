@@ -40,10 +40,17 @@ from .draw import (
     set_limits_3d,
     wheel_color,
 )
+from .stopping_plot import plot_stopping
 from .text import twist_text
 
 #: the PNG files :func:`write_figures` writes, in order.
-FIGURE_NAMES: tuple[str, ...] = ("velocity_space.png", "accel_space.png", "accel_slices.png", "polar.png")
+FIGURE_NAMES: tuple[str, ...] = (
+    "velocity_space.png",
+    "accel_space.png",
+    "accel_slices.png",
+    "polar.png",
+    "stopping.png",
+)
 
 _MESH = (181, 241)  # polar x azimuth directions of the 3-D surfaces; finer shows edges sharper, slower
 _SLICE_FRACTIONS = (0.0, 1 / 6, 1 / 3, 1 / 2, 2 / 3, 5 / 6)  # ω / (pure-rotation top speed) of the slices
@@ -310,10 +317,11 @@ def write_figures(spec: RobotSpec, out_dir: str | Path, twist: np.ndarray | None
     out.mkdir(parents=True, exist_ok=True)
     q = np.zeros(3) if twist is None else np.asarray(twist, dtype=float)
     t = None if twist is None else q
-    names = dict(zip(("velocity", "accel", "slices", "polar"), FIGURE_NAMES, strict=True))
+    names = dict(zip(("velocity", "accel", "slices", "polar", "stopping"), FIGURE_NAMES, strict=True))
     return [
         _plot_velocity_space(spec, out / names["velocity"]),
         _plot_accel_space(spec, q, out / names["accel"]),
         _plot_accel_slices(spec, t, out / names["slices"]),
         _plot_polar(spec, t, out / names["polar"]),
+        plot_stopping(spec, out / names["stopping"]),
     ]
