@@ -508,7 +508,7 @@ def format_table(result: StressResult) -> str:
 
 
 def _colour(shield: str) -> str:
-    from kiwi_tools.benchmark_plots import shield_colour  # matplotlib only when drawing
+    from kiwi_tools.benchmark.plots import shield_colour  # matplotlib only when drawing
 
     return shield_colour(shield)
 

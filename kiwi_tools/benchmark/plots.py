@@ -1,4 +1,8 @@
-"""Figures of ``kiwi benchmark`` (matplotlib, Agg): what people would rather look at than read."""
+"""Figures of ``kiwi benchmark`` (matplotlib, Agg): what people would rather look at than read.
+
+Drawn from the records and traces of :mod:`kiwi_tools.benchmark.results`; the shields' colours
+(:data:`SHIELD_COLOURS`) are the ones every figure of the project uses.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +16,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+
+from kiwi_tools.benchmark.results import agent_label
 
 __all__ = ["SHIELD_COLOURS", "plot_all", "shield_colour"]
 
@@ -31,8 +37,6 @@ def shield_colour(shield: str) -> str:
 
 
 def _label(shield: str, agent: str) -> str:
-    from kiwi_tools.benchmark import agent_label
-
     return shield if agent == "goto" else f"{shield} / {agent_label(agent)}"
 
 

@@ -1,0 +1,93 @@
+"""The time-to-goal benchmark: ``kiwi benchmark``.
+
+For every robot × shield × agent, it drives the default suite and records
+per episode: success, time-to-goal, sliding-wheel steps, tipover, collision,
+final odometry error, mean λ and σ use, the time-optimal reference time and
+the ratio to it. The suite (``configs/benchmark/default.yaml``):
+
+* open arena: from rest, ``directions`` goal directions (every 360°/n from
+  the body's +x, i.e. from wheel 0) × ``distances``; start and goal placed
+  symmetrically about the arena's centre so every move fits, heading fixed
+  at 0 at the start so the direction relative to the wheels is what varies;
+* ``obstacle_layouts`` seeded layouts of ``KiwiDriveObstacles-v0`` (start,
+  goal and obstacles drawn from the seed).
+
+Outputs in ``--out`` (default ``out/benchmark``):
+
+``results.json``
+    ``{"schema": 1, "config": {...}, "episodes": [record, ...]}``, one record
+    per episode with the keys :data:`RECORD_FIELDS` (times in s, NaN written
+    as null for episodes that did not reach the goal).
+``summary.csv``
+    one row per robot × shield × agent × suite (the printed table).
+``time_to_goal.png``, ``direction.png``, ``trajectories.png``, ``reserves.png``
+    time-to-goal by shield; time-to-goal against goal direction (the front-
+    vs rear-wheel-driven effect); the same goal's path under each shield; λ
+    and σ over one episode.
+
+Episodes run in ``--workers`` processes; records come back in suite order,
+so ``results.json`` does not depend on the worker count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from kiwi_model.config import ConfigError
+from kiwi_tools.benchmark.config import BenchmarkConfig
+from kiwi_tools.benchmark.outputs import write_outputs
+from kiwi_tools.benchmark.results import format_table
+from kiwi_tools.benchmark.runner import run_benchmark
+from shields import SHIELD_NAMES
+
+__all__ = ["add_parser"]
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``kiwi benchmark``."""
+    p = sub.add_parser(
+        "benchmark",
+        help="the time-to-goal benchmark (default suite: 2 robots x 4 shields, open arena + obstacles)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--config", default=None, help="preset name or YAML path (default: configs/benchmark/default.yaml)")
+    p.add_argument("--robot", action="append", help="robot preset or YAML path (repeatable; replaces the config's)")
+    p.add_argument("--shield", action="append", help=f"shield (repeatable): {', '.join(SHIELD_NAMES)}")
+    p.add_argument("--agent", action="append", help="goto or ppo:PATH (repeatable)")
+    p.add_argument("--workers", type=int, default=1, help="processes running episodes (default 1)")
+    p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
+    p.add_argument("--no-reference", action="store_true", help="skip the time-optimal reference")
+    p.add_argument("--quick", action="store_true", help="a small suite: 8 directions, 2 layouts")
+    p.add_argument(
+        "--faults",
+        action="store_true",
+        help="the fault suite (configs/benchmark/faults.yaml unless --config): faults x reserve margins",
+    )
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        raise ConfigError("kiwi benchmark", "--workers", f"must be >= 1, got {args.workers}")
+    over: dict[str, Any] = {
+        "robots": args.robot,
+        "shields": args.shield,
+        "agents": args.agent,
+    }
+    if args.no_reference:
+        over["reference"] = False
+    if args.quick:
+        over.update(directions=8, obstacle_layouts=2)
+    config = args.config or ("faults" if args.faults else None)
+    cfg = BenchmarkConfig.load(config, **over)
+    t0 = time.perf_counter()
+    records, rows = run_benchmark(cfg, workers=args.workers)
+    out = Path(args.out)
+    write_outputs(out, cfg, records, rows)
+    print(format_table(rows))
+    print(f"\n{len(records)} episodes in {time.perf_counter() - t0:.1f} s; results in {out}/")
+    return 0
