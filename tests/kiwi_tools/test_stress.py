@@ -16,12 +16,12 @@ from kiwi_tools.stress import (
     RolloutTask,
     StressConfig,
     StressRow,
-    _with_speed_ratios,
     format_table,
     run_rollout,
     run_stress,
     write_outputs,
 )
+from kiwi_tools.stress.results import with_speed_ratios
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -75,7 +75,7 @@ def test_speed_ratio_is_against_constant_safe_on_the_same_commands():
     def row(shield: str, speed: float, switch: int = 1) -> StressRow:
         return StressRow("kiwi", 3, shield, switch, "clean", 10, 1, 0, 0, 0, 0, 0, speed)
 
-    rows = _with_speed_ratios([row("reserve", 0.6), row("constant-safe", 0.3), row("reserve", 0.5, switch=15)])
+    rows = with_speed_ratios([row("reserve", 0.6), row("constant-safe", 0.3), row("reserve", 0.5, switch=15)])
     assert rows[0].speed_ratio == pytest.approx(2.0) and rows[1].speed_ratio == pytest.approx(1.0)
     assert rows[2].speed_ratio is None  # no constant-safe rollout with switch 15
 
