@@ -159,8 +159,8 @@ PROMISE = StressConfig(
 )
 OVER_ACTUATED = (
     "over-actuated (6 wheels, mu_k = mu_s, one wheel carries 5 % of the weight): its independent PI drives carry "
-    "internal forces the model's minimum-norm distribution does not (12 % of the force vector at the 95th "
-    "percentile), and the light wheel slides; a known miss (1.4 % of steps in the full `kiwi stress` run)"
+    "internal forces the model's minimum-norm distribution does not, and the light wheel slides; a known miss "
+    "(measured with `kiwi stress` in docs/reliability.md)"
 )
 
 
