@@ -1,6 +1,7 @@
 """``kiwi stress``: every shield against random full-stick commands, on presets and on random robots.
 
-One rollout drives ``KiwiDrive-v0`` (no time limit) for ``steps`` control
+One rollout drives ``KiwiDrive-v0`` (``--env KiwiDriveObstacles-v0``: among
+obstacles; no time limit) for ``steps`` control
 steps with random corner actions: each axis of the action is ±1, redrawn
 every ``switch_every`` steps (1: bang-bang every step, the hardest case for
 the acceleration limits; 15: held long enough to reach top speed). The action
@@ -35,7 +36,7 @@ from typing import Any
 import yaml
 
 from kiwi_model.config import ConfigError, FieldError, build
-from kiwi_tools.stress.config import DEFAULT_SHIELDS, PRESETS, SENSING_FAULTS, StressConfig
+from kiwi_tools.stress.config import DEFAULT_SHIELDS, ENVS, PRESETS, SENSING_FAULTS, StressConfig
 from kiwi_tools.stress.outputs import write_outputs
 from kiwi_tools.stress.results import format_table
 from kiwi_tools.stress.runner import run_stress
@@ -55,6 +56,7 @@ _FLAGS = {
     "workers": "--workers",
     "shield_params": "--shield-param",
     "tune_drives": "--default-drives",
+    "env": "--env",
 }
 
 
@@ -93,6 +95,9 @@ def add_parser(sub: Any) -> None:
         "--default-drives",
         action="store_true",
         help="every robot with the simulator's default drive gains (default: tuned to each robot, as kiwi validate)",
+    )
+    p.add_argument(
+        "--env", default=None, help=f"one of: {', '.join(ENVS)} (default KiwiDrive-v0; obstacles: a layout per episode)"
     )
     p.add_argument("--out", default="out/stress", help="output folder (default out/stress)")
     p.add_argument("--quick", action="store_true", help="a small run: 2 generated robots, 300 steps")
@@ -146,6 +151,7 @@ def config_from_args(args: argparse.Namespace) -> StressConfig:
         "workers": args.workers,
         "shield_params": _shield_params(args.shield_param),
         "tune_drives": not args.default_drives,
+        "env": args.env,
     }
     data = {k: v for k, v in data.items() if v is not None}
     try:

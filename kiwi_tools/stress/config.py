@@ -9,7 +9,7 @@ from typing import Any
 from kiwi_model.config import require
 from shields import SHIELD_NAMES
 
-__all__ = ["DEFAULT_SHIELDS", "PRESETS", "REFERENCE_SHIELD", "SENSING_FAULTS", "StressConfig"]
+__all__ = ["DEFAULT_SHIELDS", "ENVS", "PRESETS", "REFERENCE_SHIELD", "SENSING_FAULTS", "StressConfig"]
 
 PRESETS: tuple[str, ...] = ("kiwi", "kiwi_tall", "omni4")
 DEFAULT_SHIELDS: tuple[str, ...] = ("reserve", "constant-safe", "none")
@@ -18,6 +18,8 @@ SENSING_FAULTS: dict[str, dict[str, Any]] = {
     "clean": {},
     "noisy": {"encoder_noise": 0.3, "command_delay": 1},
 }
+#: The envs a run can drive: the open walled arena, or the one with obstacles (a new layout every episode).
+ENVS: tuple[str, ...] = ("KiwiDrive-v0", "KiwiDriveObstacles-v0")
 #: The speed ratio's reference shield.
 REFERENCE_SHIELD = "constant-safe"
 
@@ -45,6 +47,7 @@ class StressConfig:
             the PI gains scaled with the robot's reflected inertia so its drive
             lag is no slower than the presets'; the presets keep the defaults).
             Off: every robot gets the default gains, tuned for kiwi_tall.
+        env: one of :data:`ENVS`.
     """
 
     robots: tuple[str, ...] = PRESETS
@@ -57,6 +60,7 @@ class StressConfig:
     workers: int = 1
     shield_params: dict[str, dict[str, Any]] = field(default_factory=dict)
     tune_drives: bool = True
+    env: str = "KiwiDrive-v0"
 
     def __post_init__(self) -> None:
         for name in ("robots", "shields", "switch_every", "sensing"):
@@ -82,6 +86,7 @@ class StressConfig:
                 "sensing",
                 f"unknown sensing mode {s!r}; choose one of: {', '.join(SENSING_FAULTS)}",
             )
+        require(self.env in ENVS, "env", f"unknown env {self.env!r}; choose one of: {', '.join(ENVS)}")
         require(self.steps >= 1, "steps", f"must be >= 1, got {self.steps}")
         require(self.seed >= 0, "seed", f"must be >= 0, got {self.seed}")
         require(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")

@@ -47,7 +47,8 @@ def plot_stress(result: StressResult, path: Path, per_row: int = 12) -> Path:
         ax_v.set_ylim(0, max(0.1, 1.08 * top_speed))
         ax_v.set_xlim(-0.5, (per_row if len(chunks) > 1 else len(robots)) - 0.5)  # one x scale for every row
         if c == 0:
-            ax_s.set_title(f"kiwi stress: random corner actions, {cfg.steps} steps per rollout, seed {cfg.seed}")
+            head = f"kiwi stress: random corner actions in {cfg.env}"
+            ax_s.set_title(f"{head}, {cfg.steps} steps per rollout, seed {cfg.seed}")
     legend = fig.legend(handles=_legend_handles(cfg, Line2D), loc="outside right upper", frameon=False)
     for text in legend.get_texts():
         if text.get_text() in _LEGEND_TITLES:

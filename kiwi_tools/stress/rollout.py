@@ -32,6 +32,7 @@ class RolloutTask:
         seed: the run's seed.
         shield_params: ``gym.make``'s ``shield_params``.
         drive_gain: factor on the simulator's default speed_kp and speed_ki.
+        env: the env id.
     """
 
     index: int
@@ -44,6 +45,7 @@ class RolloutTask:
     seed: int
     shield_params: dict[str, Any] = field(default_factory=dict)
     drive_gain: float = 1.0
+    env: str = "KiwiDrive-v0"
 
 
 def _streams(seed: int, robot_index: int) -> tuple[np.random.Generator, int]:
@@ -55,7 +57,7 @@ def _streams(seed: int, robot_index: int) -> tuple[np.random.Generator, int]:
 def run_rollout(task: RolloutTask) -> StressRow:
     """Drive one robot through one shield with random corner actions and count what went wrong."""
     env = gym.make(
-        "KiwiDrive-v0",
+        task.env,
         robot=task.robot,
         shield=task.shield,
         shield_params=task.shield_params,

@@ -33,7 +33,17 @@ def _tasks(config: StressConfig, robots: Sequence[RobotSpec]) -> list[RolloutTas
                     params = config.shield_params.get(shield, {})
                     tasks.append(
                         RolloutTask(
-                            len(tasks), i, robot, shield, switch, sensing, config.steps, config.seed, params, gain
+                            len(tasks),
+                            i,
+                            robot,
+                            shield,
+                            switch,
+                            sensing,
+                            config.steps,
+                            config.seed,
+                            params,
+                            gain,
+                            config.env,
                         )
                     )
     return tasks
