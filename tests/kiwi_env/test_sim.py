@@ -1,4 +1,9 @@
-"""The simulator: physics against the model, validation at CI size, determinism, collisions, config."""
+"""The simulator: physics against the model, determinism, collisions, config.
+
+The validation against the model's σ (the bracket, tracking, substep halving,
+NoShield) drives the simulator through the tools layer and is tested in
+``tests/kiwi_tools/test_validate.py``.
+"""
 
 from __future__ import annotations
 
@@ -12,17 +17,6 @@ from kiwi_env.sim import BoxObstacle, CircleObstacle, SimConfig, Simulator, load
 from kiwi_model import mechanics
 from kiwi_model.config import ConfigError
 from kiwi_model.spec import load_robot
-from kiwi_tools.validate import (
-    K_OVER,
-    K_SAFE,
-    check_noshield,
-    check_substep,
-    check_tracking,
-    directions,
-    main,
-    run_accel,
-    validate_accel,
-)
 
 
 @pytest.fixture(scope="module")
@@ -132,106 +126,6 @@ def test_payload_fault_changes_loads(kiwi):
     assert rep.loads.sum() == pytest.approx(2 * kiwi.weight, rel=1e-6)
     with pytest.raises(ConfigError, match="mass"):
         sim.set_payload(mass=-1.0)
-
-
-# ------------------------------------------------------------------ validation at CI size
-CI_CASES = [
-    ("kiwi_tall", "rest", 0),  # +x: front wheel unloads (slip at the rear pair, tip close behind)
-    ("kiwi_tall", "rest", 3),  # 135°
-    ("kiwi_tall", "rest", 8),  # +α
-    ("kiwi_tall", "cruise", 0),  # torque-bound: the torque–speed line at 1 m/s
-    ("kiwi_tall", "cruise", 10),  # 90° + α from cruise: ω × v grows inside the step
-    ("kiwi", "rest", 2),  # 90°
-    ("kiwi", "cruise", 5),  # 225°
-    ("omni4", "rest", 1),  # over-actuated: minimum-norm forces in the model, the drives' in the sim
-    ("omni4", "cruise", 8),  # +α from cruise: the boundary collapses as ω v_x eats the grip
-]
-
-
-@pytest.mark.parametrize(("robot", "start", "index"), CI_CASES)
-def test_sigma_bracket(robot, start, index):
-    """0.95 × boundary: no slip, no tip, accel within 5%; 1.10 ×: the named constraint happens."""
-    spec = load_robot(robot)
-    sim = Simulator(spec, SimConfig(model_matching=True))
-    dirs = directions(spec, n_planar=8)
-    label, u = dirs[index]
-    q0 = (0.0, 0.0, 0.0) if start == "rest" else (1.0, 0.0, 0.0)
-    from kiwi_tools.validate import _boundary
-
-    _, binding, _ = _boundary(spec, sim.reset(twist=q0), u)
-    safe = run_accel(sim, q0, u, K_SAFE)
-    over = run_accel(sim, q0, u, K_OVER)
-    assert safe.steps >= 3, label
-    assert not safe.slid and not safe.tipped, label
-    assert safe.max_err <= 0.05, (label, safe.max_err)
-    assert over.happened(binding), (label, binding)
-
-
-def test_validate_accel_onsets_are_near_one(tall):
-    """The measured onset of the binding constraint lies inside the 0.95–1.10 bracket."""
-    res = validate_accel(tall, n_planar=4, alpha=False, onset_iters=4, progress=False)
-    assert len(res) == 8
-    for r in res:
-        assert r.passed, r.case.label
-        assert K_SAFE < r.onset < K_OVER, (r.case.label, r.onset)
-    assert {r.binding for r in res} >= {"slip", "torque"}
-
-
-def test_bracket_can_fail(tall):
-    """An optimistic model (grip doubled) is caught: commanding 0.95 of its σ slides the true robot."""
-    optimistic = dataclasses.replace(tall, ground=dataclasses.replace(tall.ground, mu_static=1.2, mu_kinetic=1.0))
-    sim = Simulator(tall, SimConfig(model_matching=True))
-    _, u = directions(tall, n_planar=8)[2]
-    assert not run_accel(sim, (0.0, 0.0, 0.0), u, K_SAFE).slid
-    out = run_accel(sim, (0.0, 0.0, 0.0), u, K_SAFE, model=optimistic)
-    assert out.slid
-
-
-def test_tipover_bound_direction_tips(tall):
-    """On a higher-CoG variant, tipover binds toward wheel 0: 0.95 holds, 1.10 tips."""
-    from kiwi_tools.validate import tipover_variant
-
-    variant = tipover_variant(tall)
-    assert variant is not None and variant.cog_height > tall.cog_height
-    sim = Simulator(variant, SimConfig(model_matching=True))
-    u = np.array([1.0, 0.0, 0.0])
-    safe = run_accel(sim, (0.0, 0.0, 0.0), u, K_SAFE)
-    assert not safe.tipped and not safe.slid and safe.max_err <= 0.05
-    assert run_accel(sim, (0.0, 0.0, 0.0), u, K_OVER).tipped
-
-
-def test_tracking_within_one_percent(tall):
-    res = check_tracking(tall, twists=[(1.0, 0.0, 0.0), (0.4, 0.4, 1.2)])
-    assert max(e for _, e in res) <= 0.01
-
-
-def test_tracking_check_catches_a_drive_without_integrator(tall):
-    """Negative control: a soft P-only drive against heavy roller drag misses the 1% band."""
-    cfg = SimConfig(speed_kp=2.0, speed_ki=0.0, roller_damping=5.0)
-    res = check_tracking(tall, cfg, twists=[(1.0, 0.0, 0.0), (0.4, 0.4, 1.2)])
-    assert max(e for _, e in res) > 0.01
-
-
-def test_halving_substep_moves_final_pose_less_than_1cm(kiwi):
-    assert check_substep(kiwi) < 0.01
-
-
-def test_noshield_full_speed_step_slips_and_odometry_drifts(tall):
-    slid, drift = check_noshield(tall)
-    assert slid
-    assert drift > 0.02
-
-
-def test_validate_cli_quick_runs_and_reports(tmp_path, capsys, monkeypatch):
-    """The script's table and plot; exit status 0 when every check passes."""
-    import kiwi_tools.validate as v
-
-    monkeypatch.setattr(v, "directions", lambda spec, n, alpha: directions(spec, 3, alpha=False))
-    status = main(["--robot", "kiwi", "--quick", "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert "onset" in out and "kiwi" in out
-    assert (tmp_path / "validate_kiwi.png").stat().st_size > 1000
-    assert status == 0
 
 
 # ------------------------------------------------------------------ determinism and reset
