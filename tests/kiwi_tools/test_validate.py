@@ -26,9 +26,12 @@ from kiwi_tools.validate import (
     check_tracking,
     directions,
     main,
+    probes,
     run_accel,
     validate_accel,
+    verdict,
 )
+from kiwi_tools.validate.boundary import start_boundary
 
 SMALL = {"n_planar": 4, "alpha": False, "onset_iters": 4, "checks": False}
 # A five-wheel robot, a three-wheel one and a heavy three-wheel one (drive gains × 7.4) of seed 0.
@@ -120,7 +123,7 @@ def test_a_start_the_robot_cannot_hold_is_outside_the_model(monkeypatch):
     """On ice, a spinning cruise needs more centripetal grip than there is: classified, with the reason, not failed."""
     kiwi = load_robot("kiwi")
     ice = dataclasses.replace(kiwi, ground=dataclasses.replace(kiwi.ground, mu_static=0.05, mu_kinetic=0.05))
-    monkeypatch.setattr(val, "cruise_twist", lambda spec: (0.5, 0.0, 2.0))
+    monkeypatch.setattr(probes, "cruise_twist", lambda spec: (0.5, 0.0, 2.0))
     v = val.validate_robot(ice, n_planar=2, alpha=False, onset_iters=0, checks=False)
     cruise = [r for r in v.results if r.case.start == "cruise"]
     assert cruise and all("cannot hold it against its own velocity terms" in r.outside for r in cruise)
@@ -132,7 +135,7 @@ def test_a_start_the_robot_cannot_hold_is_outside_the_model(monkeypatch):
 def test_generated_cli_reports_each_robot(monkeypatch, capsys):
     """``--generated N --seed S``: one verdict per robot and a summary; exit 0 when nothing fails."""
     small = val.validate_robot
-    monkeypatch.setattr(val, "validate_robot", lambda spec, **kw: small(spec, **{**SMALL, "onset_iters": 0}))
+    monkeypatch.setattr(verdict, "validate_robot", lambda spec, **kw: small(spec, **{**SMALL, "onset_iters": 0}))
     status = val.main(["--generated", "1", "--seed", "0", "--quick"])
     out = capsys.readouterr().out
     assert "rand-0-0" in out and "pass" in out
@@ -162,7 +165,7 @@ def test_sigma_bracket(robot, start, index):
     dirs = directions(spec, n_planar=8)
     label, u = dirs[index]
     q0 = (0.0, 0.0, 0.0) if start == "rest" else (1.0, 0.0, 0.0)
-    _, binding, _ = val._boundary(spec, sim.reset(twist=q0), u)
+    _, binding, _ = start_boundary(spec, sim.reset(twist=q0), u)
     safe = run_accel(sim, q0, u, K_SAFE)
     over = run_accel(sim, q0, u, K_OVER)
     assert safe.steps >= 3, label
@@ -226,7 +229,7 @@ def test_noshield_full_speed_step_slips_and_odometry_drifts(tall):
 
 def test_validate_cli_quick_runs_and_reports(tmp_path, capsys, monkeypatch):
     """The script's table and plot; exit status 0 when every check passes."""
-    monkeypatch.setattr(val, "directions", lambda spec, n, alpha: directions(spec, 3, alpha=False))
+    monkeypatch.setattr(probes, "directions", lambda spec, n, alpha: directions(spec, 3, alpha=False))
     status = main(["--robot", "kiwi", "--quick", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "onset" in out and "kiwi" in out
