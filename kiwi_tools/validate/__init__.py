@@ -52,7 +52,7 @@ line). Every public name is re-exported here.
 
 from __future__ import annotations
 
-from kiwi_tools.validate.boundary import exceeded_kinds, step_boundary, step_boundary_detail
+from kiwi_tools.validate.boundary import Boundary, exceeded_kinds, step_boundary, step_boundary_detail
 from kiwi_tools.validate.checks import (
     MANOEUVRE_MARGINS,
     check_noshield,
@@ -107,6 +107,7 @@ __all__ = [
     "TIE",
     "TRACK_TOL",
     "AccelCase",
+    "Boundary",
     "CaseResult",
     "RobotVerdict",
     "RunOutcome",

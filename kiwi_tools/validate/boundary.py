@@ -10,6 +10,7 @@ the model. Accelerations are measured in the norm of (v̇_x, v̇_y, L α)
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,19 +22,27 @@ from shields.base import BINDING_NAMES
 from shields.reserve import acceleration_reserve_detail, constraint_labels, constraint_values, tight_scales
 
 
+class Boundary(NamedTuple):
+    """A boundary acceleration in one direction and the limit that sets it (unpacks as (σ, binding, wheel))."""
+
+    sigma: float  # [m/s², weighted norm]; inf when no constraint binds in the direction
+    binding: str  # the binding constraint's name in shields.base.BINDING_NAMES ("slip", "tipover", "torque", ...)
+    wheel: int  # the wheel whose row binds (-1 when none)
+
+
 def norm_weights(spec: RobotSpec) -> np.ndarray:
     """The weights (1, 1, L) of the norm of (v̇_x, v̇_y, L α), L the mean wheel distance from the origin [m]."""
     return np.array([1.0, 1.0, float(np.mean(np.hypot(*spec.positions.T)))])
 
 
-def start_boundary(spec: RobotSpec, rep: StepReport, u: np.ndarray) -> tuple[float, str, int]:
-    """σ(q) at the report's twist and wheel speeds, in direction ``u``: (σ, binding, wheel)."""
+def start_boundary(spec: RobotSpec, rep: StepReport, u: np.ndarray) -> Boundary:
+    """σ(q) at the report's twist and wheel speeds, in direction ``u``."""
     sigma, binding, wheel, _ = acceleration_reserve_detail(spec, rep.twist, u, wheel_speeds=rep.wheel_speeds)
-    return float(sigma), BINDING_NAMES[int(binding)], int(wheel)
+    return Boundary(float(sigma), BINDING_NAMES[int(binding)], int(wheel))
 
 
-def step_boundary_detail(spec: RobotSpec, rep: StepReport, u: np.ndarray, T: float) -> tuple[float, str, int]:
-    """The boundary b over the whole coming step and what binds it: (b, binding, wheel).
+def step_boundary_detail(spec: RobotSpec, rep: StepReport, u: np.ndarray, T: float) -> Boundary:
+    """The boundary b over the whole coming step and what binds it (``sigma`` is b).
 
     b = min(σ(q), σ(q + T b u)). σ at the start alone freezes the
     velocity-dependent limits (the torque–speed line, ω × v) for the period;
@@ -45,16 +54,16 @@ def step_boundary_detail(spec: RobotSpec, rep: StepReport, u: np.ndarray, T: flo
     """
     sigma, binding, wheel = start_boundary(spec, rep, u)
     if not math.isfinite(sigma):
-        return sigma, binding, wheel
+        return Boundary(sigma, binding, wheel)
 
-    def at_end(b: float) -> tuple[float, str, int]:
+    def at_end(b: float) -> Boundary:
         q_end = rep.twist + T * b * u
         s, k, w, _ = acceleration_reserve_detail(spec, q_end, u, wheel_speeds=mechanics.wheel_speeds(spec, q_end))
-        return float(s), BINDING_NAMES[int(k)], int(w)
+        return Boundary(float(s), BINDING_NAMES[int(k)], int(w))
 
     s_end, b_end, w_end = at_end(sigma)
     if s_end >= sigma:
-        return sigma, binding, wheel
+        return Boundary(sigma, binding, wheel)
     lo, hi = 0.0, sigma
     for _ in range(14):
         mid = 0.5 * (lo + hi)
@@ -63,7 +72,7 @@ def step_boundary_detail(spec: RobotSpec, rep: StepReport, u: np.ndarray, T: flo
             lo, b_end, w_end = mid, b_mid, w_mid
         else:
             hi = mid
-    return lo, b_end, w_end
+    return Boundary(lo, b_end, w_end)
 
 
 def step_boundary(spec: RobotSpec, rep: StepReport, u: np.ndarray, T: float) -> tuple[float, str]:
