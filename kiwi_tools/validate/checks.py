@@ -83,9 +83,9 @@ def manoeuvre_margins(spec: RobotSpec) -> Margins:
     Right at the boundary the wheels slide on and off, and where a slide starts
     is not a smooth function of dt. The grip margin is taken from μ_k: where
     μ_k < 0.9 μ_s a plan at 0.9 μ_s N lies beyond kinetic friction, so a slide
-    that a drive transient starts never stops (on one random robot with
-    μ_k = 0.67 μ_s, two wheels slid for 0.6 s at sim_dt and not at all at
-    sim_dt / 2, and the final poses parted by 48 mm).
+    that a drive transient starts never stops, at one sim_dt and not at the
+    other, and the final poses part by far more than the 1 cm tolerance (the
+    case measured is in docs/simulator.md, "Other checks").
     """
     ratio = spec.ground.mu_kinetic / spec.ground.mu_static
     return dataclasses.replace(MANOEUVRE_MARGINS, k_mu=MANOEUVRE_MARGINS.k_mu * ratio)

@@ -36,7 +36,8 @@ CRUISE_FRACTION = 0.6  # of the top speed along CRUISE, the cruise's upper bound
 # largest value so far: e.g. spinning up while cruising, ω v_x alone approaches
 # the grip limit and σ decays geometrically toward 0 (halving every step or
 # two), where "within 5% of the command" loses meaning: the drives' tracking
-# error stays at ~1% of the run's largest command while the command vanishes.
+# error stays a small share of the run's largest command while the command
+# vanishes (measured in docs/simulator.md, "Collapse").
 COLLAPSE = 0.25
 TIE = 0.01  # two limits within this relative distance of b bind together
 
@@ -46,11 +47,12 @@ def validation_config(spec: RobotSpec, realistic: bool = False, base: SimConfig 
 
     Both PI gains of ``base`` (default :class:`SimConfig`) are scaled by
     :func:`drive_gain_scale`, so J_eff / Kp never exceeds the reference robot's
-    (kiwi_tall: 0.47 ms, a 2% error in the first step of a ramp). The closed
-    loop J_eff s² + Kp s + Ki keeps its poles (all three scale alike). Without
-    the scaling a 39 kg robot on 7.7 cm wheels (J_eff 7.4 times kiwi_tall's)
-    lags 3.5 ms and its first steps miss the commanded acceleration by ~15%:
-    a drive tuned for a lighter robot, not a property of the model. Robots
+    (kiwi_tall at the default gains). The closed loop J_eff s² + Kp s + Ki
+    keeps its poles (all three scale alike). Without the scaling a heavy robot
+    on large wheels lags several times longer and its first steps miss the
+    commanded acceleration by more than the 5% tolerance: a drive tuned for a
+    lighter robot, not a property of the model (the lags and misses measured
+    are in docs/simulator.md, "Drive lag"). Robots
     lighter than the reference keep the default gains (scale 1), so the presets
     are validated exactly as the environment simulates them.
 

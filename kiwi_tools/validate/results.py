@@ -124,8 +124,8 @@ class CaseResult:
         load, so tipover always ties with that wheel's slip (it binds alone only
         where the wheel is asked for no traction). At k = 0.95 that wheel keeps
         5% of its static load, and its grip is then smaller than the force the
-        drives' first-step transient puts on it (measured: 2 N against a 2.1 N
-        grip on a 29 kg robot; halving the drive lag removes the slide). Its
+        drives' first-step transient puts on it (halving the drive lag removes
+        the slide; the numbers are in docs/simulator.md, "Tipover probes"). Its
         sliding while under :data:`LIFT_LOAD` of its static load is the lift
         beginning, not a model error; every other wheel must hold, and the robot
         must not tip.
