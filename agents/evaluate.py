@@ -21,8 +21,9 @@ from typing import Any
 
 import yaml
 
+from agents.choices import check_choices, require_cli
 from agents.jsonio import write_json
-from agents.train import _check_choices, evaluate_policy, make_env, require_cli
+from agents.train import evaluate_policy, make_env
 from kiwi_model.config import ConfigError
 
 __all__ = ["add_parser", "evaluate_model", "trained_with"]
@@ -63,7 +64,7 @@ def evaluate_model(
     params = meta.get("shield_params", {}) if shield in (None, meta.get("shield")) else {}
     shield = shield or meta.get("shield", "reserve")
     env_id = env_id or meta.get("env", "KiwiDrive-v0")
-    _check_choices(shield, env_id, robot, "kiwi evaluate")
+    check_choices(shield, env_id, robot, "kiwi evaluate")
     torch.set_num_threads(1)
     policy = PPO.load(path, device="cpu")
     env = make_env(robot, shield, env_id, shield_params=params)

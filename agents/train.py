@@ -42,9 +42,10 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
+from agents.choices import ENV_IDS as ENV_IDS  # re-exported: the ids kiwi train accepts
+from agents.choices import check_choices, require_cli
 from agents.jsonio import json_safe, write_json
-from kiwi_model.config import ConfigError, build, load_yaml, require, resolve_config
-from kiwi_model.spec import load_robot
+from kiwi_model.config import build, load_yaml, require, resolve_config
 from shields import SHIELD_NAMES
 
 __all__ = [
@@ -60,7 +61,6 @@ __all__ = [
 
 #: shields ``kiwi train`` is documented for (any name in SHIELD_NAMES works).
 TRAIN_SHIELDS: tuple[str, ...] = ("reserve", "constant-safe", "none")
-ENV_IDS: tuple[str, ...] = ("KiwiDrive-v0",)
 #: the evaluation seeds start here, far from the training envs' seeds.
 EVAL_SEED_OFFSET = 1_000_000
 
@@ -517,9 +517,9 @@ def train(
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    _check_choices(shield, env_id, robot)
+    check_choices(shield, env_id, robot, "kiwi train")
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
-    require_cli(total > 0, "--timesteps", f"must be > 0, got {total}")
+    require_cli(total > 0, "--timesteps", f"must be > 0, got {total}", "kiwi train")
     out = Path(out) if out is not None else Path("runs") / f"{Path(robot).stem}-{shield}-s{seed}"
     logdir = Path(logdir) if logdir is not None else out / "logs"
     out.mkdir(parents=True, exist_ok=True)
@@ -591,20 +591,6 @@ def _write_config(path: Path, cfg: TrainConfig, shield: str, robot: str, env_id:
     data = {**cfg.to_dict(), "n_timesteps": total}
     run = {"run": {"shield": shield, "robot": robot, "env": env_id, "seed": seed}}
     path.write_text(header + yaml.safe_dump(data, sort_keys=False) + yaml.safe_dump(run, sort_keys=False))
-
-
-def require_cli(cond: bool, flag: str, problem: str, source: str = "kiwi train") -> None:
-    """Raise a :class:`ConfigError` naming a command-line flag."""
-    if not cond:
-        raise ConfigError(source, flag, problem)
-
-
-def _check_choices(shield: str, env_id: str, robot: str, source: str = "kiwi train") -> None:
-    require_cli(
-        shield in SHIELD_NAMES, "--shield", f"unknown shield {shield!r}; choose one of: {', '.join(SHIELD_NAMES)}"
-    )
-    require_cli(env_id in ENV_IDS, "--env", f"unknown env {env_id!r}; choose one of: {', '.join(ENV_IDS)}")
-    load_robot(robot)  # raises ConfigError naming the presets
 
 
 def load_train_config(path: str | Path | None) -> TrainConfig:
