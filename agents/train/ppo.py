@@ -1,0 +1,157 @@
+"""PPO through a shield: build the model, learn, save the policy and its records (:func:`train`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import yaml
+
+from agents.choices import check_choices, require_cli
+from agents.jsonio import json_safe, write_json
+from agents.train.config import TrainConfig
+from agents.train.episodes import make_env
+from agents.train.features import sb3_policy_kwargs
+from agents.train.run import TrainingRun, latest_checkpoint, make_callbacks
+
+__all__ = ["EVAL_SEED_OFFSET", "TRAIN_SHIELDS", "train"]
+
+
+#: shields ``kiwi train`` is documented for (any name in SHIELD_NAMES works).
+TRAIN_SHIELDS: tuple[str, ...] = ("reserve", "constant-safe", "none")
+#: the evaluation seeds start here, far from the training envs' seeds.
+EVAL_SEED_OFFSET = 1_000_000
+
+
+def _linear(initial: float) -> Any:
+    def schedule(progress_remaining: float) -> float:
+        return initial * progress_remaining
+
+    return schedule
+
+
+def _new_model(cfg: TrainConfig, venv: Any, seed: int, tb: str | None) -> Any:
+    from stable_baselines3 import PPO
+
+    lr = _linear(cfg.learning_rate) if cfg.lr_schedule == "linear" else cfg.learning_rate
+    return PPO(
+        cfg.policy,
+        venv,
+        learning_rate=lr,
+        n_steps=cfg.n_steps,
+        batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs,
+        gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range,
+        ent_coef=cfg.ent_coef,
+        vf_coef=cfg.vf_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        target_kl=cfg.target_kl,
+        policy_kwargs=sb3_policy_kwargs(cfg.policy_kwargs),
+        tensorboard_log=tb,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def train(
+    cfg: TrainConfig,
+    shield: str,
+    robot: str = "kiwi_tall",
+    env_id: str = "KiwiDrive-v0",
+    timesteps: int | None = None,
+    seed: int = 0,
+    out: str | Path | None = None,
+    logdir: str | Path | None = None,
+    resume: bool = False,
+    progress_bar: bool = True,
+    tensorboard: bool = True,
+) -> dict[str, Any]:
+    """Train PPO through ``shield``; write model.zip, config.yaml, safety_record.json, curves.json.
+
+    Returns:
+        the safety record (as written), with the final evaluation and timing.
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    check_choices(shield, env_id, robot, "kiwi train")
+    total = int(timesteps if timesteps is not None else cfg.n_timesteps)
+    require_cli(total > 0, "--timesteps", f"must be > 0, got {total}", "kiwi train")
+    out = Path(out) if out is not None else Path("runs") / f"{Path(robot).stem}-{shield}-s{seed}"
+    logdir = Path(logdir) if logdir is not None else out / "logs"
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.torch_threads)
+
+    def env_fn() -> gym.Env:
+        return make_env(robot, shield, env_id, cfg.reward, cfg.shield_params, **cfg.env_options)
+
+    venv = DummyVecEnv([env_fn] * cfg.n_envs)
+    eval_env = make_env(robot, shield, env_id, shield_params=cfg.shield_params)  # default reward and options
+    run = TrainingRun(out, logdir, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET, verbose=not progress_bar)
+    tb = str(logdir / "tb") if tensorboard else None
+    ckpt = latest_checkpoint(logdir) if resume else None
+    if resume and ckpt is None:
+        print(f"kiwi train: no checkpoint in {logdir / 'checkpoints'}; starting afresh")
+    if ckpt is not None:
+        model = PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
+        run.restore(json.loads(ckpt.with_suffix(".json").read_text()))
+        print(f"kiwi train: resuming from {ckpt} at {model.num_timesteps} timesteps")
+    else:
+        model = _new_model(cfg, venv, seed, tb)
+    _write_config(out / "config.yaml", cfg, shield, robot, env_id, seed, total)
+    remaining = total - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=make_callbacks(cfg, run),
+            progress_bar=progress_bar,
+            tb_log_name="ppo",
+            reset_num_timesteps=ckpt is None,
+        )
+    model.save(out / "model.zip")
+    if not run.curve or run.curve[-1]["timesteps"] != model.num_timesteps:
+        run.evaluate(model, model.num_timesteps)
+    record = json_safe(_safety_json(run, model.num_timesteps, shield, robot, env_id, seed))
+    write_json(out / "safety_record.json", record)
+    write_json(out / "curves.json", {"shield": shield, "robot": robot, "seed": seed, "points": run.curve})
+    venv.close()
+    eval_env.close()
+    return record
+
+
+def _safety_json(run: TrainingRun, t: int, shield: str, robot: str, env_id: str, seed: int) -> dict[str, Any]:
+    s = run.safety
+    elapsed = run.elapsed
+    return {
+        "schema": 1,
+        "robot": robot,
+        "shield": shield,
+        "env": env_id,
+        "seed": seed,
+        "timesteps": t,
+        "training": {**dataclasses.asdict(s), "violations": s.violations},
+        "final_eval": run.curve[-1],
+        "wall_time_s": round(elapsed, 1),
+        "eval_time_s": round(run.eval_time, 1),
+        "steps_per_s": round(t / elapsed, 1) if elapsed > 0 else None,
+        "train_steps_per_s": round(t / (elapsed - run.eval_time), 1) if elapsed > run.eval_time else None,
+    }
+
+
+def _write_config(path: Path, cfg: TrainConfig, shield: str, robot: str, env_id: str, seed: int, total: int) -> None:
+    header = (
+        "# Effective training config of this run; rerun with:\n"
+        f"#   kiwi train --shield {shield} --robot {robot} --env {env_id} --seed {seed} --timesteps {total}"
+        f" --config {path}\n"
+        "# (the `run` block is informational; kiwi train reads the rest.)\n"
+    )
+    data = {**cfg.to_dict(), "n_timesteps": total}
+    run = {"run": {"shield": shield, "robot": robot, "env": env_id, "seed": seed}}
+    path.write_text(header + yaml.safe_dump(data, sort_keys=False) + yaml.safe_dump(run, sort_keys=False))
