@@ -1,32 +1,17 @@
-"""Evaluate a trained policy: ``kiwi evaluate MODEL``.
-
-Runs ``--episodes`` deterministic episodes of ``KiwiDrive-v0`` (episode i
-reset with seed ``--seed + i``, so every policy sees the same starts and
-goals) and prints the success rate, the mean and median time-to-goal over the
-successful episodes, and the violations: tipovers, sliding-wheel steps and
-collisions.
-
-The robot and shield default to the ones the policy was trained with (read
-from the ``config.yaml`` beside the model, as ``kiwi train`` writes it), else
-``kiwi_tall`` and ``reserve``; pass ``--shield`` to run a policy through
-another shield.
-"""
+"""Evaluate a saved PPO policy: the shield and robot it was trained with, and its seeded episodes."""
 
 from __future__ import annotations
 
-import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from agents.choices import check_choices, require_cli
-from agents.jsonio import write_json
-from agents.train import evaluate_policy, make_env
+from agents.train.episodes import evaluate_policy, make_env
 from kiwi_model.config import ConfigError
 
-__all__ = ["add_parser", "evaluate_model", "trained_with"]
+__all__ = ["evaluate_model", "format_result", "trained_with"]
 
 
 def trained_with(model: str | Path) -> dict[str, Any]:
@@ -96,33 +81,3 @@ def format_result(r: dict[str, Any]) -> str:
             f"{r['collisions']} collisions",
         ]
     )
-
-
-def add_parser(sub: Any) -> None:
-    """Register ``kiwi evaluate``."""
-    p = sub.add_parser(
-        "evaluate",
-        help="success rate, time-to-goal and violations of a trained policy",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("model", metavar="MODEL", help="a model.zip written by kiwi train")
-    p.add_argument("--episodes", type=int, default=100, help="seeded episodes (default 100)")
-    p.add_argument("--robot", default=None, help="robot preset or YAML path (default: as trained)")
-    p.add_argument("--shield", default=None, help="shield (default: as trained)")
-    p.add_argument("--env", default=None, help="environment id (default: as trained)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
-    p.add_argument("--json", default=None, metavar="PATH", help="also write the result as JSON")
-    p.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    r = evaluate_model(args.model, args.episodes, args.robot, args.shield, args.env, args.seed)
-    print(format_result(r))
-    if args.json:
-        write_json(Path(args.json), r)
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    print(json.dumps(evaluate_model("policies/kiwi_tall-reserve/model.zip", 5), indent=1))

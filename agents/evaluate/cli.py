@@ -1,0 +1,50 @@
+"""Evaluate a trained policy: ``kiwi evaluate MODEL``.
+
+Runs ``--episodes`` deterministic episodes of ``KiwiDrive-v0`` (episode i
+reset with seed ``--seed + i``, so every policy sees the same starts and
+goals) and prints the success rate, the mean and median time-to-goal over the
+successful episodes, and the violations: tipovers, sliding-wheel steps and
+collisions.
+
+The robot and shield default to the ones the policy was trained with (read
+from the ``config.yaml`` beside the model, as ``kiwi train`` writes it), else
+``kiwi_tall`` and ``reserve``; pass ``--shield`` to run a policy through
+another shield.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from agents.evaluate.policy import evaluate_model, format_result
+from agents.jsonio import write_json
+
+__all__ = ["add_parser"]
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``kiwi evaluate``."""
+    p = sub.add_parser(
+        "evaluate",
+        help="success rate, time-to-goal and violations of a trained policy",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("model", metavar="MODEL", help="a model.zip written by kiwi train")
+    p.add_argument("--episodes", type=int, default=100, help="seeded episodes (default 100)")
+    p.add_argument("--robot", default=None, help="robot preset or YAML path (default: as trained)")
+    p.add_argument("--shield", default=None, help="shield (default: as trained)")
+    p.add_argument("--env", default=None, help="environment id (default: as trained)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    p.add_argument("--json", default=None, metavar="PATH", help="also write the result as JSON")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    r = evaluate_model(args.model, args.episodes, args.robot, args.shield, args.env, args.seed)
+    print(format_result(r))
+    if args.json:
+        write_json(Path(args.json), r)
+    return 0
