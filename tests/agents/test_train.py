@@ -83,6 +83,20 @@ def test_saved_model_loads_and_acts(smoke):
     env.step(action)
 
 
+def test_saved_model_names_goal_features_by_its_stable_path(smoke):
+    """The shipped policies pickle agents.train.GoalFeatures: new models keep that reference, to the one class."""
+    import zipfile
+
+    import agents.train
+    from agents.train.features import goal_features_class
+
+    out, _ = smoke
+    data = json.loads(zipfile.ZipFile(out / "model.zip").read("data"))
+    assert data["policy_kwargs"]["features_extractor_class"] == "<class 'agents.train.GoalFeatures'>"
+    model = PPO.load(out / "model.zip", device="cpu")
+    assert model.policy_kwargs["features_extractor_class"] is agents.train.GoalFeatures is goal_features_class()
+
+
 def test_same_seed_same_weights(tmp_path):
     torch.set_num_threads(1)
     cfg = tiny(eval_freq=0, eval_episodes=1, checkpoint_freq=0)
