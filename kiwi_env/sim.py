@@ -66,7 +66,6 @@ _ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
 _ROBOT_CATEGORY = 0b10
 _SCENERY = pymunk.ShapeFilter(categories=0b01)
 _RAYS = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ _ROBOT_CATEGORY)
-_MAX_MODE_ITERS = 12
 
 
 #: The preset whose drive lag J_eff / Kp the default PI gains were tuned to.

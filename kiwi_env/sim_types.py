@@ -19,7 +19,7 @@ class SimConfig:
 
     Attributes:
         control_dt: control period T [s] (50 Hz, like ``cmd_vel``).
-        sim_dt: physics substep [s]; ``control_dt`` must be an integer multiple of it.
+        sim_dt: physics substep [s]; must divide ``control_dt`` a whole number of times.
         arena_size: (width, height) of the walled rectangle centred on the world origin [m].
         chassis_radius: radius of the collision circle [m]; 0 derives it as the
             largest wheel distance + 0.03 m.
@@ -50,20 +50,17 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
-        require(
-            0 < self.sim_dt <= self.control_dt,
-            "sim_dt",
-            f"must be in (0, control_dt = {self.control_dt}] s, got {self.sim_dt}",
-        )
+        require(self.sim_dt > 0, "sim_dt", f"must be > 0 s, got {self.sim_dt}")
         ratio = self.control_dt / self.sim_dt
+        # Relative: the division's rounding error grows with the ratio (0.3 / 0.1 is 2.9999999999999996).
         require(
-            abs(ratio - round(ratio)) < 1e-9 * ratio,
+            round(ratio) >= 1 and abs(ratio - round(ratio)) < 1e-9 * ratio,
             "sim_dt",
-            f"control_dt ({self.control_dt} s) must be an integer multiple of sim_dt, got {self.sim_dt} s "
+            f"must divide control_dt ({self.control_dt} s) a whole number of times, got {self.sim_dt} s "
             f"(ratio {ratio:.6g})",
         )
         w, h = self.arena_size
-        require(w > 0 and h > 0, "arena_size", f"both sides must be > 0 m, got {self.arena_size}")
+        require(w > 0 and h > 0, "arena_size", f"each side must be > 0 m, got {self.arena_size}")
         require(self.chassis_radius >= 0, "chassis_radius", f"must be >= 0 m (0 = derived), got {self.chassis_radius}")
         require(self.roller_damping >= 0, "roller_damping", f"must be >= 0 N s/m, got {self.roller_damping}")
         require(self.speed_kp > 0, "speed_kp", f"must be > 0 N m s/rad, got {self.speed_kp}")
@@ -92,7 +89,9 @@ class GripPatch:
     Attributes:
         x, y: centre [m], world frame.
         radius: [m].
-        mu_scale: factor on μ_s and μ_k inside the patch (>= 0).
+        mu_scale: factor on μ_s and μ_k inside the patch, in [0, 1]: a patch only
+            lowers the grip (the simulator takes the smallest scale under a wheel,
+            starting from 1, so a larger one would be silently ignored).
     """
 
     x: float
@@ -102,7 +101,7 @@ class GripPatch:
 
     def __post_init__(self) -> None:
         require(self.radius > 0, "radius", f"must be > 0 m, got {self.radius}")
-        require(self.mu_scale >= 0, "mu_scale", f"must be >= 0, got {self.mu_scale}")
+        require(0 <= self.mu_scale <= 1, "mu_scale", f"need 0 <= mu_scale <= 1 (a low-grip patch), got {self.mu_scale}")
 
 
 @dataclass(slots=True)
