@@ -168,9 +168,9 @@ class TrainConfig:
             )
         for key in self.env_options:
             require(
-                key in EnvConfig.__dataclass_fields__ and key != "reward",
+                key in EnvConfig.option_names() and key != "reward",
                 f"env_options.{key}",
-                f"unknown env option; valid: {', '.join(k for k in EnvConfig.__dataclass_fields__ if k != 'reward')}",
+                f"unknown env option; valid: {', '.join(k for k in EnvConfig.option_names() if k != 'reward')}",
             )
 
     @property

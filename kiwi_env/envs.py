@@ -9,10 +9,8 @@ know (odometry twist and wheel speeds).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,9 +18,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from kiwi_env.env_config import EnvConfig, FaultConfig, RewardWeights
 from kiwi_env.layout import Obstacle, random_layout
-from kiwi_env.sim import SimConfig, Simulator, StepReport
-from kiwi_model.config import ConfigError, build, load_yaml, require, resolve_config
+from kiwi_env.sim import Simulator, StepReport
+from kiwi_model.config import ConfigError
 from kiwi_model.mechanics import twist_from_wheel_speeds
 from kiwi_model.spec import RobotSpec, load_robot
 from shields import BINDING_NAMES, Shield, make_pipeline
@@ -31,181 +30,16 @@ from shields.constant import axis_maxima
 __all__ = ["EnvConfig", "FaultConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", "RewardWeights"]
 
 
-@dataclass(frozen=True)
-class RewardWeights:
-    """Reward terms (see the env docstring's table).
-
-    Attributes:
-        progress: per metre of distance to the goal gained (potential-based).
-        time: per control step (negative: a time penalty).
-        success: once, on success.
-        slip: per sliding wheel per step (negative).
-        tipover: once, on tipover (negative).
-        collision: once, on collision (negative).
-    """
-
-    progress: float = 1.0
-    time: float = -0.01
-    success: float = 10.0
-    slip: float = -0.05
-    tipover: float = -10.0
-    collision: float = -10.0
+# A drawn start (and goal) keeps this much room between the chassis and the walls [m].
+_WALL_CLEARANCE = 0.2
 
 
-@dataclass(frozen=True)
-class FaultConfig:
-    """Faults the simulator injects while the shield keeps its nominal spec (all off by default).
-
-    Attributes:
-        grip_patches: low-grip floor regions, each (x, y, radius [m], mu_scale).
-        payload_time: when a payload is added [s]; negative = never.
-        payload_mass_scale: mass (and yaw inertia) multiplier of the payload.
-        payload_cog_height_scale: CoG height multiplier of the payload.
-        weak_wheel: index of a weakened motor; -1 = none.
-        weak_torque_scale: that motor's peak-torque multiplier.
-        encoder_noise: std of Gaussian noise on the encoder wheel speeds the
-            robot (shield, odometry twist, observation) sees [rad/s].
-        command_delay: control steps between the shield's setpoints and the wheels.
-    """
-
-    grip_patches: tuple[tuple[float, float, float, float], ...] = ()
-    payload_time: float = -1.0
-    payload_mass_scale: float = 1.4
-    payload_cog_height_scale: float = 1.3
-    weak_wheel: int = -1
-    weak_torque_scale: float = 0.6
-    encoder_noise: float = 0.0
-    command_delay: int = 0
-
-    def __post_init__(self) -> None:
-        for k, p in enumerate(self.grip_patches):
-            require(
-                p[2] > 0 and 0 <= p[3] <= 1, f"grip_patches[{k}]", f"need radius > 0 and 0 <= mu_scale <= 1, got {p}"
-            )
-        require(self.payload_mass_scale > 0, "payload_mass_scale", f"must be > 0, got {self.payload_mass_scale}")
-        require(
-            self.payload_cog_height_scale >= 0,
-            "payload_cog_height_scale",
-            f"must be >= 0, got {self.payload_cog_height_scale}",
-        )
-        require(self.weak_wheel >= -1, "weak_wheel", f"must be a wheel index or -1, got {self.weak_wheel}")
-        require(self.weak_torque_scale >= 0, "weak_torque_scale", f"must be >= 0, got {self.weak_torque_scale}")
-        require(self.encoder_noise >= 0, "encoder_noise", f"must be >= 0 rad/s, got {self.encoder_noise}")
-        require(0 <= self.command_delay <= 50, "command_delay", f"must be 0..50 steps, got {self.command_delay}")
-
-
-@dataclass(frozen=True)
-class EnvConfig:
-    """Options of both environments (keyword arguments of ``gym.make``).
-
-    Attributes:
-        control_dt: control period T [s].
-        sim_dt: physics substep [s]; must divide ``control_dt``.
-        arena_size: walled arena (width, height) [m].
-        goal_distance: (min, max) start-to-goal distance drawn each episode [m].
-        goal_tolerance: success radius [m].
-        stop_speed: success requires the speed below this [m/s].
-        time_limit: truncation time [s].
-        observe_reserves: append the shield's λ and σ to the observation.
-        model_matching: the simulator's validation mode (μ_k = μ_s, no roller drag).
-        roller_damping: viscous resistance across the rollers [N s/m].
-        obstacles: (min, max) obstacle count (obstacles variant only).
-        n_rays: range readings in the ring (obstacles variant only).
-        ray_range: range sensor reach [m].
-        reward: the reward weights.
-        faults: injected faults (:class:`FaultConfig`), for robustness studies.
-        chassis_radius, speed_kp, speed_ki, wall_friction, bumper_stop: the
-            simulator's settings of the same names (:class:`kiwi_env.sim.SimConfig`,
-            whose defaults and checks apply).
-    """
-
-    control_dt: float = 0.02
-    sim_dt: float = 0.002
-    arena_size: tuple[float, float] = (6.0, 6.0)
-    goal_distance: tuple[float, float] = (0.5, 4.0)
-    goal_tolerance: float = 0.05
-    stop_speed: float = 0.1
-    time_limit: float = 20.0
-    observe_reserves: bool = False
-    model_matching: bool = False
-    roller_damping: float = 0.5
-    obstacles: tuple[int, int] = (4, 8)
-    n_rays: int = 24
-    ray_range: float = 3.0
-    reward: RewardWeights = field(default_factory=RewardWeights)
-    faults: FaultConfig = field(default_factory=FaultConfig)
-    # The remaining simulator settings, with SimConfig's own defaults and rules (one source for both).
-    chassis_radius: float = SimConfig.chassis_radius
-    speed_kp: float = SimConfig.speed_kp
-    speed_ki: float = SimConfig.speed_ki
-    wall_friction: float = SimConfig.wall_friction
-    bumper_stop: bool = SimConfig.bumper_stop
-
-    def __post_init__(self) -> None:
-        require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
-        require(self.sim_dt > 0, "sim_dt", f"must be > 0 s, got {self.sim_dt}")
-        ratio = self.control_dt / self.sim_dt
-        require(
-            abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
-            "sim_dt",
-            f"must divide control_dt ({self.control_dt} s) a whole number of times, got {self.sim_dt}",
-        )
-        require(all(s > 1.0 for s in self.arena_size), "arena_size", f"each side must be > 1 m, got {self.arena_size}")
-        lo, hi = self.goal_distance
-        require(0 < lo <= hi, "goal_distance", f"need 0 < min <= max, got {self.goal_distance}")
-        require(self.goal_tolerance > 0, "goal_tolerance", f"must be > 0 m, got {self.goal_tolerance}")
-        require(self.stop_speed > 0, "stop_speed", f"must be > 0 m/s, got {self.stop_speed}")
-        require(self.time_limit > 0, "time_limit", f"must be > 0 s, got {self.time_limit}")
-        require(self.roller_damping >= 0, "roller_damping", f"must be >= 0 N s/m, got {self.roller_damping}")
-        require(0 <= self.obstacles[0] <= self.obstacles[1], "obstacles", f"need 0 <= min <= max, got {self.obstacles}")
-        require(self.n_rays >= 1, "n_rays", f"must be >= 1, got {self.n_rays}")
-        require(self.ray_range > 0, "ray_range", f"must be > 0 m, got {self.ray_range}")
-        self.sim_config  # noqa: B018 (the simulator settings' own checks, each naming its field)
-
-    @property
-    def sim_config(self) -> SimConfig:
-        """The simulator settings these options imply."""
-        return SimConfig(
-            control_dt=self.control_dt,
-            sim_dt=self.sim_dt,
-            arena_size=self.arena_size,
-            chassis_radius=self.chassis_radius,
-            roller_damping=self.roller_damping,
-            model_matching=self.model_matching,
-            speed_kp=self.speed_kp,
-            speed_ki=self.speed_ki,
-            wall_friction=self.wall_friction,
-            bumper_stop=self.bumper_stop,
-        )
-
-    @classmethod
-    def load(cls, config: EnvConfig | Mapping[str, Any] | str | Path | None, **overrides: Any) -> EnvConfig:
-        """From an EnvConfig, a mapping, a preset name/YAML path (``configs/envs/``) or None, plus overrides."""
-        source = "gym.make"
-        if config is None:
-            data: dict[str, Any] = {}
-        elif isinstance(config, EnvConfig):
-            data = {f: getattr(config, f) for f in config.__dataclass_fields__}
-        elif isinstance(config, Mapping):
-            data = dict(config)
-        else:
-            path = resolve_config("envs", config)
-            source, data = str(path), load_yaml(path)
-        for key in ("reward", "faults"):
-            if dataclasses.is_dataclass(data.get(key)):
-                data[key] = {f: getattr(data[key], f) for f in data[key].__dataclass_fields__}
-            over = overrides.pop(key, None)
-            if dataclasses.is_dataclass(over):
-                over = {f: getattr(over, f) for f in over.__dataclass_fields__}
-            if not isinstance(over, Mapping) or not isinstance(data.get(key, {}), Mapping):
-                if over is not None:
-                    data[key] = over  # not a mapping: build() names the field and the problem
-                continue
-            base = dict(data.get(key) or {})
-            base.update(over)
-            data[key] = base
-        data.update(overrides)
-        return build(cls, data, source)
+def _check_option_names(options: Mapping[str, Any]) -> None:
+    """A typo among gym.make's keywords: list the env's own arguments too, not only the options."""
+    unknown = sorted(set(options) - set(EnvConfig.option_names()))
+    if unknown:
+        keys = sorted({"config", "render_mode", "robot", "shield", "shield_params", *EnvConfig.option_names()})
+        raise ConfigError("gym.make", unknown[0], f"unknown key; valid keys are: {', '.join(keys)}")
 
 
 def _clip01(x: float, top: float = 10.0) -> float:
@@ -284,7 +118,8 @@ class KiwiDriveEnv(gym.Env):
         config: an :class:`EnvConfig`, a mapping, or a ``configs/envs`` preset/path.
         shield_params: parameters for :func:`shields.make_pipeline`: the shield's
             (e.g. margins) and its estimator's (``feedback``, ``command_delay``, ``encoder_noise``, ...).
-        **options: any :class:`EnvConfig` field, overriding ``config``.
+        **options: any option of :meth:`EnvConfig.option_names` (flat names, the simulator's
+            settings too), overriding ``config``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012 (gymnasium's convention)
@@ -299,12 +134,7 @@ class KiwiDriveEnv(gym.Env):
         shield_params: Mapping[str, Any] | None = None,
         **options: Any,
     ) -> None:
-        unknown = sorted(set(options) - set(EnvConfig.__dataclass_fields__))
-        if unknown:  # a typo among gym.make's keywords: list the env's own arguments too, not only EnvConfig's
-            keys = sorted(
-                {"config", "render_mode", "robot", "shield", "shield_params", *EnvConfig.__dataclass_fields__}
-            )
-            raise ConfigError("gym.make", unknown[0], f"unknown key; valid keys are: {', '.join(keys)}")
+        _check_option_names(options)
         self.cfg = EnvConfig.load(config, **options)
         self.spec_robot: RobotSpec = load_robot(robot)
         n = self.spec_robot.n_wheels
@@ -318,11 +148,11 @@ class KiwiDriveEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError("gym.make", "render_mode", f"got {render_mode!r}; choose one of: human, rgb_array")
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.cfg.control_dt)}
-        self.sim = Simulator(self.spec_robot, self.cfg.sim_config)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.cfg.sim.control_dt)}
+        self.sim = Simulator(self.spec_robot, self.cfg.sim)
+        self._check_room()
         self._axis_max = axis_maxima(self.spec_robot)
-        self._diag = math.hypot(*self.cfg.arena_size)
-        n = self.spec_robot.n_wheels
+        self._diag = math.hypot(*self.cfg.sim.arena_size)
         self._n_obs = 2 + 2 + 3 + n + 3 + (2 if self.cfg.observe_reserves else 0)
         if self._with_obstacles:
             self._n_obs += self.cfg.n_rays
@@ -346,6 +176,17 @@ class KiwiDriveEnv(gym.Env):
         if not isinstance(shield, str) and params:
             raise ConfigError("gym.make", "shield_params", "only for a shield given by name")
         return make_pipeline(shield, self.spec_robot, **params)
+
+    def _check_room(self) -> None:
+        """The arena must leave room for a start pose clear of the walls (it depends on the robot)."""
+        m = self._margin()
+        if min(self.cfg.sim.arena_size) <= 2 * m:
+            raise ConfigError(
+                "gym.make",
+                "arena_size",
+                f"each side must be > 2 × (chassis radius + {_WALL_CLEARANCE:g} m) = {2 * m:g} m for this robot "
+                f"(room for a start clear of the walls), got {self.cfg.sim.arena_size}",
+            )
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.spec_robot.n_wheels
@@ -416,7 +257,7 @@ class KiwiDriveEnv(gym.Env):
         self._prev_action = a
         self._current()  # raises ResetNeeded before the first reset
         twist, wheels = self._sensed
-        result = self.shield.filter(twist, wheels, a * self._axis_max, self.cfg.control_dt)
+        result = self.shield.filter(twist, wheels, a * self._axis_max, self.cfg.sim.control_dt)
         self._last = {"lam": float(result.report.lam), "sigma": float(result.report.sigma)}
         return result
 
@@ -532,11 +373,11 @@ class KiwiDriveEnv(gym.Env):
 
     # ------------------------------------------------------------ scenarios
     def _margin(self) -> float:
-        return self.sim.chassis_radius + 0.2
+        return self.sim.chassis_radius + _WALL_CLEARANCE
 
     def _check_scenario_options(self, options: Mapping[str, Any]) -> None:
         """``start`` and ``goal`` must be finite and inside the walls by the chassis radius."""
-        w, h = self.cfg.arena_size
+        w, h = self.cfg.sim.arena_size
         reach = (w / 2 - self.sim.chassis_radius, h / 2 - self.sim.chassis_radius)
         for key, size in (("start", 3), ("goal", 2)):
             if key in options:
@@ -551,7 +392,7 @@ class KiwiDriveEnv(gym.Env):
                     )
 
     def _draw_scenario(self, options: Mapping[str, Any]) -> tuple[tuple[float, float, float], tuple[float, float]]:
-        w, h = self.cfg.arena_size
+        w, h = self.cfg.sim.arena_size
         m = self._margin()
         rng = self.np_random
         self._check_scenario_options(options)
@@ -577,7 +418,7 @@ class KiwiDriveEnv(gym.Env):
     def _draw_obstacles(self, start: tuple[float, float, float], goal: tuple[float, float]) -> tuple[Obstacle, ...]:
         return random_layout(
             self.np_random,
-            self.cfg.arena_size,
+            self.cfg.sim.arena_size,
             (start[0], start[1]),
             goal,
             self.sim.chassis_radius,
@@ -595,7 +436,7 @@ class KiwiDriveEnv(gym.Env):
         if self._renderer is None:
             self._renderer = Renderer(
                 self.spec_robot,
-                self.cfg.arena_size,
+                self.cfg.sim.arena_size,
                 self.obstacles,
                 chassis_radius=self.sim.chassis_radius,
                 render_mode=self.render_mode,

@@ -274,7 +274,11 @@ ENV_ROWS = [
     pytest.param({"time_limit": 0}, "gym.make: time_limit: must be > 0 s", id="env-time_limit-zero"),
     pytest.param({"goal_distance": [3.0, 1.0]}, "goal_distance: need 0 < min <= max", id="env-goal_distance-reversed"),
     pytest.param({"goal_distance": [0.0, 1.0]}, "goal_distance: need 0 < min <= max", id="env-goal_distance-zero"),
-    pytest.param({"arena_size": [1.0, 6.0]}, "arena_size: each side must be > 1 m", id="env-arena_size-too-small"),
+    pytest.param(
+        {"arena_size": [0.5, 6.0]},
+        "gym.make: arena_size: each side must be > 2 × (chassis radius + 0.2 m) = 0.96 m",
+        id="env-arena_size-too-small",
+    ),
     pytest.param({"arena_size": [6.0]}, "arena_size: expected a list of 2 values", id="env-arena_size-wrong-length"),
     pytest.param({"roller_damping": -0.5}, "roller_damping: must be >= 0 N s/m", id="env-roller_damping-negative"),
     pytest.param({"obstacles": [5, 2]}, "obstacles: need 0 <= min <= max", id="env-obstacles-reversed"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import warnings
@@ -215,17 +216,46 @@ def test_rgb_array_render_and_record_video(tmp_path):
     assert not np.array_equal(frames[0], frames[-1])  # the robot moved
 
 
-def test_env_config_preset_matches_defaults():
+def test_env_config_preset_sets_nothing_and_overrides_apply():
     from kiwi_env.envs import EnvConfig
+    from kiwi_model.config import config_dir, load_yaml
 
+    # The defaults are defined once, in the dataclasses: the shipped preset restates none of them.
+    assert load_yaml(config_dir() / "envs" / "default.yaml") == {}
     assert EnvConfig.load("default") == EnvConfig()
     env = gym.make("KiwiDrive-v0", config="default", goal_tolerance=0.1)
     assert env.unwrapped.cfg.goal_tolerance == 0.1
 
 
-def test_every_simulator_setting_reaches_the_simulator():
-    import gymnasium as gym
+def test_env_config_file_takes_flat_simulator_options(tmp_path):
+    path = tmp_path / "env.yaml"
+    path.write_text("control_dt: 0.04\nspeed_kp: 120.0\ngoal_tolerance: 0.1\nreward: {slip: -0.2}\n")
+    env = gym.make("KiwiDrive-v0", config=str(path), bumper_stop=False, reward={"time": -0.02}).unwrapped
+    assert env.sim.config.control_dt == 0.04 and env.sim.config.speed_kp == 120.0
+    assert env.sim.config.bumper_stop is False
+    assert env.cfg.goal_tolerance == 0.1
+    assert (env.cfg.reward.slip, env.cfg.reward.time) == (-0.2, -0.02)
+    assert env.metadata["render_fps"] == 25
 
+
+def test_env_config_holds_one_sim_config():
+    from kiwi_env.envs import EnvConfig
+    from kiwi_env.sim import SimConfig
+
+    cfg = EnvConfig.load(None, speed_kp=90.0, arena_size=[5.0, 4.0])
+    assert cfg.sim == SimConfig(speed_kp=90.0, arena_size=(5.0, 4.0))
+    # The simulator's settings read back by their flat names, from the one SimConfig.
+    for name in (f.name for f in dataclasses.fields(SimConfig)):
+        assert getattr(cfg, name) == getattr(cfg.sim, name)
+        assert name in EnvConfig.option_names()
+    assert "sim" not in EnvConfig.option_names()
+    # A config given as an EnvConfig keeps its settings under new overrides.
+    again = EnvConfig.load(cfg, goal_tolerance=0.2)
+    assert again.sim == cfg.sim and again.goal_tolerance == 0.2
+    assert EnvConfig.load(cfg) == cfg
+
+
+def test_every_simulator_setting_reaches_the_simulator():
     from kiwi_env.sim import SimConfig
 
     opts = dict(speed_kp=160.0, speed_ki=900.0, wall_friction=0.1, bumper_stop=False, chassis_radius=0.4)
@@ -234,4 +264,4 @@ def test_every_simulator_setting_reaches_the_simulator():
     env.close()
     # Defaults come from SimConfig itself, not a second copy.
     env = gym.make("KiwiDrive-v0").unwrapped
-    assert env.sim.config == SimConfig(chassis_radius=env.cfg.chassis_radius)
+    assert env.sim.config == env.cfg.sim == SimConfig()
