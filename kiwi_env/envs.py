@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -32,6 +32,13 @@ __all__ = ["EnvConfig", "FaultConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", 
 
 # A drawn start (and goal) keeps this much room between the chassis and the walls [m].
 _WALL_CLEARANCE = 0.2
+
+
+class Scenario(NamedTuple):
+    """An episode's start and goal, world frame."""
+
+    start: tuple[float, float, float]  # (x, y, θ) of the body origin [m, m, rad]
+    goal: tuple[float, float]  # [m]
 
 
 def _check_option_names(options: Mapping[str, Any]) -> None:
@@ -232,7 +239,9 @@ class KiwiDriveEnv(gym.Env):
         result = self._apply_action(action)
         report = self._simulate(result.wheel_setpoints)
         success = self._succeeded(report)
-        reward = self._reward(report, success)
+        distance = self._goal_distance()
+        reward = self._reward(report, success, self._distance, distance)
+        self._distance = distance
         terminated = success or report.tipped or report.collided
         truncated = report.time >= self.cfg.time_limit - 1e-9 and not terminated
         info = self._info(result, success)
@@ -313,11 +322,10 @@ class KiwiDriveEnv(gym.Env):
         speed = math.hypot(report.twist[0], report.twist[1])
         return self._goal_distance() < self.cfg.goal_tolerance and speed < self.cfg.stop_speed and not report.tipped
 
-    def _reward(self, report: StepReport, success: bool) -> float:
+    def _reward(self, report: StepReport, success: bool, d_prev: float, d_now: float) -> float:
+        """The step's reward from its outcome and the goal distance before and after it (no state changes)."""
         w = self.cfg.reward
-        d = self._goal_distance()
-        r = w.progress * (self._distance - d) + w.time
-        self._distance = d
+        r = w.progress * (d_prev - d_now) + w.time
         r += w.slip * float(np.count_nonzero(report.sliding))
         if success:
             r += w.success
@@ -391,7 +399,7 @@ class KiwiDriveEnv(gym.Env):
                         f"|y| <= {reach[1]:g} m (walls minus the chassis radius), got {options[key]!r}"
                     )
 
-    def _draw_scenario(self, options: Mapping[str, Any]) -> tuple[tuple[float, float, float], tuple[float, float]]:
+    def _draw_scenario(self, options: Mapping[str, Any]) -> Scenario:
         w, h = self.cfg.sim.arena_size
         m = self._margin()
         rng = self.np_random
@@ -403,17 +411,17 @@ class KiwiDriveEnv(gym.Env):
             sth = float(rng.uniform(-math.pi, math.pi))
         if "goal" in options:
             gx, gy = (float(v) for v in options["goal"])
-            return (sx, sy, sth), (gx, gy)
+            return Scenario((sx, sy, sth), (gx, gy))
         lo, hi = self.cfg.goal_distance
         for _ in range(1000):
             d, a = float(rng.uniform(lo, hi)), float(rng.uniform(-math.pi, math.pi))
             gx, gy = sx + d * math.cos(a), sy + d * math.sin(a)
             if abs(gx) <= w / 2 - m and abs(gy) <= h / 2 - m:
-                return (sx, sy, sth), (gx, gy)
+                return Scenario((sx, sy, sth), (gx, gy))
         # A start in a corner with a long goal distance: aim at the centre instead.
         d = min(hi, math.hypot(sx, sy))
         a = math.atan2(-sy, -sx)
-        return (sx, sy, sth), (sx + d * math.cos(a), sy + d * math.sin(a))
+        return Scenario((sx, sy, sth), (sx + d * math.cos(a), sy + d * math.sin(a)))
 
     def _draw_obstacles(self, start: tuple[float, float, float], goal: tuple[float, float]) -> tuple[Obstacle, ...]:
         return random_layout(
