@@ -4,20 +4,21 @@
 integrates one control period in 2 ms substeps (see that module's docstring
 for the physics): ``_simulate3`` is the unrolled fast path for three wheels,
 ``_simulate`` the general one, ``_resolve`` settles the wheel modes of a
-substep that leaves the all-rolling fast path, ``_solver`` caches the inverse
-of the impulse system per combination of modes. They work on the plain
-floats and tuples that ``Simulator._prepare`` precomputes; the world itself
-(the pymunk space, contacts, reset, the report) lives in :mod:`kiwi_env.sim`.
+substep that leaves the all-rolling fast path. They work on the plain floats
+and tuples that ``Simulator._prepare`` precomputes (declared, with the cached
+mode solves and the grip lookup the kernels call, in
+:mod:`kiwi_env.substep_state`); the world itself (the pymunk space, contacts,
+reset, the report) lives in :mod:`kiwi_env.sim`.
 """
 
 from __future__ import annotations
 
 import math
 import operator
-from typing import Any
 
-import numpy as np
 import pymunk
+
+from kiwi_env.substep_state import SubstepState
 
 # pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call and
 # cost ~1 µs each; the hot loop reads and writes the chassis state ~6 times a substep.
@@ -25,100 +26,8 @@ _cp = pymunk.cp
 _MAX_MODE_ITERS = 12
 
 
-class SubstepKernels:
-    """Mixin of :class:`kiwi_env.sim.Simulator`: the substep loops (attributes set by ``Simulator._prepare``)."""
-
-    _contacts: int
-    _peak: tuple[float, ...]
-    # Everything else the kernels read is precomputed by Simulator._prepare and reset (see there).
-    _A: Any
-    _Ak: Any
-    _Ax: Any
-    _Ay: Any
-    _G: Any
-    _L: Any
-    _Nc: Any
-    _W: Any
-    _Wrows: Any
-    _body: Any
-    _codes: Any
-    _cog: Any
-    _dw_prev: Any
-    _hit: Any
-    _integ: Any
-    _inv_I: Any  # noqa: N815 (the yaw inertia I, as in sim.py)
-    _inv_m: Any
-    _inv_roll: Any
-    _j_unsat: Any
-    _jw: Any
-    _line: Any
-    _mu_k: Any
-    _mu_s: Any
-    _mus_nominal: Any
-    _n: Any
-    _odo: Any
-    _odom: Any
-    _patches: Any
-    _pos: Any
-    _q_last: Any
-    _r: Any
-    _resolve_consts: Any
-    _sat_side: Any
-    _set_prev: Any
-    _solves: Any
-    _space: Any
-    _spec: Any
-    _w: Any
-    _was_sliding: Any
-    config: Any
-
-    def _grip(self) -> list[float]:
-        """Friction scale per wheel from the grip patches under its contact point."""
-        b = self._body._body
-        p = _cp.cpBodyGetPosition(b)
-        th = _cp.cpBodyGetAngle(b)
-        ct, st = math.cos(th), math.sin(th)
-        scales = []
-        for px, py in self._pos:
-            x, y = p.x + ct * px - st * py, p.y + st * px + ct * py
-            s = 1.0
-            for patch in self._patches:
-                if (x - patch.x) ** 2 + (y - patch.y) ** 2 <= patch.radius**2:
-                    s = min(s, patch.mu_scale)
-            scales.append(s)
-        return scales
-
-    def _solver(self, key: tuple) -> tuple[tuple[float, ...], ...]:
-        """Inverse of the substep's impulse system for one combination of wheel modes.
-
-        ``key`` = (codes, mus): per wheel 0 = rolling, 1 = rolling with its motor at
-        the envelope, 2 / 3 = sliding forward / backward (P = ±μ N dt, N itself
-        depending on every P through the chassis' acceleration), 4 = unloaded (P = 0).
-        Rolling rows: (W + diag(r²/J_eff)) P = b; the matrix is constant in the body
-        frame, so each combination is inverted once and cached.
-        """
-        hit = self._solves.get(key)
-        if hit is not None:
-            return hit
-        codes, mus = key
-        n, r2, m = self._n, self._r**2, self._spec.mass
-        A = np.array(self._A)  # (n, 3)
-        L = np.array(self._L)  # (n, 2)
-        M = np.zeros((n, n))
-        for i, code in enumerate(codes):
-            if code <= 1:
-                M[i] = self._W[i]
-                M[i, i] += r2 / (self._j_unsat if code == 0 else self._jw)
-            elif code <= 3:
-                sign = 1.0 if code == 2 else -1.0
-                M[i] = -sign * mus[i] * (L[i] @ A[:, :2].T) / m
-                M[i, i] += 1.0
-            else:
-                M[i, i] = 1.0
-        inv = np.linalg.inv(M)
-        entry = tuple(tuple(float(v) for v in row) for row in inv)
-        self._solves[key] = entry
-        return entry
+class SubstepKernels(SubstepState):
+    """Mixin of :class:`kiwi_env.sim.Simulator`: the substep loops (their inputs are declared in the base)."""
 
     def _simulate(self, target: tuple[float, ...]) -> tuple:
         """The substep loop (see the module docstring); returns per-step wheel data.
