@@ -59,8 +59,8 @@ __all__ = [
     "reference_drive_lag",
 ]
 
-# pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call and
-# cost ~1 µs each; the hot loop reads and writes the chassis state ~6 times a substep.
+# pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call, several
+# times the cost of the raw call; the hot loop reads and writes the chassis state every substep.
 _cp = pymunk.cp
 _ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
 _ROBOT_CATEGORY = 0b10

@@ -108,7 +108,7 @@ class GripPatch:
 class StepReport:
     """What happened over one control step (true state beside what the robot's sensors see).
 
-    A plain slotted dataclass (a frozen one costs ~3 µs more to build, every step).
+    A plain slotted dataclass: one is built every step, and a frozen one takes several times longer to build.
 
     Attributes:
         time: simulated time at the end of the step [s].

@@ -20,8 +20,8 @@ import pymunk
 
 from kiwi_env.substep_state import SubstepState
 
-# pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call and
-# cost ~1 µs each; the hot loop reads and writes the chassis state ~6 times a substep.
+# pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call, several
+# times the cost of the raw call; the hot loop reads and writes the chassis state every substep.
 _cp = pymunk.cp
 _MAX_MODE_ITERS = 12
 
@@ -163,8 +163,8 @@ class SubstepKernels(SubstepState):
     def _simulate3(self, target: tuple[float, ...]) -> tuple:
         """:meth:`_simulate` unrolled for three wheels (the kiwi drive): same physics, same order.
 
-        Python spends ~1 µs on a 3-element comprehension and ~0.1 µs on the same
-        sum written out, so the fast path keeps every per-wheel quantity in a local.
+        Python spends several times longer on a 3-element comprehension than on the
+        same sum written out, so the fast path keeps every per-wheel quantity in a local.
         """
         cfg = self.config
         nsub, dt = cfg.substeps, cfg.sim_dt
