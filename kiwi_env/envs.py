@@ -157,6 +157,10 @@ class KiwiDriveEnv(gym.Env):
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.cfg.sim.control_dt)}
         self.sim = Simulator(self.spec_robot, self.cfg.sim)
+        # A stop guard senses the world through the env's range sensor, and its robot is the chassis drawn here.
+        self._guard = self.shield if hasattr(self.shield, "sense") else None
+        if self._guard is not None:
+            self._guard.radius = self.sim.chassis_radius
         self._check_room()
         self._axis_max = axis_maxima(self.spec_robot)
         self._diag = math.hypot(*self.cfg.sim.arena_size)
@@ -266,6 +270,8 @@ class KiwiDriveEnv(gym.Env):
         self._prev_action = a
         self._current()  # raises ResetNeeded before the first reset
         twist, wheels = self._sensed
+        if self._guard is not None:  # this period's ranges, walls and obstacles, from the body origin
+            self._guard.sense(self.sim.ray_cast(self._guard.ray_angles, self.cfg.ray_range))
         result = self.shield.filter(twist, wheels, a * self._axis_max, self.cfg.sim.control_dt)
         self._last = {"lam": float(result.report.lam), "sigma": float(result.report.sigma)}
         return result

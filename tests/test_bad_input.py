@@ -449,10 +449,18 @@ SHIELD_ROWS = [
 ]
 
 
+def _make(name: str, spec: Any) -> Any:
+    """The shield by name; a stop guard gets open readings (nothing within its reach), as the env gives each period."""
+    shield = make_shield(name, spec)
+    if hasattr(shield, "sense"):
+        shield.sense(np.full(shield.ray_angles.shape, 3.0))
+    return shield
+
+
 @pytest.mark.parametrize(("twist", "wheels", "command", "unknown_state"), SHIELD_ROWS)
 @pytest.mark.parametrize("name", _shields())
 def test_shield_never_returns_nan_or_an_infeasible_twist(name, twist, wheels, command, unknown_state, kiwi_tall):
-    shield = make_shield(name, kiwi_tall)
+    shield = _make(name, kiwi_tall)
     dt = 0.02
     w = None if wheels is None else np.array(wheels)
     with np.errstate(all="ignore"):  # the inputs are meant to be absurd
@@ -471,9 +479,13 @@ def test_shield_never_returns_nan_or_an_infeasible_twist(name, twist, wheels, co
 @pytest.mark.parametrize("name", _shields())
 def test_shield_batch_isolates_a_bad_row(name, kiwi_tall):
     """Row shield-nan-in-batch: one NaN robot in a batch stops; the others get what they get alone."""
-    shield = make_shield(name, kiwi_tall)
+    shield = _make(name, kiwi_tall)
     q = np.array([[0.5, 0.0, 0.0], [NAN, 0.0, 0.0], [0.0, 0.3, 0.5]])
     qc = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [NAN, 0.0, 0.0]])
+    if hasattr(shield, "sense"):  # the stop guard has one robot's readings: a batch is refused, not guessed
+        with pytest.raises(ValueError, match="one robot"):
+            shield.filter(q, None, qc, 0.02)
+        return
     batch = shield.filter(q, None, qc, 0.02)
     assert np.isfinite(batch.twist).all()
     assert np.array_equal(batch.twist[1], np.zeros(3))
@@ -484,7 +496,7 @@ def test_shield_batch_isolates_a_bad_row(name, kiwi_tall):
 @pytest.mark.parametrize("name", _shields())
 def test_shield_wrong_shape(name, kiwi_tall):
     """Row shield-wrong-shape."""
-    shield = make_shield(name, kiwi_tall)
+    shield = _make(name, kiwi_tall)
     with pytest.raises(ValueError, match="shape"):
         shield.filter(np.zeros(2), None, np.zeros(3), 0.02)
     with pytest.raises(ValueError, match="wheel_speeds must have shape"):

@@ -177,11 +177,12 @@ def test_feasible_command_passes_unchanged(spec, frac, direction):
     u = direction
     if not np.any(u):
         return
-    sigma = acceleration_reserve(spec, q, u)
+    shield = ReserveShield(spec)
+    # Half the shield's own reserve (its margins, not the exact boundary's).
+    sigma = acceleration_reserve(spec, q, u, shield.margins)
     qc = q + DT * 0.5 * min(sigma, 1e3) * u
     if velocity_reserve(spec, qc) < 1.0:
         return
-    shield = ReserveShield(spec)
     # Feasible means at both ends of the period (the shield checks the end state too).
     g0, g1 = constraint_values(spec, qc, (qc - q) / DT, shield.margins)
     if (g0 + g1 > 0).any():
