@@ -14,7 +14,7 @@ from shields import SHIELD_NAMES
 __all__ = ["ENV_IDS", "check_choices", "require_cli"]
 
 #: the env ids ``kiwi train`` and ``kiwi evaluate`` accept.
-ENV_IDS: tuple[str, ...] = ("KiwiDrive-v0",)
+ENV_IDS: tuple[str, ...] = ("KiwiDrive-v0", "KiwiDriveObstacles-v0")
 
 
 def require_cli(cond: bool, flag: str, problem: str, source: str) -> None:

@@ -24,7 +24,7 @@ from kiwi_env.sim import Simulator, StepReport
 from kiwi_model.config import ConfigError
 from kiwi_model.mechanics import twist_from_wheel_speeds
 from kiwi_model.spec import RobotSpec, load_robot
-from shields import BINDING_NAMES, Shield, make_pipeline
+from shields import BINDING_NAMES, Shield, StopGuard, make_pipeline
 from shields.constant import axis_maxima
 
 __all__ = ["EnvConfig", "FaultConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", "RewardWeights"]
@@ -121,6 +121,7 @@ class KiwiDriveEnv(gym.Env):
         robot: preset name, YAML path or :class:`RobotSpec`.
         shield: a :func:`shields.make_shield` name or a shield object; either runs
             behind its state estimator (:func:`shields.make_pipeline`), reset with the env.
+            Default :attr:`default_shield` (``reserve``; ``reserve+stop`` among obstacles).
         render_mode: ``"rgb_array"`` or ``"human"``.
         config: an :class:`EnvConfig`, a mapping, or a ``configs/envs`` preset/path.
         shield_params: parameters for :func:`shields.make_pipeline`: the shield's
@@ -131,17 +132,20 @@ class KiwiDriveEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012 (gymnasium's convention)
     _with_obstacles = False
+    #: The shield when ``gym.make`` names none.
+    default_shield = "reserve"
 
     def __init__(
         self,
         robot: str | Path | RobotSpec = "kiwi_tall",
-        shield: str | Shield = "reserve",
+        shield: str | Shield | None = None,
         render_mode: str | None = None,
         config: EnvConfig | Mapping[str, Any] | str | Path | None = None,
         shield_params: Mapping[str, Any] | None = None,
         **options: Any,
     ) -> None:
         _check_option_names(options)
+        shield = self.default_shield if shield is None else shield
         self.cfg = EnvConfig.load(config, **options)
         self.spec_robot: RobotSpec = load_robot(robot)
         n = self.spec_robot.n_wheels
@@ -158,7 +162,8 @@ class KiwiDriveEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.cfg.sim.control_dt)}
         self.sim = Simulator(self.spec_robot, self.cfg.sim)
         # A stop guard senses the world through the env's range sensor, and its robot is the chassis drawn here.
-        self._guard = self.shield if hasattr(self.shield, "sense") else None
+        self._guard = self.shield if isinstance(self.shield, StopGuard) else None
+        self._rays: np.ndarray | None = None  # the observation's range readings (obstacles variant)
         if self._guard is not None:
             self._guard.radius = self.sim.chassis_radius
         self._check_room()
@@ -271,10 +276,16 @@ class KiwiDriveEnv(gym.Env):
         self._current()  # raises ResetNeeded before the first reset
         twist, wheels = self._sensed
         if self._guard is not None:  # this period's ranges, walls and obstacles, from the body origin
-            self._guard.sense(self.sim.ray_cast(self._guard.ray_angles, self.cfg.ray_range))
+            self._guard.sense(self._guard_ranges(self._guard))
         result = self.shield.filter(twist, wheels, a * self._axis_max, self.cfg.sim.control_dt)
         self._last = {"lam": float(result.report.lam), "sigma": float(result.report.sigma)}
         return result
+
+    def _guard_ranges(self, guard: StopGuard) -> np.ndarray:
+        """The guard's readings at the current pose: the last observation's rays when they are the same rays."""
+        if self._rays is not None and np.array_equal(guard.ray_angles, self._ray_angles):
+            return self._rays
+        return self.sim.ray_cast(guard.ray_angles, self.cfg.ray_range)
 
     def _simulate(self, setpoints: np.ndarray) -> StepReport:
         f = self.cfg.faults
@@ -355,7 +366,8 @@ class KiwiDriveEnv(gym.Env):
         if self.cfg.observe_reserves:
             parts.append(np.array([_clip01(self._last["lam"]), _clip01(self._last["sigma"])]))
         if self._with_obstacles:
-            parts.append(self.sim.ray_cast(self._ray_angles, self.cfg.ray_range) / self.cfg.ray_range)
+            self._rays = self.sim.ray_cast(self._ray_angles, self.cfg.ray_range)
+            parts.append(self._rays / self.cfg.ray_range)
         obs = np.concatenate(parts)
         return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
 
@@ -489,8 +501,11 @@ class KiwiDriveObstaclesEnv(KiwiDriveEnv):
     A* path for the robot (:func:`kiwi_env.layout.random_layout`). The
     observation gains ``n_rays`` range readings (pymunk segment queries from
     the chassis centre, evenly spaced in the body frame from straight ahead,
-    counter-clockwise), each divided by ``ray_range``. See
+    counter-clockwise), each divided by ``ray_range``. The default shield is
+    ``reserve+stop``: the stop guard in front of the reserve shield, which
+    slows the command so the robot can stop before what the rays see. See
     :class:`KiwiDriveEnv` for everything else.
     """
 
     _with_obstacles = True
+    default_shield = "reserve+stop"

@@ -215,6 +215,10 @@ def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> E
     config = build(EstimatorConfig, est, f"shield {label!r}")
     if max_jerk is not None and (isinstance(max_jerk, bool) or not isinstance(max_jerk, int | float)):
         raise ConfigError(f"shield {label!r}", "max_jerk", f"expected a number [m/s^3] or none, got {max_jerk!r}")
+    if isinstance(name, StopGuard):  # a guard object: its shield goes behind the estimator, the guard stays in front
+        if not isinstance(name.inner, EstimatedShield):
+            name.inner = make_pipeline(name.inner, spec, **params)
+        return name
     guard = None
     if isinstance(name, str):
         name, guard = _split_guard(name, params)
