@@ -54,6 +54,8 @@ __all__ = ["GUARD_MODELS", "StopGuard", "weakest_brake"]
 GUARD_MODELS: tuple[str, ...] = ("reserve", "constant")
 
 _STOP = BINDING_NAMES.index("stop")
+#: The current motion counts as too fast below this fraction of it (rounding and the period's own motion).
+_STILL_SAFE = 0.999
 #: Sampling of a curved path for contacts [m], and at most this many samples.
 _ARC_STEP, _ARC_SAMPLES = 0.01, 600
 
@@ -203,7 +205,10 @@ class StopGuard:
         """
         c = np.asarray(command, dtype=float)
         lam = min(1.0, float(velocity_reserve(self.spec, c)))
-        c = c * lam
+        return self._fit(c * lam, dt) * lam
+
+    def _fit(self, c: np.ndarray, dt: float) -> float:
+        """:meth:`scale` for a twist within the wheel-speed limit."""
         v = math.hypot(c[0], c[1])
         if not v > 0:
             return 1.0
@@ -213,33 +218,53 @@ class StopGuard:
             room = self.free_distance(c[:2] / v, c[2] / v, v * t_r + v * v / (2.0 * a))
             # β v t_r + (β v)² / 2a = room, solved for β v.
             reach = -t_r * a + math.sqrt((t_r * a) ** 2 + 2.0 * a * room) if math.isfinite(room) else math.inf
-            return min(1.0, reach / v) * lam
+            return min(1.0, reach / v)
         prof = braking_profile(self.spec, c, self.margins)
         need = prof.u * v * t_r + prof.distance  # stopping distance from u c, on the grid
         room = self.free_distance(c[:2] / v, c[2] / v, float(need[-1]))
-        return _largest_within(prof.u, need, room) * lam
+        return _largest_within(prof.u, need, room)
 
     def filter(
         self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
     ) -> ShieldResult:
-        """Guard the command, then the inner shield; see :class:`shields.base.Shield` (one robot)."""
+        """Guard the command, then the inner shield; see :class:`shields.base.Shield` (one robot).
+
+        The current motion is checked too: when the robot already moves too fast
+        to stop before what lies on *its* path (the command has turned away, but
+        the robot is still heading in), the command is replaced by the current
+        twist slowed to its safe speed, so the inner shield brakes along the
+        motion as hard as the reserve allows.
+        """
         c = np.asarray(command, dtype=float)
         if c.shape != (3,):
             raise ValueError(f"the stop guard runs one robot: command must have shape (3,), got {c.shape}")
         if not np.isfinite(c).all():
             c = np.zeros(3)  # as every shield does: an unknown command is a stop
-        beta = self.scale(c, dt)
-        lam = min(1.0, float(velocity_reserve(self.spec, c)))
-        beta_cmd = beta / lam  # the guard's own factor, past the speed limit's
-        self.last_scale = beta_cmd
-        if beta_cmd >= 1.0:
+        guarded = self._guarded(np.asarray(twist, dtype=float), c, dt)
+        if guarded is None:
+            self.last_scale = 1.0
             return self.inner.filter(twist, wheel_speeds, c, dt)
-        res = self.inner.filter(twist, wheel_speeds, c * beta, dt)
+        res = self.inner.filter(twist, wheel_speeds, guarded, dt)
         rep = res.report
         correction = float(np.linalg.norm(c - res.twist))
         if int(rep.binding) == 0 or float(rep.sigma) >= 1.0:
             rep = replace(rep, binding=_STOP, binding_wheel=-1)
         return ShieldResult(res.twist, res.wheel_setpoints, replace(rep, intervened=True, correction=correction))
+
+    def _guarded(self, q: np.ndarray, c: np.ndarray, dt: float) -> np.ndarray | None:
+        """The command the inner shield gets, or None when the guard lets ``c`` pass unchanged."""
+        if q.shape == (3,) and np.isfinite(q).all():
+            q = q * min(1.0, float(velocity_reserve(self.spec, q)))
+            now = self._fit(q, dt)
+            if now < _STILL_SAFE:
+                self.last_scale = 0.0
+                return q * now
+        lam = min(1.0, float(velocity_reserve(self.spec, c)))
+        beta = self._fit(c * lam, dt)
+        if beta >= 1.0:
+            return None
+        self.last_scale = beta
+        return c * (lam * beta)
 
     def _reaction(self, dt: float) -> float:
         if self.reaction_time is not None:
