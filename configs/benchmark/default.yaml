@@ -1,6 +1,6 @@
 # The default time-to-goal suite (kiwi benchmark). SI units; angles in degrees.
 robots: [kiwi, kiwi_tall]
-shields: [reserve, constant-safe, constant-datasheet, none]
+shields: [reserve, reserve+stop, reserve+stop-const, constant-safe, constant-datasheet, none]
 agents:                   # goto: the scripted planner; ppo:PATH runs with the robot/shield it was trained with
   - goto
   - ppo:policies/kiwi_tall-reserve/model.zip

@@ -28,6 +28,8 @@ SHIELD_COLOURS = {
     "constant-datasheet": "#d6604d",
     "none": "#762a83",
     "qp": "#bf812d",
+    "reserve+stop": "#5aae61",
+    "reserve+stop-const": "#35978f",
 }
 
 
