@@ -86,7 +86,7 @@ def plot_time_to_goal(out: Path, records: Sequence[dict[str, Any]]) -> Path:
             data.append(ttg or [math.nan])
             labels.append(_label(shield, agent))
             notes.append(f"{len(ttg)}/{len(sel)} ok · {slips} slip · {bad} crash/tip")
-        parts = ax.boxplot(data, vert=False, patch_artist=True, showfliers=True, widths=0.6)
+        parts = ax.boxplot(data, orientation="horizontal", patch_artist=True, showfliers=True, widths=0.6)
         for patch, (shield, agent) in zip(parts["boxes"], keys, strict=True):
             patch.set_facecolor(shield_colour(shield))
             patch.set_alpha(0.65 if agent == "goto" else 0.35)
