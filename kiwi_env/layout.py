@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiwi_model.config import require
+from kiwi_model.config import ConfigError, require
 
 __all__ = ["BoxObstacle", "CircleObstacle", "Obstacle", "OccupancyGrid", "random_layout"]
 
@@ -152,6 +152,16 @@ class OccupancyGrid:
         return None
 
 
+def _draw_obstacle(rng: np.random.Generator, arena_size: tuple[float, float], size: tuple[float, float]) -> Obstacle:
+    """One circle or box, its centre at least 0.3 m inside the walls (a seed's layout depends on this draw order)."""
+    w, h = arena_size
+    x = float(rng.uniform(-w / 2 + 0.3, w / 2 - 0.3))
+    y = float(rng.uniform(-h / 2 + 0.3, h / 2 - 0.3))
+    if rng.random() < 0.5:
+        return CircleObstacle(x, y, float(rng.uniform(*size)))
+    return BoxObstacle(x, y, float(rng.uniform(*size)) * 2, float(rng.uniform(*size)), float(rng.uniform(0, math.pi)))
+
+
 def random_layout(
     rng: np.random.Generator,
     arena_size: tuple[float, float],
@@ -162,33 +172,56 @@ def random_layout(
     size: tuple[float, float] = (0.15, 0.45),
     clearance: float = 0.25,
     max_tries: int = 50,
+    max_draws: int = 20_000,
 ) -> tuple[Obstacle, ...]:
     """Seeded obstacles that never cover start or goal and always leave a path.
 
     Draws circles and boxes from ``rng``; an obstacle closer than
     ``robot_radius + clearance`` to the start or goal is redrawn, and a layout
-    with no A* path for a robot of ``robot_radius`` (plus 2 cm) is redrawn whole.
-    Falls back to no obstacles after ``max_tries`` layouts (never seen at the
-    defaults, kept so a crowded custom config cannot hang).
+    with no A* path for a robot of ``robot_radius`` (plus 2 cm) is redrawn whole,
+    up to ``max_tries`` layouts. Both loops are bounded, so an arena too small
+    for the obstacles fails at once instead of retrying for ever.
+
+    Raises:
+        ConfigError: (field ``obstacles``, naming ``arena_size``) when
+            ``max_draws`` obstacle draws in all do not place the layouts, or
+            when none of ``max_tries`` layouts leaves a path.
     """
-    w, h = arena_size
     keep = robot_radius + clearance
+    px, py = np.array([start[0], goal[0]]), np.array([start[1], goal[1]])
+    draws = 0
     for _ in range(max_tries):
         n = int(rng.integers(count[0], count[1] + 1))
         obstacles: list[Obstacle] = []
         while len(obstacles) < n:
-            x = float(rng.uniform(-w / 2 + 0.3, w / 2 - 0.3))
-            y = float(rng.uniform(-h / 2 + 0.3, h / 2 - 0.3))
-            if rng.random() < 0.5:
-                ob: Obstacle = CircleObstacle(x, y, float(rng.uniform(*size)))
-            else:
-                ob = BoxObstacle(
-                    x, y, float(rng.uniform(*size)) * 2, float(rng.uniform(*size)), float(rng.uniform(0, math.pi))
-                )
-            px, py = np.array([start[0], goal[0]]), np.array([start[1], goal[1]])
+            if draws == max_draws:
+                raise _crowded(arena_size, count, keep, len(obstacles), n, max_draws)
+            draws += 1
+            ob = _draw_obstacle(rng, arena_size, size)
             if np.min(ob.clearance(px, py)) > keep:
                 obstacles.append(ob)
         grid = OccupancyGrid(arena_size, obstacles, robot_radius + 0.02, resolution=0.1)
         if grid.astar(start, goal) is not None:
             return tuple(obstacles)
-    return ()
+    raise ConfigError(
+        "",
+        "obstacles",
+        f"none of {max_tries} layouts of {count[0]} to {count[1]} obstacles in arena_size {tuple(arena_size)} m "
+        f"left a path from start {_point(start)} to goal {_point(goal)}; use a larger arena_size or fewer obstacles",
+    )
+
+
+def _point(p: tuple[float, float]) -> str:
+    return f"({p[0]:.2f}, {p[1]:.2f})"
+
+
+def _crowded(
+    arena_size: tuple[float, float], count: tuple[int, int], keep: float, placed: int, wanted: int, draws: int
+) -> ConfigError:
+    return ConfigError(
+        "",
+        "obstacles",
+        f"{count[0]} to {count[1]} obstacles do not fit in arena_size {tuple(arena_size)} m: after {draws} draws "
+        f"only {placed} of {wanted} lay {keep:.2f} m clear of both start and goal; "
+        "use a larger arena_size or fewer obstacles",
+    )

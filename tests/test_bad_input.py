@@ -686,6 +686,36 @@ def test_cli_one_line_exit_2(tmp_path: Path, argv: Any, words: str) -> None:
     assert words in lines[0]
 
 
+# ---------------------------------------------------------------- obstacle layouts (reset)
+CORRIDOR = {"start": (-2.0, 0.0, 0.0), "goal": (2.0, 0.0)}
+# (env options, reset options, words in the one-line error)
+LAYOUT_ROWS = [
+    pytest.param(
+        {"arena_size": (1.5, 1.5)},
+        {},
+        "obstacles: 4 to 8 obstacles do not fit in arena_size (1.5, 1.5) m: after 20000 draws",
+        id="reset-obstacles-do-not-fit",
+    ),
+    pytest.param(
+        {"arena_size": (6.0, 1.2), "obstacles": (4, 4)},
+        CORRIDOR,
+        "obstacles: none of 50 layouts of 4 to 4 obstacles in arena_size (6.0, 1.2) m left a path",
+        id="reset-obstacles-leave-no-path",
+    ),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "options", "words"), LAYOUT_ROWS)
+def test_obstacle_layout_that_cannot_fit(kwargs: dict[str, Any], options: dict[str, Any], words: str) -> None:
+    """A bounded placement: the reset raises (it used to retry for ever, or fall back to no obstacles)."""
+    env = gym.make("KiwiDriveObstacles-v0", **kwargs)
+    with pytest.raises(ConfigError) as err:
+        env.reset(seed=0, options=options)
+    assert words in str(err.value)
+    assert "use a larger arena_size or fewer obstacles" in str(err.value)
+    assert "\n" not in str(err.value)
+
+
 # ---------------------------------------------------------------- the doc table
 ALL_ROWS = [
     *SPEC_ROWS,
@@ -699,6 +729,7 @@ ALL_ROWS = [
     *TRAIN_ROWS,
     *BENCH_ROWS,
     *CLI_ROWS,
+    *LAYOUT_ROWS,
 ]
 #: rows tested by a single named test rather than a parameter list
 SINGLE_ROWS = {
