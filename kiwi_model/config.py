@@ -26,6 +26,7 @@ __all__ = [
     "build",
     "config_dir",
     "load_yaml",
+    "parse_yaml",
     "replace",
     "require",
     "resolve_config",
@@ -76,14 +77,35 @@ def require(cond: bool, field: str, problem: str) -> None:
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (PyYAML keeps the last one silently)."""
+    """``yaml.SafeLoader`` made strict: no aliases, no key given twice.
+
+    * Aliases (``*name``) are refused: a few hundred bytes of nested aliases (the
+      "billion laughs") expand to billions of values, and no config needs them.
+    * A key given twice in one mapping is refused (PyYAML keeps the last one silently).
+    """
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        """Compose as PyYAML does, but refuse an alias before it is followed."""
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise _AliasRefused(event.anchor, event.start_mark)
+        return super().compose_node(parent, index)
+
+
+class _AliasRefused(yaml.YAMLError):
+    """An alias (``*name``) in a config; :func:`parse_yaml` turns it into a ConfigError."""
+
+    def __init__(self, anchor: str, mark: Any) -> None:
+        self.anchor = anchor
+        self.mark = mark
+        super().__init__(f"alias *{anchor}")
 
 
 def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
     seen: set[Any] = set()
     for key_node, _ in node.value:
         if key_node.tag == "tag:yaml.org,2002:merge":
-            continue  # `<<: *anchor` keys may be overridden: that is what a merge is for
+            continue  # `<<: {...}` keys may be overridden: that is what a merge is for
         key = loader.construct_object(key_node, deep=True)
         try:
             duplicate = key in seen
@@ -98,8 +120,35 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
 
 
+def parse_yaml(text: str, source: str) -> Any:
+    """Parse YAML text strictly (see :class:`_StrictLoader`); :func:`load_yaml` reads every config so.
+
+    Args:
+        text: the YAML document.
+        source: where it came from (a file path), named in errors.
+
+    Raises:
+        ConfigError: the text does not parse, holds an alias or a key given twice.
+    """
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        return loader.construct_document(node)
+    except _AliasRefused as exc:
+        where = f"at line {exc.mark.line + 1}, column {exc.mark.column + 1}"
+        raise ConfigError(
+            source, "", f"YAML aliases are refused (*{exc.anchor} {where}): write the value out in full"
+        ) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, "", f"YAML does not parse: {_yaml_problem(exc)}") from None
+    finally:
+        loader.dispose()
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping.
+    """Read a YAML file that must hold a mapping, strictly (:func:`parse_yaml`).
 
     Raises:
         ConfigError: the file is missing, does not parse, or is not a mapping.
@@ -111,10 +160,7 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(str(p), "", f"cannot read the file as UTF-8 text: {exc}") from None
-    try:
-        data = yaml.load(text, Loader=_StrictLoader)
-    except yaml.YAMLError as exc:
-        raise ConfigError(str(p), "", f"YAML does not parse: {_yaml_problem(exc)}") from None
+    data = parse_yaml(text, str(p))
     if data is None:
         data = {}
     if not isinstance(data, dict):

@@ -659,6 +659,11 @@ CLI_ROWS = [
     pytest.param(
         lambda t: ["evaluate", str(t / "missing.zip")], "missing.zip not found", id="cli-evaluate-missing-model"
     ),
+    pytest.param(
+        lambda t: ["benchmark", "--config", _bench(t, "env_options:\n" + _laughs("  "))],
+        "bench.yaml: YAML aliases are refused (*l0 at line 9",
+        id="cli-benchmark-yaml-alias-bomb",
+    ),
 ]
 
 
@@ -716,6 +721,54 @@ def test_obstacle_layout_that_cannot_fit(kwargs: dict[str, Any], options: dict[s
     assert "\n" not in str(err.value)
 
 
+# ---------------------------------------------------------------- YAML reading (every config loader)
+def _laughs(indent: str = "") -> str:
+    """The "billion laughs": nine lines of nested aliases that expand to 9**9 strings."""
+    lines = [f"{indent}l0: &l0 [{', '.join(['lol'] * 9)}]"]
+    lines += [f"{indent}l{k}: &l{k} [{', '.join([f'*l{k - 1}'] * 9)}]" for k in range(1, 9)]
+    return "\n".join(lines) + "\n"
+
+
+def _load(kind: str, path: Path) -> Any:
+    """Load ``path`` with the loader of one config kind."""
+    if kind == "robot":
+        return load_robot(path)
+    if kind == "env":
+        return gym.make("KiwiDrive-v0", config=str(path))
+    if kind == "train":
+        return pytest.importorskip("agents.train").load_train_config(path)
+    from kiwi_tools.benchmark import BenchmarkConfig
+
+    return BenchmarkConfig.load(path)
+
+
+# (loader, file content, words in the one-line error that names the file)
+YAML_ROWS = [
+    pytest.param("robot", _laughs(), "YAML aliases are refused (*l0 at line 2, column 10)", id="file-yaml-alias-bomb"),
+    pytest.param(
+        "env", "n_rays: &n 24\nray_range: *n\n", "YAML aliases are refused (*n at line 2", id="env-yaml-alias"
+    ),
+    pytest.param(
+        "train", "n_steps: &n 256\nbatch_size: *n\n", "YAML aliases are refused (*n at line 2", id="train-yaml-alias"
+    ),
+    pytest.param(
+        "bench", "env_options:\n" + _laughs("  "), "YAML aliases are refused (*l0 at line 3", id="bench-yaml-alias-bomb"
+    ),
+]
+
+
+@pytest.mark.parametrize(("kind", "text", "words"), YAML_ROWS)
+def test_yaml_reading(tmp_path: Path, kind: str, text: str, words: str) -> None:
+    path = tmp_path / f"{kind}.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        _load(kind, path)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: "), msg
+    assert words in msg
+    assert "\n" not in msg
+
+
 # ---------------------------------------------------------------- the doc table
 ALL_ROWS = [
     *SPEC_ROWS,
@@ -730,6 +783,7 @@ ALL_ROWS = [
     *BENCH_ROWS,
     *CLI_ROWS,
     *LAYOUT_ROWS,
+    *YAML_ROWS,
 ]
 #: rows tested by a single named test rather than a parameter list
 SINGLE_ROWS = {
