@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import yaml
 
@@ -77,12 +78,18 @@ def require(cond: bool, field: str, problem: str) -> None:
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` made strict: no aliases, no key given twice.
+    """``yaml.SafeLoader`` made strict: YAML 1.2 scalars, no aliases, no key given twice.
 
+    * Scalars resolve by the YAML 1.2 core schema, not PyYAML's YAML 1.1 one: only
+      ``true``/``false`` are bools (``yes``, ``no``, ``on``, ``off`` stay text), ``1:30``
+      is text (not the sexagesimal 90), ``010`` is ten (not octal), ``1e-3`` is a
+      number (YAML 1.1 reads it as text). No timestamps.
     * Aliases (``*name``) are refused: a few hundred bytes of nested aliases (the
       "billion laughs") expand to billions of values, and no config needs them.
     * A key given twice in one mapping is refused (PyYAML keeps the last one silently).
     """
+
+    yaml_implicit_resolvers: ClassVar[dict[str | None, list[tuple[str, re.Pattern[str]]]]] = {}
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         """Compose as PyYAML does, but refuse an alias before it is followed."""
@@ -99,6 +106,49 @@ class _AliasRefused(yaml.YAMLError):
         self.anchor = anchor
         self.mark = mark
         super().__init__(f"alias *{anchor}")
+
+
+# The YAML 1.2 core schema (yaml.org/spec/1.2.2, 10.3.2), plus PyYAML's `<<` merge key.
+_CORE_SCHEMA = (
+    ("null", r"^(?:~|null|Null|NULL|)$", ["~", "n", "N", ""]),
+    ("bool", r"^(?:true|True|TRUE|false|False|FALSE)$", list("tTfF")),
+    ("int", r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$", list("-+0123456789")),
+    (
+        "float",
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$",
+        list("-+.0123456789"),
+    ),
+    ("merge", r"^<<$", ["<"]),
+)
+for _name, _pattern, _first in _CORE_SCHEMA:
+    _StrictLoader.add_implicit_resolver(f"tag:yaml.org,2002:{_name}", re.compile(_pattern), _first)
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_INF_OR_NAN = re.compile(r"[-+]?\.(?:inf|nan)", re.IGNORECASE)
+
+
+def _construct_int(loader: _StrictLoader, node: yaml.ScalarNode) -> int:
+    """An integer as YAML 1.2 reads it: decimal (leading zeros too), ``0o`` octal, ``0x`` hex."""
+    text = loader.construct_scalar(node)
+    sign = -1 if text.startswith("-") else 1
+    digits = text[1:] if text.startswith(("-", "+")) else text
+    base = {"0o": 8, "0x": 16}.get(digits[:2].lower(), 10)
+    try:
+        return sign * int(digits[2:] if base != 10 else digits, base)
+    except ValueError:  # an explicit `!!int` on text, or more digits than Python converts (4300)
+        shown = text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
+        raise yaml.constructor.ConstructorError(None, None, f"not an integer: {shown}", node.start_mark) from None
+
+
+def _construct_float(loader: _StrictLoader, node: yaml.ScalarNode) -> float:
+    """A float as YAML 1.2 writes it (``.inf``, ``-.inf``, ``.nan`` spelled out)."""
+    text = loader.construct_scalar(node)
+    if _INF_OR_NAN.fullmatch(text):
+        return float(text.replace(".", ""))
+    try:
+        return float(text)
+    except ValueError:  # an explicit `!!float` on text
+        raise yaml.constructor.ConstructorError(None, None, f"not a number: {text!r}", node.start_mark) from None
 
 
 def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
@@ -118,6 +168,28 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -
 
 
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+_StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_StrictLoader.add_constructor(_FLOAT_TAG, _construct_float)
+
+
+def _refuse_overflow(node: yaml.Node, source: str, field: str = "") -> None:
+    """Refuse a float literal past the largest float (``1e400``): Python would read it as inf."""
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            name = str(key.value) if isinstance(key, yaml.ScalarNode) else "?"
+            _refuse_overflow(value, source, f"{field}.{name}" if field else name)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _refuse_overflow(item, source, f"{field}[{i}]")
+    elif node.tag == _FLOAT_TAG and not _INF_OR_NAN.fullmatch(node.value):
+        try:
+            overflow = math.isinf(float(node.value))
+        except ValueError:  # not a number at all: the constructor says so
+            return
+        if overflow:
+            raise ConfigError(
+                source, field, f"{node.value} is beyond the largest float (about 1.8e308); give a finite number"
+            )
 
 
 def parse_yaml(text: str, source: str) -> Any:
@@ -128,13 +200,15 @@ def parse_yaml(text: str, source: str) -> Any:
         source: where it came from (a file path), named in errors.
 
     Raises:
-        ConfigError: the text does not parse, holds an alias or a key given twice.
+        ConfigError: the text does not parse, holds an alias, a key given twice or
+            a number that overflows a float.
     """
     loader = _StrictLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
             return None
+        _refuse_overflow(node, source)
         return loader.construct_document(node)
     except _AliasRefused as exc:
         where = f"at line {exc.mark.line + 1}, column {exc.mark.column + 1}"
@@ -226,7 +300,10 @@ def _coerce(value: Any, tp: Any, source: str, field: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(source, field, f"expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ConfigError(source, field, "expected a finite number, got an integer beyond 1.8e308") from None
         if not math.isfinite(value):
             raise ConfigError(source, field, f"expected a finite number, got {value!r}")
         return value

@@ -754,6 +754,42 @@ YAML_ROWS = [
     pytest.param(
         "bench", "env_options:\n" + _laughs("  "), "YAML aliases are refused (*l0 at line 3", id="bench-yaml-alias-bomb"
     ),
+    pytest.param(
+        "robot",
+        yaml.safe_dump(_changed("mass", DELETE)) + "mass: 1:30\n",
+        "mass: expected a number, got '1:30'",
+        id="file-yaml-sexagesimal",
+    ),
+    pytest.param(
+        "robot",
+        yaml.safe_dump(_changed("mass", DELETE)) + "mass: 1e400\n",
+        "mass: 1e400 is beyond the largest float",
+        id="file-yaml-float-overflow",
+    ),
+    pytest.param(
+        "robot",
+        yaml.safe_dump(_changed("mass", DELETE)) + "mass: " + "9" * 400 + "\n",
+        "mass: expected a finite number, got an integer beyond 1.8e308",
+        id="file-yaml-integer-overflow",
+    ),
+    pytest.param(
+        "env",
+        "observe_reserves: yes\n",
+        "observe_reserves: expected true or false, got 'yes'",
+        id="env-yaml-yes-not-bool",
+    ),
+    pytest.param(
+        "train", "eval_freq: 1:30\n", "eval_freq: expected an integer, got '1:30'", id="train-yaml-sexagesimal"
+    ),
+    pytest.param(
+        "bench", "reference: on\n", "reference: expected true or false, got 'on'", id="bench-yaml-on-not-bool"
+    ),
+    pytest.param(
+        "bench",
+        "env_options: {goal_tolerance: 1e400}\n",
+        "env_options.goal_tolerance: 1e400 is beyond the largest float",
+        id="bench-yaml-float-overflow",
+    ),
 ]
 
 

@@ -171,3 +171,13 @@ def test_spec_is_frozen(kiwi):
     with pytest.raises(AttributeError):
         kiwi.mass = 3.0  # type: ignore[misc]
     assert isinstance(kiwi, RobotSpec)
+
+
+def test_numbers_read_the_yaml_1_2_way(tmp_path):
+    """`012` is twelve (YAML 1.1: octal ten) and `5e-2` a number (YAML 1.1: text)."""
+    data = with_change("mass", _DELETE)
+    del data["wheel_radius"]
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(data) + "mass: 012\nwheel_radius: 5e-2\n")
+    spec = load_robot(path)
+    assert spec.mass == 12.0 and spec.wheel_radius == 0.05
