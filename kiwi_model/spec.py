@@ -18,7 +18,22 @@ import numpy as np
 
 from kiwi_model.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
 
-__all__ = ["GroundSpec", "MotorSpec", "RobotSpec", "Wheel", "convex_hull", "load_robot", "load_solver", "robot_presets"]
+__all__ = [
+    "MAX_WHEELS",
+    "GroundSpec",
+    "MotorSpec",
+    "RobotSpec",
+    "Wheel",
+    "convex_hull",
+    "load_robot",
+    "load_solver",
+    "robot_presets",
+]
+
+#: The most wheels a spec may have: every simulator step and shield call grows with the
+#: wheel count, so a typo'd list of hundreds would crawl instead of failing, and no
+#: omniwheel base comes near it (kiwi drives have 3, square bases 4).
+MAX_WHEELS = 12
 
 
 @dataclass(frozen=True)
@@ -178,7 +193,7 @@ class RobotSpec:
         yaw_inertia: I_z about the CoG [kg m^2].
         wheel_radius: r [m].
         wheel_inertia: J_w, wheel plus reflected rotor about the axle [kg m^2].
-        wheels: contact points and drive directions (n >= 3).
+        wheels: contact points and drive directions (3 <= n <= MAX_WHEELS).
         motor: the wheel motors (all identical).
         ground: wheel–floor friction.
         cog: CoG (c_x, c_y) in the body frame [m].
@@ -207,6 +222,7 @@ class RobotSpec:
         require(self.wheel_radius > 0, "wheel_radius", f"must be > 0 m, got {self.wheel_radius}")
         require(self.wheel_inertia >= 0, "wheel_inertia", f"must be >= 0 kg m^2, got {self.wheel_inertia}")
         require(len(self.wheels) >= 3, "wheels", f"need at least 3 wheels, got {len(self.wheels)}")
+        require(len(self.wheels) <= MAX_WHEELS, "wheels", f"at most {MAX_WHEELS} wheels, got {len(self.wheels)}")
         rank = np.linalg.matrix_rank(self.jacobian, tol=1e-9)
         require(
             rank == 3,

@@ -163,6 +163,19 @@ SPEC_ROWS = [
         id="spec-wheel-unknown-key",
     ),
     pytest.param("wheels", [1, 2, 3], "wheels[0]", "expected a mapping", id="spec-wheel-not-mapping"),
+    pytest.param(
+        "wheels",
+        [
+            {
+                "position": [0.25 * math.cos(2 * math.pi * k / 13), 0.25 * math.sin(2 * math.pi * k / 13)],
+                "drive_angle_deg": 360.0 * k / 13 + 90.0,
+            }
+            for k in range(13)
+        ],
+        "wheels",
+        "at most 12 wheels, got 13",
+        id="spec-wheels-too-many",
+    ),
 ]
 
 

@@ -9,8 +9,9 @@ import pytest
 import yaml
 
 from kiwi_model import RobotSpec, load_robot, robot_presets
-from kiwi_model.generate import random_robot, random_robots, spec_to_mapping
+from kiwi_model.generate import WHEEL_COUNTS, random_robot, random_robots, spec_to_mapping
 from kiwi_model.mechanics import linear_maps
+from kiwi_model.spec import MAX_WHEELS
 
 DRAWS = 50
 
@@ -119,3 +120,12 @@ def test_spec_to_mapping_round_trips_through_yaml(source, robots):
         assert isinstance(data["wheels"], list) and len(data["wheels"]) == spec.n_wheels
         back = RobotSpec.from_mapping(yaml.safe_load(yaml.safe_dump(data)), source="round trip")
         assert back == spec and back.name == spec.name
+
+
+def test_wheel_counts_stay_under_the_spec_ceiling(robots, tmp_path):
+    """The generator draws within what a spec accepts, and its YAML loads back through the project's reader."""
+    assert 3 <= WHEEL_COUNTS[0] <= WHEEL_COUNTS[1] <= MAX_WHEELS
+    for k, spec in enumerate(robots[:10]):
+        path = tmp_path / f"{spec.name}.yaml"
+        path.write_text(yaml.safe_dump(spec_to_mapping(spec)))
+        assert load_robot(path) == spec, k

@@ -8,6 +8,7 @@ import pytest
 import yaml
 
 from kiwi_model import ConfigError, RobotSpec, load_robot, robot_presets
+from kiwi_model.spec import MAX_WHEELS
 
 BASE = {
     "mass": 12.0,
@@ -181,3 +182,24 @@ def test_numbers_read_the_yaml_1_2_way(tmp_path):
     path.write_text(yaml.safe_dump(data) + "mass: 012\nwheel_radius: 5e-2\n")
     spec = load_robot(path)
     assert spec.mass == 12.0 and spec.wheel_radius == 0.05
+
+
+def _ring(n: int) -> list[dict]:
+    """``n`` wheels evenly on a 0.2 m circle, driving tangentially."""
+    return [
+        {
+            "position": [0.2 * math.cos(2 * math.pi * k / n), 0.2 * math.sin(2 * math.pi * k / n)],
+            "drive_angle_deg": 360.0 * k / n + 90.0,
+        }
+        for k in range(n)
+    ]
+
+
+def test_wheel_count_ceiling(tmp_path):
+    """Up to MAX_WHEELS wheels load; one more is refused by name (a step's cost grows with the count)."""
+    data = dict(BASE)
+    data["wheels"] = _ring(MAX_WHEELS)
+    assert load_robot(write(tmp_path, data)).n_wheels == MAX_WHEELS == 12
+    data["wheels"] = _ring(MAX_WHEELS + 1)
+    with pytest.raises(ConfigError, match=r"robot\.yaml: wheels: at most 12 wheels, got 13$"):
+        load_robot(write(tmp_path, data))
