@@ -22,6 +22,7 @@ from typing import Any, ClassVar, TypeVar
 import yaml
 
 __all__ = [
+    "MAX_YAML_VALUES",
     "ConfigError",
     "FieldError",
     "build",
@@ -77,35 +78,65 @@ def require(cond: bool, field: str, problem: str) -> None:
         raise FieldError(field, problem)
 
 
+#: The most values a YAML document may expand to through its aliases: far above any
+#: config, far below nine lines of nested aliases (the "billion laughs", 9**9 values).
+MAX_YAML_VALUES = 100_000
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` made strict: YAML 1.2 scalars, no aliases, no key given twice.
+    """``yaml.SafeLoader`` made strict: YAML 1.2 scalars, bounded aliases, no key given twice.
 
     * Scalars resolve by the YAML 1.2 core schema, not PyYAML's YAML 1.1 one: only
       ``true``/``false`` are bools (``yes``, ``no``, ``on``, ``off`` stay text), ``1:30``
       is text (not the sexagesimal 90), ``010`` is ten (not octal), ``1e-3`` is a
       number (YAML 1.1 reads it as text). No timestamps.
-    * Aliases (``*name``) are refused: a few hundred bytes of nested aliases (the
-      "billion laughs") expand to billions of values, and no config needs them.
+    * Aliases (``*name``) are counted as what they expand to: a document past
+      :data:`MAX_YAML_VALUES` values, or an alias inside the value it names (a
+      recursive structure), is refused while it is composed. Aliases themselves stay
+      allowed: ``yaml.safe_dump`` writes one for every object it meets twice.
     * A key given twice in one mapping is refused (PyYAML keeps the last one silently).
     """
 
     yaml_implicit_resolvers: ClassVar[dict[str | None, list[tuple[str, re.Pattern[str]]]]] = {}
 
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._sizes: dict[int, int] = {}  # id(node) -> how many values it expands to
+        self._aliased = False
+
     def compose_node(self, parent: Any, index: Any) -> Any:
-        """Compose as PyYAML does, but refuse an alias before it is followed."""
+        """Compose as PyYAML does, counting every node with what its aliases expand to."""
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
-            raise _AliasRefused(event.anchor, event.start_mark)
-        return super().compose_node(parent, index)
+            target = self.anchors.get(event.anchor)
+            if target is not None and id(target) not in self._sizes:
+                raise _AliasRefused(
+                    f"alias *{event.anchor} {_at(event.start_mark)} is inside the value it names (a recursive "
+                    "structure); write the value out instead"
+                )
+            self._aliased = True
+            return super().compose_node(parent, index)  # PyYAML refuses an undefined alias
+        node = super().compose_node(parent, index)
+        if isinstance(node, yaml.MappingNode):
+            children = [child for pair in node.value for child in pair]
+        else:
+            children = node.value if isinstance(node, yaml.SequenceNode) else []
+        size = 1 + sum(self._sizes[id(child)] for child in children)
+        if self._aliased and size > MAX_YAML_VALUES:
+            raise _AliasRefused(
+                f"aliases expand the value {_at(node.start_mark)} to more than {MAX_YAML_VALUES} values "
+                '(nested aliases, the "billion laughs"); write the values out instead'
+            )
+        self._sizes[id(node)] = size
+        return node
 
 
 class _AliasRefused(yaml.YAMLError):
-    """An alias (``*name``) in a config; :func:`parse_yaml` turns it into a ConfigError."""
+    """Aliases that expand too far or recurse; :func:`parse_yaml` turns it into a ConfigError."""
 
-    def __init__(self, anchor: str, mark: Any) -> None:
-        self.anchor = anchor
-        self.mark = mark
-        super().__init__(f"alias *{anchor}")
+
+def _at(mark: Any) -> str:
+    return f"at line {mark.line + 1}, column {mark.column + 1}"
 
 
 # The YAML 1.2 core schema (yaml.org/spec/1.2.2, 10.3.2), plus PyYAML's `<<` merge key.
@@ -155,7 +186,7 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -
     seen: set[Any] = set()
     for key_node, _ in node.value:
         if key_node.tag == "tag:yaml.org,2002:merge":
-            continue  # `<<: {...}` keys may be overridden: that is what a merge is for
+            continue  # `<<: *anchor` keys may be overridden: that is what a merge is for
         key = loader.construct_object(key_node, deep=True)
         try:
             duplicate = key in seen
@@ -200,8 +231,8 @@ def parse_yaml(text: str, source: str) -> Any:
         source: where it came from (a file path), named in errors.
 
     Raises:
-        ConfigError: the text does not parse, holds an alias, a key given twice or
-            a number that overflows a float.
+        ConfigError: the text does not parse, its aliases expand too far or
+            recurse, a key is given twice or a number overflows a float.
     """
     loader = _StrictLoader(text)
     try:
@@ -211,10 +242,7 @@ def parse_yaml(text: str, source: str) -> Any:
         _refuse_overflow(node, source)
         return loader.construct_document(node)
     except _AliasRefused as exc:
-        where = f"at line {exc.mark.line + 1}, column {exc.mark.column + 1}"
-        raise ConfigError(
-            source, "", f"YAML aliases are refused (*{exc.anchor} {where}): write the value out in full"
-        ) from None
+        raise ConfigError(source, "", f"YAML {exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(source, "", f"YAML does not parse: {_yaml_problem(exc)}") from None
     finally:

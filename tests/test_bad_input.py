@@ -674,7 +674,7 @@ CLI_ROWS = [
     ),
     pytest.param(
         lambda t: ["benchmark", "--config", _bench(t, "env_options:\n" + _laughs("  "))],
-        "bench.yaml: YAML aliases are refused (*l0 at line 9",
+        "bench.yaml: YAML aliases expand the value at line 13, column 7 to more than 100000 values",
         id="cli-benchmark-yaml-alias-bomb",
     ),
 ]
@@ -757,15 +757,29 @@ def _load(kind: str, path: Path) -> Any:
 
 # (loader, file content, words in the one-line error that names the file)
 YAML_ROWS = [
-    pytest.param("robot", _laughs(), "YAML aliases are refused (*l0 at line 2, column 10)", id="file-yaml-alias-bomb"),
     pytest.param(
-        "env", "n_rays: &n 24\nray_range: *n\n", "YAML aliases are refused (*n at line 2", id="env-yaml-alias"
+        "robot",
+        _laughs(),
+        "YAML aliases expand the value at line 6, column 5 to more than 100000",
+        id="file-yaml-alias-bomb",
     ),
     pytest.param(
-        "train", "n_steps: &n 256\nbatch_size: *n\n", "YAML aliases are refused (*n at line 2", id="train-yaml-alias"
+        "env",
+        "reward: &r {progress: *r}\n",
+        "YAML alias *r at line 1, column 23 is inside the value it names",
+        id="env-yaml-recursive-alias",
     ),
     pytest.param(
-        "bench", "env_options:\n" + _laughs("  "), "YAML aliases are refused (*l0 at line 3", id="bench-yaml-alias-bomb"
+        "train",
+        "policy_kwargs: &p {net_arch: [*p]}\n",
+        "YAML alias *p at line 1, column 31 is inside the value it names",
+        id="train-yaml-recursive-alias",
+    ),
+    pytest.param(
+        "bench",
+        "env_options:\n" + _laughs("  "),
+        "YAML aliases expand the value at line 7, column 7 to more than 100000",
+        id="bench-yaml-alias-bomb",
     ),
     pytest.param(
         "robot",

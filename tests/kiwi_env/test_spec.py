@@ -203,3 +203,13 @@ def test_wheel_count_ceiling(tmp_path):
     data["wheels"] = _ring(MAX_WHEELS + 1)
     with pytest.raises(ConfigError, match=r"robot\.yaml: wheels: at most 12 wheels, got 13$"):
         load_robot(write(tmp_path, data))
+
+
+def test_an_alias_that_expands_to_little_loads_like_the_value_written_out(tmp_path):
+    """Aliases are bounded, not refused: yaml.safe_dump writes one for every object it meets twice."""
+    data = with_change("cog_height", _DELETE)
+    del data["wheels"]
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(data) + "wheels: {layout: kiwi, distance: &d 0.2}\ncog_height: *d\n")
+    spec = load_robot(path)
+    assert spec.cog_height == 0.2 and spec == load_robot(write(tmp_path, with_change("cog_height", 0.2), "plain.yaml"))
