@@ -12,20 +12,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import yaml
 
 __all__ = [
+    "MAX_YAML_VALUES",
     "ConfigError",
     "FieldError",
     "build",
     "config_dir",
     "load_yaml",
+    "parse_yaml",
     "replace",
     "require",
     "resolve_config",
@@ -75,8 +78,108 @@ def require(cond: bool, field: str, problem: str) -> None:
         raise FieldError(field, problem)
 
 
+#: The most values a YAML document may expand to through its aliases: far above any
+#: config, far below nine lines of nested aliases (the "billion laughs", 9**9 values).
+MAX_YAML_VALUES = 100_000
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (PyYAML keeps the last one silently)."""
+    """``yaml.SafeLoader`` made strict: YAML 1.2 scalars, bounded aliases, no key given twice.
+
+    * Scalars resolve by the YAML 1.2 core schema, not PyYAML's YAML 1.1 one: only
+      ``true``/``false`` are bools (``yes``, ``no``, ``on``, ``off`` stay text), ``1:30``
+      is text (not the sexagesimal 90), ``010`` is ten (not octal), ``1e-3`` is a
+      number (YAML 1.1 reads it as text). No timestamps.
+    * Aliases (``*name``) are counted as what they expand to: a document past
+      :data:`MAX_YAML_VALUES` values, or an alias inside the value it names (a
+      recursive structure), is refused while it is composed. Aliases themselves stay
+      allowed: ``yaml.safe_dump`` writes one for every object it meets twice.
+    * A key given twice in one mapping is refused (PyYAML keeps the last one silently).
+    """
+
+    yaml_implicit_resolvers: ClassVar[dict[str | None, list[tuple[str, re.Pattern[str]]]]] = {}
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._sizes: dict[int, int] = {}  # id(node) -> how many values it expands to
+        self._aliased = False
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        """Compose as PyYAML does, counting every node with what its aliases expand to."""
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            target = self.anchors.get(event.anchor)
+            if target is not None and id(target) not in self._sizes:
+                raise _AliasRefused(
+                    f"alias *{event.anchor} {_at(event.start_mark)} is inside the value it names (a recursive "
+                    "structure); write the value out instead"
+                )
+            self._aliased = True
+            return super().compose_node(parent, index)  # PyYAML refuses an undefined alias
+        node = super().compose_node(parent, index)
+        if isinstance(node, yaml.MappingNode):
+            children = [child for pair in node.value for child in pair]
+        else:
+            children = node.value if isinstance(node, yaml.SequenceNode) else []
+        size = 1 + sum(self._sizes[id(child)] for child in children)
+        if self._aliased and size > MAX_YAML_VALUES:
+            raise _AliasRefused(
+                f"aliases expand the value {_at(node.start_mark)} to more than {MAX_YAML_VALUES} values "
+                '(nested aliases, the "billion laughs"); write the values out instead'
+            )
+        self._sizes[id(node)] = size
+        return node
+
+
+class _AliasRefused(yaml.YAMLError):
+    """Aliases that expand too far or recurse; :func:`parse_yaml` turns it into a ConfigError."""
+
+
+def _at(mark: Any) -> str:
+    return f"at line {mark.line + 1}, column {mark.column + 1}"
+
+
+# The YAML 1.2 core schema (yaml.org/spec/1.2.2, 10.3.2), plus PyYAML's `<<` merge key.
+_CORE_SCHEMA = (
+    ("null", r"^(?:~|null|Null|NULL|)$", ["~", "n", "N", ""]),
+    ("bool", r"^(?:true|True|TRUE|false|False|FALSE)$", list("tTfF")),
+    ("int", r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$", list("-+0123456789")),
+    (
+        "float",
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$",
+        list("-+.0123456789"),
+    ),
+    ("merge", r"^<<$", ["<"]),
+)
+for _name, _pattern, _first in _CORE_SCHEMA:
+    _StrictLoader.add_implicit_resolver(f"tag:yaml.org,2002:{_name}", re.compile(_pattern), _first)
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_INF_OR_NAN = re.compile(r"[-+]?\.(?:inf|nan)", re.IGNORECASE)
+
+
+def _construct_int(loader: _StrictLoader, node: yaml.ScalarNode) -> int:
+    """An integer as YAML 1.2 reads it: decimal (leading zeros too), ``0o`` octal, ``0x`` hex."""
+    text = loader.construct_scalar(node)
+    sign = -1 if text.startswith("-") else 1
+    digits = text[1:] if text.startswith(("-", "+")) else text
+    base = {"0o": 8, "0x": 16}.get(digits[:2].lower(), 10)
+    try:
+        return sign * int(digits[2:] if base != 10 else digits, base)
+    except ValueError:  # an explicit `!!int` on text, or more digits than Python converts (4300)
+        shown = text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
+        raise yaml.constructor.ConstructorError(None, None, f"not an integer: {shown}", node.start_mark) from None
+
+
+def _construct_float(loader: _StrictLoader, node: yaml.ScalarNode) -> float:
+    """A float as YAML 1.2 writes it (``.inf``, ``-.inf``, ``.nan`` spelled out)."""
+    text = loader.construct_scalar(node)
+    if _INF_OR_NAN.fullmatch(text):
+        return float(text.replace(".", ""))
+    try:
+        return float(text)
+    except ValueError:  # an explicit `!!float` on text
+        raise yaml.constructor.ConstructorError(None, None, f"not a number: {text!r}", node.start_mark) from None
 
 
 def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
@@ -96,10 +199,58 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -
 
 
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+_StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_StrictLoader.add_constructor(_FLOAT_TAG, _construct_float)
+
+
+def _refuse_overflow(node: yaml.Node, source: str, field: str = "") -> None:
+    """Refuse a float literal past the largest float (``1e400``): Python would read it as inf."""
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            name = str(key.value) if isinstance(key, yaml.ScalarNode) else "?"
+            _refuse_overflow(value, source, f"{field}.{name}" if field else name)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _refuse_overflow(item, source, f"{field}[{i}]")
+    elif node.tag == _FLOAT_TAG and not _INF_OR_NAN.fullmatch(node.value):
+        try:
+            overflow = math.isinf(float(node.value))
+        except ValueError:  # not a number at all: the constructor says so
+            return
+        if overflow:
+            raise ConfigError(
+                source, field, f"{node.value} is beyond the largest float (about 1.8e308); give a finite number"
+            )
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """Parse YAML text strictly (see :class:`_StrictLoader`); :func:`load_yaml` reads every config so.
+
+    Args:
+        text: the YAML document.
+        source: where it came from (a file path), named in errors.
+
+    Raises:
+        ConfigError: the text does not parse, its aliases expand too far or
+            recurse, a key is given twice or a number overflows a float.
+    """
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _refuse_overflow(node, source)
+        return loader.construct_document(node)
+    except _AliasRefused as exc:
+        raise ConfigError(source, "", f"YAML {exc}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, "", f"YAML does not parse: {_yaml_problem(exc)}") from None
+    finally:
+        loader.dispose()
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping.
+    """Read a YAML file that must hold a mapping, strictly (:func:`parse_yaml`).
 
     Raises:
         ConfigError: the file is missing, does not parse, or is not a mapping.
@@ -111,10 +262,7 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(str(p), "", f"cannot read the file as UTF-8 text: {exc}") from None
-    try:
-        data = yaml.load(text, Loader=_StrictLoader)
-    except yaml.YAMLError as exc:
-        raise ConfigError(str(p), "", f"YAML does not parse: {_yaml_problem(exc)}") from None
+    data = parse_yaml(text, str(p))
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -180,7 +328,10 @@ def _coerce(value: Any, tp: Any, source: str, field: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(source, field, f"expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ConfigError(source, field, "expected a finite number, got an integer beyond 1.8e308") from None
         if not math.isfinite(value):
             raise ConfigError(source, field, f"expected a finite number, got {value!r}")
         return value
