@@ -5,11 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from agents.choices import check_choices, require_cli
 from agents.train.episodes import evaluate_policy, make_env
-from kiwi_model.config import ConfigError
+from kiwi_model.config import ConfigError, parse_yaml
 
 __all__ = ["evaluate_model", "format_result", "trained_with"]
 
@@ -19,7 +17,7 @@ def trained_with(model: str | Path) -> dict[str, Any]:
     cfg = Path(model).with_name("config.yaml")
     if not cfg.is_file():
         return {}
-    data = yaml.safe_load(cfg.read_text()) or {}
+    data = parse_yaml(cfg.read_text(), str(cfg)) or {}
     if not isinstance(data, dict):
         return {}
     run = data.get("run")

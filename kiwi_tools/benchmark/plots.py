@@ -139,7 +139,7 @@ def plot_direction(out: Path, records: Sequence[dict[str, Any]]) -> Path:
             ax.set_title(f"{robot}, {dist:g} m: time to goal [s] by direction\n(0° = toward wheel 0)", fontsize=9)
             ax.tick_params(labelsize=7)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
-    _legend_below(fig, axes.ravel(), ncol=3)
+    _legend_below(fig, list(axes.ravel()), ncol=3)
     path = out / "direction.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -33,9 +33,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from kiwi_model.config import ConfigError, FieldError, build
+from kiwi_model.config import ConfigError, FieldError, build, parse_yaml
 from kiwi_tools.stress.config import DEFAULT_SHIELDS, ENVS, PRESETS, SENSING_FAULTS, StressConfig
 from kiwi_tools.stress.outputs import write_outputs
 from kiwi_tools.stress.results import format_table
@@ -128,8 +126,8 @@ def _shield_params(items: Sequence[str]) -> dict[str, dict[str, Any]]:
         if not (sep and dot and shield and name):
             raise ConfigError("kiwi stress", "--shield-param", f"expected SHIELD.KEY=VALUE, got {item!r}")
         try:
-            params.setdefault(shield, {})[name] = yaml.safe_load(value)
-        except yaml.YAMLError:
+            params.setdefault(shield, {})[name] = parse_yaml(value, f"--shield-param {item}")
+        except ConfigError:
             raise ConfigError("kiwi stress", "--shield-param", f"{item!r}: VALUE does not parse as YAML") from None
     return params
 
