@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.jsonio import save_figure
+
 __all__ = ["DEFAULT_GLOBS", "load_curves", "main", "plot_curves"]
 
 DEFAULT_GLOBS: tuple[str, ...] = ("policies/*/curves.json", "runs/curves/*/curves.json")
@@ -95,7 +97,7 @@ def plot_curves(runs: dict[str, list[dict[str, Any]]], out: str | Path, title: s
     fig.suptitle(title or f"PPO on KiwiDrive-v0 ({', '.join(robots)}) through each shield")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    save_figure(fig, out, dpi=110)
     plt.close(fig)
     return out
 

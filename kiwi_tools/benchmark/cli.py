@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError
 from kiwi_tools.benchmark.config import BenchmarkConfig
 from kiwi_tools.benchmark.outputs import write_outputs
@@ -84,9 +85,9 @@ def _main(args: argparse.Namespace) -> int:
         over.update(directions=8, obstacle_layouts=2)
     config = args.config or ("faults" if args.faults else None)
     cfg = BenchmarkConfig.load(config, **over)
+    out = check_writable(Path(args.out), "--out", "kiwi benchmark")  # before any episode runs
     t0 = time.perf_counter()
     records, rows = run_benchmark(cfg, workers=args.workers)
-    out = Path(args.out)
     write_outputs(out, cfg, records, rows)
     print(format_table(rows))
     print(f"\n{len(records)} episodes in {time.perf_counter() - t0:.1f} s; results in {out}/")

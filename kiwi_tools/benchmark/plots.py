@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from agents.jsonio import save_figure
 from kiwi_tools.benchmark.results import agent_label
 
 __all__ = ["SHIELD_COLOURS", "plot_all", "shield_colour"]
@@ -101,7 +102,7 @@ def plot_time_to_goal(out: Path, records: Sequence[dict[str, Any]]) -> Path:
         ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
     path = out / "time_to_goal.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -141,7 +142,7 @@ def plot_direction(out: Path, records: Sequence[dict[str, Any]]) -> Path:
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     _legend_below(fig, list(axes.ravel()), ncol=3)
     path = out / "direction.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -167,7 +168,7 @@ def plot_traces(out: Path, traces: Sequence[dict[str, Any]]) -> list[Path]:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     p1 = out / "trajectories.png"
-    fig.savefig(p1, dpi=110)
+    save_figure(fig, p1, dpi=110)
     plt.close(fig)
 
     fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
@@ -194,7 +195,7 @@ def plot_traces(out: Path, traces: Sequence[dict[str, Any]]) -> list[Path]:
     )
     fig.tight_layout()
     p2 = out / "reserves.png"
-    fig.savefig(p2, dpi=110)
+    save_figure(fig, p2, dpi=110)
     plt.close(fig)
     return [p1, p2]
 

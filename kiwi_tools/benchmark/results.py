@@ -6,6 +6,7 @@ The figures (:mod:`kiwi_tools.benchmark.plots`) are drawn from these; nothing he
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.jsonio import write_json
+from agents.jsonio import write_json, write_text
 from kiwi_tools.benchmark.config import BenchmarkConfig
 
 __all__ = ["RECORD_FIELDS", "agent_label", "format_table", "summarize", "traces_of", "write_results"]
@@ -134,7 +135,8 @@ def write_results(out: Path, cfg: BenchmarkConfig, records: list[dict[str, Any]]
     doc = {"schema": 1, "config": asdict(cfg), "record_fields": list(RECORD_FIELDS), "episodes": episodes}
     write_json(out / "results.json", doc)
     write_json(out / "traces.json", traces_of(records), indent=None)
-    with (out / "summary.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["robot"])
-        writer.writeheader()
-        writer.writerows(rows)
+    buf = io.StringIO(newline="")
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["robot"])
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(out / "summary.csv", buf.getvalue())

@@ -9,6 +9,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from agents.jsonio import save_figure
 from kiwi_model import mechanics
 from kiwi_model.spec import RobotSpec
 from shields.reserve import acceleration_reserve, velocity_reserve
@@ -124,7 +125,7 @@ def _plot_velocity_space(spec: RobotSpec, path: Path) -> Path:
             ax.legend(fontsize=7, loc="lower left")
     fig.suptitle(f"{spec.name}: velocity space (a box is drawn on a slice only while ω is inside it)")
     fig.tight_layout(rect=(0, 0, 1, 0.96))
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    save_figure(fig, path, dpi=100, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -200,7 +201,7 @@ def _plot_accel_space(spec: RobotSpec, q: np.ndarray, path: Path) -> Path:
     ax.set_title("slice at α = 0")
     fig.suptitle(f"{spec.name}: acceleration space at {twist_text(q)}")
     fig.tight_layout(rect=(0, 0, 1, 0.96))
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    save_figure(fig, path, dpi=100, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -254,7 +255,7 @@ def _plot_accel_slices(spec: RobotSpec, twist: np.ndarray | None, path: Path) ->
         annotate_wheels(ax, spec, reach)
     fig.suptitle(f"{spec.name}: feasible accelerations (slice α = 0) at several twists")
     fig.tight_layout(rect=(0, 0, 1, 0.97))
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    save_figure(fig, path, dpi=100, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -294,7 +295,7 @@ def _plot_polar(spec: RobotSpec, twist: np.ndarray | None, path: Path) -> Path:
         ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.06))
     fig.suptitle(f"{spec.name}: reserve vs constant-limit boxes")
     fig.tight_layout(rect=(0, 0, 1, 0.96))
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    save_figure(fig, path, dpi=100, bbox_inches="tight")
     plt.close(fig)
     return path
 

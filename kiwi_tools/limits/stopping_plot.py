@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.jsonio import save_figure
 from kiwi_model.spec import RobotSpec
 from shields.reserve import shield_margins, velocity_reserve
 from shields.stop_guard import weakest_brake
@@ -48,6 +49,6 @@ def plot_stopping(spec: RobotSpec, path: Path) -> Path:
     )
     ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.05), ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=100, bbox_inches="tight")
+    save_figure(fig, path, dpi=100, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError, FieldError, build, parse_yaml
 from kiwi_tools.stress.config import DEFAULT_SHIELDS, ENVS, PRESETS, SENSING_FAULTS, StressConfig
 from kiwi_tools.stress.outputs import write_outputs
@@ -161,9 +162,10 @@ def config_from_args(args: argparse.Namespace) -> StressConfig:
 
 def _main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
+    out = check_writable(Path(args.out), "--out", "kiwi stress")  # before any rollout runs
     t0 = time.perf_counter()
     result = run_stress(cfg)
-    paths = write_outputs(Path(args.out), result)
+    paths = write_outputs(out, result)
     print(format_table(result))
     print(f"\n{len(result.rows)} rollouts in {time.perf_counter() - t0:.1f} s; wrote {', '.join(map(str, paths))}")
     return 0

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from agents.jsonio import save_figure
 from kiwi_model.spec import RobotSpec
 from kiwi_tools.stress.config import StressConfig
 from kiwi_tools.stress.results import StressResult
@@ -53,7 +54,7 @@ def plot_stress(result: StressResult, path: Path, per_row: int = 12) -> Path:
     for text in legend.get_texts():
         if text.get_text() in _LEGEND_TITLES:
             text.set_fontweight("bold")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 

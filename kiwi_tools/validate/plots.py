@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.jsonio import save_figure
 from kiwi_tools.validate.results import CaseResult
 
 
@@ -41,5 +42,5 @@ def plot_polar(results: Sequence[CaseResult], path: Path, title: str) -> None:
         ax.set_title(f"{title}: from {start}", pad=14)
         ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.2), fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
