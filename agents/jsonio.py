@@ -22,7 +22,7 @@ import numpy as np
 
 from kiwi_model.config import ConfigError
 
-__all__ = ["atomic_path", "check_writable", "json_safe", "save_figure", "write_json", "write_text"]
+__all__ = ["atomic_path", "check_writable", "json_safe", "save_figure", "write_bytes", "write_json", "write_text"]
 
 
 def json_safe(x: Any) -> Any:
@@ -59,6 +59,12 @@ def write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (see the module docstring)."""
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def write_json(path: Path, data: Any, indent: int | None = 1) -> None:

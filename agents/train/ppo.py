@@ -11,19 +11,64 @@ import gymnasium as gym
 import yaml
 
 from agents.choices import check_choices, require_cli
-from agents.jsonio import json_safe, write_json
+from agents.jsonio import json_safe, write_json, write_text
 from agents.train.config import TrainConfig
 from agents.train.episodes import make_env
 from agents.train.features import sb3_policy_kwargs
-from agents.train.run import TrainingRun, latest_checkpoint, make_callbacks
+from agents.train.run import TrainingRun, checkpoints, make_callbacks, save_model
+from kiwi_model.config import ConfigError
 
-__all__ = ["EVAL_SEED_OFFSET", "TRAIN_SHIELDS", "train"]
+__all__ = ["EVAL_SEED_OFFSET", "MIN_CHECKPOINTS", "TRAIN_SHIELDS", "checkpoint_interval", "train"]
 
 
 #: shields ``kiwi train`` is documented for (any name in SHIELD_NAMES works).
 TRAIN_SHIELDS: tuple[str, ...] = ("reserve", "constant-safe", "none")
 #: the evaluation seeds start here, far from the training envs' seeds.
 EVAL_SEED_OFFSET = 1_000_000
+#: a run keeps at least this many checkpoints (checkpoint_freq shrinks for short runs).
+MIN_CHECKPOINTS = 4
+
+
+def checkpoint_interval(cfg: TrainConfig, total: int) -> int:
+    """Env steps between checkpoints: ``checkpoint_freq``, but at least :data:`MIN_CHECKPOINTS` a run (0: off)."""
+    if cfg.checkpoint_freq == 0:
+        return 0
+    return max(1, min(cfg.checkpoint_freq, total // MIN_CHECKPOINTS))
+
+
+def _resume(logdir: Path, venv: Any, tb: str | None, run: TrainingRun) -> tuple[Any, bool]:
+    """The newest checkpoint that loads and belongs to this run, restored into ``run``; (None, False) if none.
+
+    A checkpoint of another robot, shield or env is refused (one line); an
+    unreadable one (a crash mid-write, a truncated file) is skipped for the next older.
+    """
+    from stable_baselines3 import PPO
+
+    found = checkpoints(logdir)
+    if not found:
+        print(f"kiwi train: no checkpoint in {logdir / 'checkpoints'}; starting afresh")
+    for ckpt in found:
+        try:
+            state = json.loads(ckpt.with_suffix(".json").read_text())
+            model = PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
+        except Exception as exc:  # a damaged checkpoint: SB3 and zipfile raise many kinds
+            print(f"kiwi train: skipping unreadable checkpoint {ckpt.name} ({type(exc).__name__}: {exc})")
+            continue
+        theirs = state.get("run", {})
+        for key, mine in run.identity.items():
+            if key in theirs and theirs[key] != mine:
+                raise ConfigError(
+                    "kiwi train",
+                    "--resume",
+                    f"the checkpoint in {logdir} was trained with {key} {theirs[key]!r}, this run asks for "
+                    f"{mine!r}; resume with the same settings or train into another --logdir",
+                )
+        run.restore(state)
+        print(f"kiwi train: resuming from {ckpt} at {model.num_timesteps} timesteps")
+        return model, True
+    if found:
+        print("kiwi train: no readable checkpoint; starting afresh")
+    return None, False
 
 
 def _linear(initial: float) -> Any:
@@ -78,7 +123,6 @@ def train(
         the safety record (as written), with the final evaluation and timing.
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     check_choices(shield, env_id, robot, "kiwi train")
@@ -95,17 +139,12 @@ def train(
     venv = DummyVecEnv([env_fn] * cfg.n_envs)
     eval_env = make_env(robot, shield, env_id, shield_params=cfg.shield_params)  # default reward and options
     run = TrainingRun(out, logdir, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET, verbose=not progress_bar)
+    run.identity = {"robot": robot, "shield": shield, "env": env_id}
+    run.checkpoint_every = checkpoint_interval(cfg, total)
     tb = str(logdir / "tb") if tensorboard else None
-    ckpt = latest_checkpoint(logdir) if resume else None
-    if resume and ckpt is None:
-        print(f"kiwi train: no checkpoint in {logdir / 'checkpoints'}; starting afresh")
-    if ckpt is not None:
-        model = PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
-        run.restore(json.loads(ckpt.with_suffix(".json").read_text()))
-        print(f"kiwi train: resuming from {ckpt} at {model.num_timesteps} timesteps")
-    else:
+    model, resumed = _resume(logdir, venv, tb, run) if resume else (None, False)
+    if model is None:
         model = _new_model(cfg, venv, seed, tb)
-    _write_config(out / "config.yaml", cfg, shield, robot, env_id, seed, total)
     remaining = total - model.num_timesteps
     if remaining > 0:
         model.learn(
@@ -113,9 +152,11 @@ def train(
             callback=make_callbacks(cfg, run),
             progress_bar=progress_bar,
             tb_log_name="ppo",
-            reset_num_timesteps=ckpt is None,
+            reset_num_timesteps=not resumed,
         )
-    model.save(out / "model.zip")
+    # The model first, then its config: an interrupted run never pairs an old model with a new config.
+    save_model(model, out / "model.zip")
+    _write_config(out / "config.yaml", cfg, shield, robot, env_id, seed, total)
     if not run.curve or run.curve[-1]["timesteps"] != model.num_timesteps:
         run.evaluate(model, model.num_timesteps)
     record = json_safe(_safety_json(run, model.num_timesteps, shield, robot, env_id, seed))
@@ -154,4 +195,4 @@ def _write_config(path: Path, cfg: TrainConfig, shield: str, robot: str, env_id:
     )
     data = {**cfg.to_dict(), "n_timesteps": total}
     run = {"run": {"shield": shield, "robot": robot, "env": env_id, "seed": seed}}
-    path.write_text(header + yaml.safe_dump(data, sort_keys=False) + yaml.safe_dump(run, sort_keys=False))
+    write_text(path, header + yaml.safe_dump(data, sort_keys=False) + yaml.safe_dump(run, sort_keys=False))

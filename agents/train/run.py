@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import re
 import time
 from dataclasses import dataclass, field
@@ -11,11 +12,18 @@ from typing import Any
 
 import gymnasium as gym
 
-from agents.jsonio import write_json
+from agents.jsonio import write_bytes, write_json
 from agents.train.config import TrainConfig
 from agents.train.episodes import SafetyRecord, evaluate_policy
 
-__all__ = ["TrainingRun", "latest_checkpoint", "make_callbacks"]
+__all__ = ["TrainingRun", "checkpoints", "latest_checkpoint", "make_callbacks", "save_model"]
+
+
+def save_model(model: Any, path: Path) -> None:
+    """``model.save`` written whole or not at all (a full disk or Ctrl-C keeps the previous zip)."""
+    buf = io.BytesIO()
+    model.save(buf)
+    write_bytes(path, buf.getvalue())
 
 
 @dataclass
@@ -34,6 +42,8 @@ class TrainingRun:
     wall_time: float = 0.0  # [s] before this process started
     eval_time: float = 0.0  # [s] of it spent in periodic evaluations
     verbose: bool = False
+    identity: dict[str, Any] = field(default_factory=dict)  # robot, shield, env: a resume must match
+    checkpoint_every: int = 0  # env steps between checkpoints (0: off)
     t_start: float = field(default_factory=time.perf_counter)
 
     @property
@@ -67,8 +77,9 @@ class TrainingRun:
         """Save the model and this state under ``logdir/checkpoints``."""
         folder = self.logdir / "checkpoints"
         folder.mkdir(parents=True, exist_ok=True)
-        model.save(folder / f"ckpt_{t:09d}.zip")
+        save_model(model, folder / f"ckpt_{t:09d}.zip")
         state = {
+            "run": self.identity,
             "timesteps": t,
             "safety": dataclasses.asdict(self.safety),
             "curve": self.curve,
@@ -90,14 +101,20 @@ class TrainingRun:
         self.t_start = time.perf_counter()
 
 
-def latest_checkpoint(logdir: Path) -> Path | None:
-    """The newest ``ckpt_*.zip`` (with its state json) under ``logdir/checkpoints``."""
+def checkpoints(logdir: Path) -> list[Path]:
+    """Every ``ckpt_*.zip`` with its state json under ``logdir/checkpoints``, newest first."""
     found = []
     for p in (logdir / "checkpoints").glob("ckpt_*.zip"):
         m = re.fullmatch(r"ckpt_(\d+)\.zip", p.name)
         if m and p.with_suffix(".json").is_file():
             found.append((int(m.group(1)), p))
-    return max(found)[1] if found else None
+    return [p for _, p in sorted(found, reverse=True)]
+
+
+def latest_checkpoint(logdir: Path) -> Path | None:
+    """The newest ``ckpt_*.zip`` (with its state json) under ``logdir/checkpoints``."""
+    found = checkpoints(logdir)
+    return found[0] if found else None
 
 
 def make_callbacks(cfg: TrainConfig, run: TrainingRun) -> Any:
@@ -134,7 +151,7 @@ def make_callbacks(cfg: TrainConfig, run: TrainingRun) -> Any:
                         f"{p['time_to_goal_mean']:.2f} s; training violations {p['cumulative_violations']}",
                         flush=True,
                     )
-            if cfg.checkpoint_freq and t - run.last_checkpoint >= cfg.checkpoint_freq:
+            if run.checkpoint_every and t - run.last_checkpoint >= run.checkpoint_every:
                 run.checkpoint(self.model, t)
             return True
 
