@@ -1,4 +1,9 @@
-"""The training config: PPO's hyper-parameters and the loop's, strictly from YAML (``configs/train/*.yaml``)."""
+"""The training config: PPO's hyper-parameters and the loop's, strictly from YAML (``configs/train/*.yaml``).
+
+:func:`rl_zoo3_yaml` writes the same config in rl-zoo3's own format
+(``configs/train/rl_zoo3/ppo.yml``), so ``python -m rl_zoo3.train`` trains the
+network ``kiwi train`` trains.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +13,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import yaml
+
+from agents.choices import ENV_IDS
 from kiwi_model.config import build, load_yaml, require, resolve_config
 
-__all__ = ["PolicyKwargs", "TrainConfig", "load_train_config"]
+__all__ = [
+    "ZOO_CONVERTED",
+    "ZOO_FLAGS",
+    "ZOO_SAME_NAMES",
+    "PolicyKwargs",
+    "TrainConfig",
+    "load_train_config",
+    "rl_zoo3_flags",
+    "rl_zoo3_hyperparams",
+    "rl_zoo3_yaml",
+]
 
 
 @dataclass(frozen=True)
@@ -143,3 +161,116 @@ def load_train_config(path: str | Path | None) -> TrainConfig:
     data = load_yaml(p)
     data.pop("run", None)
     return build(TrainConfig, data, str(p))
+
+
+# rl-zoo3 (`python -m rl_zoo3.train`) reads a YAML of SB3 arguments keyed by env id; the
+# loop settings are its command-line flags. Every TrainConfig field is in one of the three
+# groups below (a test checks it), so a new field cannot be silently left out.
+
+#: fields rl-zoo3 reads under the same name and meaning (SB3's PPO arguments, the run length).
+ZOO_SAME_NAMES: tuple[str, ...] = (
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "gamma",
+    "gae_lambda",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "target_kl",
+)
+#: fields rl-zoo3 takes as ``rl_zoo3.train`` flags (0, "off" here, is -1 there).
+ZOO_FLAGS: dict[str, str] = {
+    "eval_freq": "--eval-freq",
+    "eval_episodes": "--eval-episodes",
+    "checkpoint_freq": "--save-freq",
+    "torch_threads": "--num-threads",
+}
+#: fields converted to rl-zoo3's spelling: ``lin_`` learning rate, ``policy_kwargs`` string, ``env_kwargs``.
+ZOO_CONVERTED: tuple[str, ...] = (
+    "learning_rate",
+    "lr_schedule",
+    "policy_kwargs",
+    "reward",
+    "env_options",
+    "shield_params",
+)
+
+
+def _zoo_policy_kwargs(pk: PolicyKwargs) -> str:
+    # rl-zoo3 eval()s this string in rl_zoo3.exp_manager, where `nn` is torch.nn. The features
+    # class is reached through the builtin __import__ (no name of rl-zoo3's own needed) under the
+    # path saved models record, agents.train.GoalFeatures (see agents.train.features).
+    arch = list(pk.net_arch)
+    parts = [
+        f"net_arch=dict(pi={arch}, vf={arch})",
+        f"activation_fn=nn.{ {'tanh': 'Tanh', 'relu': 'ReLU'}[pk.activation_fn] }",
+        f"log_std_init={pk.log_std_init!r}",
+        f"ortho_init={pk.ortho_init!r}",
+    ]
+    if pk.goal_features:
+        parts.append('features_extractor_class=__import__("agents.train").train.GoalFeatures')
+    return f"dict({', '.join(parts)})"
+
+
+def rl_zoo3_hyperparams(cfg: TrainConfig, env_ids: tuple[str, ...] = ("KiwiDrive-v0",)) -> dict[str, dict[str, Any]]:
+    """``cfg`` as rl-zoo3's hyper-parameters: one block per env id, in rl-zoo3's names.
+
+    A linear ``lr_schedule`` becomes ``learning_rate: lin_<initial>`` (rl-zoo3's
+    schedule, the same ``initial * progress_remaining``); ``policy_kwargs`` the
+    string rl-zoo3 evaluates; ``reward``, ``env_options`` and ``shield_params``
+    its ``env_kwargs`` (there also for the evaluation env, unless
+    ``--eval-env-kwargs``). No ``VecNormalize`` (``normalize: false``), as in
+    ``kiwi train``. The loop settings are flags: :func:`rl_zoo3_flags`.
+
+    Args:
+        cfg: the training config.
+        env_ids: the env ids to write a block for.
+    """
+    hp: dict[str, Any] = {k: getattr(cfg, k) for k in ZOO_SAME_NAMES if getattr(cfg, k) is not None}
+    hp["learning_rate"] = f"lin_{cfg.learning_rate!r}" if cfg.lr_schedule == "linear" else cfg.learning_rate
+    hp["policy_kwargs"] = _zoo_policy_kwargs(cfg.policy_kwargs)
+    hp["normalize"] = False
+    # rl-zoo3 eval()s a string here; a YAML list would not do (Monitor adds the keywords to a tuple)
+    hp["monitor_kwargs"] = 'dict(info_keywords=("is_success",))'
+    env_kwargs: dict[str, Any] = dict(cfg.env_options)
+    if cfg.reward:
+        env_kwargs["reward"] = dict(cfg.reward)
+    if cfg.shield_params:
+        env_kwargs["shield_params"] = dict(cfg.shield_params)
+    if env_kwargs:
+        hp["env_kwargs"] = env_kwargs
+    return {env_id: json.loads(json.dumps(hp)) for env_id in env_ids}  # one copy each: no YAML anchors
+
+
+def rl_zoo3_flags(cfg: TrainConfig) -> list[str]:
+    """The ``rl_zoo3.train`` flags for ``cfg``'s loop settings, and ``--device cpu`` as ``kiwi train`` runs."""
+    flags: list[str] = []
+    for name, flag in ZOO_FLAGS.items():
+        value = getattr(cfg, name)  # kiwi train's 0 (no evaluation, no checkpoints) is rl-zoo3's -1
+        flags += [flag, str(value if value > 0 else -1)]
+    return [*flags, "--device", "cpu"]
+
+
+def rl_zoo3_yaml(cfg: TrainConfig) -> str:
+    """The text of ``configs/train/rl_zoo3/ppo.yml`` from ``cfg`` (the shipped ``ppo.yaml``): each env id, the command.
+
+    Args:
+        cfg: the training config.
+    """
+    start = "python -m rl_zoo3.train --algo ppo --env KiwiDrive-v0 --gym-packages kiwi_env"
+    command = " ".join([start, "-conf configs/train/rl_zoo3/ppo.yml", *rl_zoo3_flags(cfg), "--seed 0"])
+    header = (
+        "# rl-zoo3's hyper-parameters for PPO, generated from configs/train/ppo.yaml by\n"
+        "# agents.train.config.rl_zoo3_yaml (do not edit: tests/agents/test_zoo.py fails when they differ).\n"
+        "# The loop settings (evaluation, checkpoints, threads) are flags. Train with:\n"
+        f"#   {command}\n"
+        "# The shield is the env's default (KiwiDrive-v0: reserve; KiwiDriveObstacles-v0: reserve+stop);\n"
+        "# another: --env-kwargs shield:\"'constant-safe'\"\n"
+    )
+    body = yaml.safe_dump(rl_zoo3_hyperparams(cfg, ENV_IDS), sort_keys=False, width=1000)
+    return header + body

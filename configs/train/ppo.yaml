@@ -1,4 +1,4 @@
-# PPO through a shield on KiwiDrive-v0 (rl-zoo3's hyper-parameter names).
+# PPO through a shield on KiwiDrive-v0 (SB3's names; rl-zoo3 reads rl_zoo3/ppo.yml, generated from this file).
 # Loaded strictly by agents.train.TrainConfig: unknown keys are refused.
 n_timesteps: 300000       # [env steps]; --timesteps overrides
 policy: MlpPolicy
