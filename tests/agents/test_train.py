@@ -205,3 +205,46 @@ def test_kiwi_train_cli_as_documented_with_progress_bar(tmp_path, capsys):
     assert code == 0
     assert (tmp_path / "o" / "model.zip").is_file()
     assert "eval success" in capsys.readouterr().out
+
+
+def test_resume_refuses_another_shield_and_skips_a_damaged_checkpoint(tmp_path, capsys):
+    cfg = tiny(eval_freq=0, eval_episodes=1, checkpoint_freq=512)
+    train(cfg, "reserve", timesteps=1024, seed=1, out=tmp_path, progress_bar=False, tensorboard=False)
+    with pytest.raises(ConfigError, match=r"--resume: .*shield 'reserve', this run asks for 'none'"):
+        train(cfg, "none", timesteps=2048, seed=1, out=tmp_path, resume=True, progress_bar=False, tensorboard=False)
+    newest = latest_checkpoint(tmp_path / "logs")
+    assert newest is not None and newest.name == "ckpt_000001024.zip"
+    newest.write_bytes(newest.read_bytes()[:100])  # a crash mid-write of the newest checkpoint
+    rec = train(
+        cfg, "reserve", timesteps=1536, seed=1, out=tmp_path, resume=True, progress_bar=False, tensorboard=False
+    )
+    out = capsys.readouterr().out
+    assert "skipping unreadable checkpoint ckpt_000001024.zip" in out
+    assert "resuming from" in out and "ckpt_000000768.zip at 768 timesteps" in out  # the next older one
+    assert rec["timesteps"] >= 1536
+
+
+def test_a_short_run_still_leaves_checkpoints(tmp_path):
+    from agents.train.ppo import checkpoint_interval
+
+    cfg = tiny(eval_freq=0, eval_episodes=1, checkpoint_freq=100_000)
+    assert checkpoint_interval(cfg, 50_000) == 12_500 and checkpoint_interval(cfg, 10**6) == 100_000
+    assert checkpoint_interval(tiny(checkpoint_freq=0), 50_000) == 0
+    train(cfg, "none", timesteps=2048, seed=0, out=tmp_path, progress_bar=False, tensorboard=False)
+    assert len(list((tmp_path / "logs" / "checkpoints").glob("ckpt_*.zip"))) == 4
+
+
+def test_model_and_config_are_written_together(tmp_path, monkeypatch):
+    import agents.train.ppo as ppo
+
+    cfg = tiny(eval_freq=0, eval_episodes=1, checkpoint_freq=0)
+    train(cfg, "reserve", timesteps=512, seed=0, out=tmp_path, progress_bar=False, tensorboard=False)
+    before = (tmp_path / "config.yaml").read_text()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ppo, "save_model", interrupted)
+    with pytest.raises(KeyboardInterrupt):  # Ctrl-C while the new model is being saved
+        train(cfg, "none", timesteps=512, seed=0, out=tmp_path, progress_bar=False, tensorboard=False)
+    assert (tmp_path / "config.yaml").read_text() == before  # still the config of the model beside it
