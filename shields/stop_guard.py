@@ -56,6 +56,9 @@ GUARD_MODELS: tuple[str, ...] = ("reserve", "constant")
 _STOP = BINDING_NAMES.index("stop")
 #: The current motion counts as too fast below this fraction of it (rounding and the period's own motion).
 _STILL_SAFE = 0.999
+#: Below this speed [m/s] the current motion is not checked: it stops within a millimetre, and a robot
+#: resting against a wall (odometry jitter toward it) must still be free to drive away.
+_CREEP = 0.02
 #: Sampling of a curved path for contacts [m], and at most this many samples.
 _ARC_STEP, _ARC_SAMPLES = 0.01, 600
 
@@ -253,7 +256,7 @@ class StopGuard:
 
     def _guarded(self, q: np.ndarray, c: np.ndarray, dt: float) -> np.ndarray | None:
         """The command the inner shield gets, or None when the guard lets ``c`` pass unchanged."""
-        if q.shape == (3,) and np.isfinite(q).all():
+        if q.shape == (3,) and np.isfinite(q).all() and math.hypot(q[0], q[1]) > _CREEP:
             q = q * min(1.0, float(velocity_reserve(self.spec, q)))
             now = self._fit(q, dt)
             if now < _STILL_SAFE:

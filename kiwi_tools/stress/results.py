@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple
 
@@ -16,7 +16,16 @@ from kiwi_model.generate import spec_to_mapping
 from kiwi_model.spec import RobotSpec
 from kiwi_tools.stress.config import REFERENCE_SHIELD, SENSING_FAULTS, StressConfig
 
-__all__ = ["Condition", "ShieldSummary", "StressResult", "StressRow", "format_table", "summarize", "with_speed_ratios"]
+__all__ = [
+    "Condition",
+    "ShieldSummary",
+    "StressResult",
+    "StressRow",
+    "format_table",
+    "result_from_json",
+    "summarize",
+    "with_speed_ratios",
+]
 
 
 class Condition(NamedTuple):
@@ -140,6 +149,18 @@ class StressResult:
             ],
             "summary": [asdict(s) for s in self.summary],
         }
+
+
+_CONFIG_FIELDS = {f.name for f in dataclasses.fields(StressConfig)}
+
+
+def result_from_json(doc: Mapping[str, Any]) -> StressResult:
+    """The :class:`StressResult` a ``results.json`` holds (to redraw its table and figure without rerunning)."""
+    cfg = StressConfig(**{k: v for k, v in doc["config"].items() if k in _CONFIG_FIELDS})
+    robots = tuple(RobotSpec.from_mapping(r["spec"], "results.json", r["name"]) for r in doc["robots"])
+    fields = {f.name for f in dataclasses.fields(StressRow)}
+    rows = tuple(StressRow(**{k: v for k, v in r.items() if k in fields}) for r in doc["rows"])
+    return StressResult(cfg, robots, rows, tuple(summarize(rows, cfg.shields)))
 
 
 def with_speed_ratios(rows: Sequence[StressRow]) -> list[StressRow]:

@@ -178,3 +178,19 @@ def test_names_and_parameters(kiwi):
             make_pipeline("reserve+stop" if "stop_guard" not in bad else "reserve", kiwi, **bad)
     with pytest.raises(ConfigError, match="stop_clearance"):
         make_shield("reserve", kiwi, stop_clearance=0.1)  # a guard option without a guard
+
+
+def test_current_motion_toward_a_reading_brakes_and_rest_at_a_wall_is_free(kiwi_tall):
+    ranges = np.full(24, 3.0)
+    ranges[0] = 0.45  # a wall just ahead (+x)
+    g = _guard(kiwi_tall, ranges=ranges)
+    fast_in = np.array([1.0, 0.0, 0.0])
+    away = np.array([-0.5, 0.3, 0.0])
+    # Heading in too fast while the command turns away: the guard brakes along the motion instead.
+    res = g.filter(fast_in, None, away, DT)
+    assert res.report.intervened and 0 < res.twist[0] < fast_in[0] and abs(res.twist[1]) < 1e-9
+    # Resting against the wall with odometry jitter toward it: driving away is not blocked.
+    ranges[0] = 0.0
+    g.sense(ranges)
+    res = g.filter(np.array([1e-4, 0.0, 0.0]), None, away, DT)
+    assert res.twist[0] < 0 and res.report.binding_name != "stop"
