@@ -1,46 +1,82 @@
-"""A quadratic-programming safety filter over the same feasible set: the peer the reserve shield is timed against.
+"""A quadratic-programming safety filter over the reserve shield's set: the peer the reserve shield is timed against.
 
 Where the reserve shield scales the command (by λ, then its acceleration by
-σ), :class:`QPShield` projects it: the twist closest to the command that
-satisfies every one of MODEL.md's linear constraints at the current state,
+σ, then the end-of-period check), :class:`QPShield` projects it: the twist
+closest to the command that keeps every row the reserve shield keeps, with
+the same margins (:func:`shields.shield_margins` by default),
 
-    minimise ‖q_next − q_c‖²
-    subject to  |J q_next / r| <= Ω_max                      (wheel speeds)
-                g0(q, ω) + G1 (q_next − q) / T <= 0          (slip, tipover, torque)
+    minimise ‖q_next − q_c‖²   with ξ = (q_next − q) / T, subject to
+        |J q_next / r| <= Ω_max                          (wheel speeds)
+        g0(q) + G1 ξ <= 0                                (at the start of the period)
+        g0(q_next) + G1 ξ <= 0  and  g0(q_next) <= 0     (at its end: ξ applied, and held with none)
 
-with g0 and the constant matrix G1 from :func:`shields.reserve.constraint_values`
-(the rows ``[tipover, slip+, slip−, τ_hi, τ_lo] × n``, the physics written
-once). This is the control-barrier-function style filter a robotics user would
-write with a QP solver: here OSQP, with one persistent problem whose matrix
-never changes (only the linear cost and the bounds do), warm-started from the
-previous step's solution, polished, and solved to tight tolerances.
+with the rows ``[tipover, slip+, slip−, τ_hi, τ_lo] × n`` of
+:func:`shields.reserve.constraint_values` (the physics written once) and the
+constant matrix G1. The first two rows are linear in q_next. The end rows
+are not: g0 holds the velocity terms (ω × v, ω² c, quadratic in the twist)
+and the torque–speed line at the new wheel speeds (piecewise linear). They
+are solved by sequential linearisation: g0(q_next) is replaced by its
+first-order expansion at the current iterate (central differences, exact for
+the quadratic terms; a kink of the torque envelope is averaged), tightened
+by a hair, and the QP is solved again from the new solution, at most
+:data:`LINEARISATIONS` times, until the exact rows hold at its solution.
+The first expansion is at the current twist q.
 
-It keeps the command's magnitude where the reserve shield keeps its direction,
-so its correction is the smallest possible (never more than the reserve
-shield's). Where the current state already violates a limit there is no
-feasible point (the QP is infeasible); there, and if the solver fails, it does
-what the reserve shield does (brake as hard as the limits that still hold
-allow).
+Whatever the iterations reach, the result is then checked against the exact
+rows, as the reserve shield checks its own step: the solver's last ~1e-9
+is removed from the start rows and the wheel speeds by σ and λ scaling (to
+rounding, as in the reserve shield), and the end rows are evaluated
+exactly. Where an end row still fails (a linearisation that has not
+converged), the step is shrunk toward q, q + s (q_next − q), by the reserve
+shield's bisection: s = 0 (stay at q) holds every row at a feasible state,
+and the start rows and the speed limits hold for every s in [0, 1], so the
+result always keeps all of them. The step is then no longer the exact
+projection, only a feasible point on the segment toward it.
+
+It keeps as much of the command as the rows allow where the reserve
+shield keeps its direction. Its correction is not guaranteed to be at most
+the reserve shield's (a linearised row is no outer bound of the exact one),
+only measured so on the tests' random states. The metric is the plain sum
+of squares of (v_x, v_y, ω) in SI units, so a corner command keeps most of
+its yaw rate and gives up linear speed. Where the current state already
+violates a limit at zero acceleration, or lies outside the wheel-speed
+polytope, or the first solve fails, it takes the reserve shield's step
+itself (its coasting recovery, its pull back into the polytope, its
+scaling).
+
+One persistent OSQP problem (the matrix's values change with each
+linearisation, its pattern never), warm-started, polished, solved to tight
+tolerances.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import osqp
 import scipy.sparse as sparse
 
+from kiwi_model import mechanics
 from kiwi_model.config import require
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, ShieldResult, finish, sanitize_state
+from shields.constraints import _END_BISECTIONS, _OUTSIDE
 from shields.reserve import Margins, ReserveShield, constraint_values, velocity_reserve
 
-__all__ = ["QPShield"]
+__all__ = ["LINEARISATIONS", "QPShield"]
+
+#: Most QP solves per call, each with the end rows linearised at the previous solution.
+LINEARISATIONS = 4
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
 #: constraint_values' row blocks, in order, each n rows long.
 _BLOCKS = ("tipover", "slip", "slip", "torque", "torque")
+#: The end rows are tightened by this fraction of (1 + |row|), so a converged iterate meets the exact rows.
+_TIGHTEN = 1e-7
+#: Central-difference step of the end rows' expansion, relative to (1 + |twist component|).
+_STEP = 1e-6
 _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 _OSQP_SETTINGS = {
     "verbose": False,
@@ -55,22 +91,48 @@ _OSQP_SETTINGS = {
 }
 
 
+class _Plan(NamedTuple):
+    """One robot's answer before :func:`shields.base.finish`."""
+
+    twist: np.ndarray
+    lam: float
+    sigma: float
+    binding: int
+    wheel: int
+    infeasible: bool
+
+
+class _Solution(NamedTuple):
+    """The last QP's solution and the row (index into the stacked rows) that pushes hardest on it."""
+
+    twist: np.ndarray
+    row: int
+
+
 class QPShield:
-    """Minimum-norm projection of the command onto MODEL.md's feasible set, solved with OSQP.
+    """Projection of the command onto the reserve shield's feasible set at both ends of the period (OSQP).
 
     Same protocol as every shield (:class:`shields.base.Shield`); a batch is
     solved robot by robot through the one persistent problem. The report's
     ``lam`` and ``sigma`` are those of the command (as every shield reports
     them), ``binding`` is the constraint that pushes hardest on the solution
-    (largest ``|y_i| ‖A_i‖`` of the OSQP duals).
+    (largest ``|y_i| ‖A_i‖`` of the OSQP duals), or the end row that failed
+    where the step had to be shrunk. The module docstring says what is solved
+    exactly and what is linearised.
 
     Args:
         spec: the robot.
         margins: :class:`shields.reserve.Margins`; default the reserve shield's
-            default, so both shields guard the same set.
-        dt: the control period T [s] the constraint matrix is built for; default
-            the first ``filter`` call's. Another ``dt`` later is allowed (one
-            matrix update).
+            default (:func:`shields.shield_margins`), so both shields guard the
+            same set.
+        dt: accepted for compatibility (the control period is each ``filter``
+            call's); must be a period > 0 s if given.
+
+    Attributes:
+        stats: calls answered by the QP (``solves``), passed through unchanged
+            (``passed``), or by the reserve shield's step (``fallbacks``).
+        qp_stats: OSQP solves in all (``osqp``), and QP answers whose step
+            the end-of-period check had to shrink (``shrunk``).
     """
 
     name = "qp"
@@ -86,90 +148,148 @@ class QPShield:
         # G1: the constant ξ-part of every row, read off constraint_values column by column.
         self._g1 = np.asarray(constraint_values(spec, np.zeros((3, 3)), np.eye(3), self.margins)[1]).T.copy()
         self._jr = spec.jacobian / spec.wheel_radius
-        self._kind = np.concatenate([[_WHEEL_SPEED] * n] + [[BINDING_NAMES.index(b)] * n for b in _BLOCKS])
-        self._wheel = np.tile(np.arange(n), 1 + len(_BLOCKS))
+        kinds = [BINDING_NAMES.index(b) for b in _BLOCKS]
+        # Stacked rows: n wheel speeds, then the 5n rows at the start, with ξ at the end, held at the end.
+        self._kind = np.array([_WHEEL_SPEED] * n + [k for _ in range(3) for k in kinds for _ in range(n)])
+        self._wheel = np.tile(np.arange(n), 1 + 3 * len(_BLOCKS))
         self._prob: osqp.OSQP | None = None
-        self._prob_dt = math.nan
         self.stats = {"solves": 0, "fallbacks": 0, "passed": 0}
+        self.qp_stats = {"osqp": 0, "shrunk": 0}
 
     def __repr__(self) -> str:
         return f"QPShield({self.spec.name or 'robot'}, {self.margins})"
 
-    # ------------------------------------------------------------ the problem
-    def _matrix(self, dt: float) -> np.ndarray:
-        """A = [J / r; G1 / T] (dense), rows: n wheel speeds, then constraint_values' 5n rows."""
-        return np.vstack([self._jr, self._g1 / dt])
+    # ------------------------------------------------------------ the rows
+    def _end_holds(self, q: np.ndarray, x: np.ndarray, dt: float) -> bool:
+        """The reserve shield's end-of-period test of the step q -> x: every row at x, with ξ and with none, <= 0.
 
-    def _problem(self, dt: float) -> osqp.OSQP:
-        """The persistent OSQP problem for period ``dt`` (built once; a new ``dt`` updates A's values)."""
+        The start rows and the wheel speeds need no test here: :meth:`_clamp`
+        enforces them in closed form (σ and λ scaling, to rounding, as the
+        reserve shield does), and they hold on the whole segment from q to x.
+        """
+        g0, g1 = constraint_values(self.spec, x, (x - q) / dt, self.margins, mechanics.wheel_speeds(self.spec, x))
+        return not ((g0 > 0).any() or (g0 + g1 > 0).any())
+
+    def _expansion(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """g0 at the twist x (envelope at its own wheel speeds) and its Jacobian D = ∂g0/∂x, (5n,) and (5n, 3)."""
+        h = _STEP * (1.0 + np.abs(x))
+        pts = np.concatenate([x[None], x + np.diag(h), x - np.diag(h)])
+        g0, _ = constraint_values(
+            self.spec, pts, np.zeros_like(pts), self.margins, mechanics.wheel_speeds(self.spec, pts)
+        )
+        return g0[0], ((g0[1:4] - g0[4:7]) / (2.0 * h[:, None])).T
+
+    # ------------------------------------------------------------ the problem
+    def _problem(self, a: np.ndarray) -> osqp.OSQP:
+        """The persistent OSQP problem with constraint matrix ``a`` (dense pattern, set up once)."""
         if self._prob is None:
-            a = sparse.csc_matrix(self._matrix(self.dt or dt))
-            self._a_pattern = a
             m = a.shape[0]
+            pattern = sparse.csc_matrix(
+                (a.flatten(order="F"), np.tile(np.arange(m), 3), np.arange(4) * m), shape=a.shape
+            )
             self._prob = osqp.OSQP()
             self._prob.setup(
                 sparse.triu(sparse.eye(3), format="csc"),
                 np.zeros(3),
-                a,
+                pattern,
                 np.full(m, -np.inf),
                 np.full(m, np.inf),
                 **_OSQP_SETTINGS,
             )
-            self._prob_dt = self.dt or dt
-        if dt != self._prob_dt:
-            dense = self._matrix(dt)
-            pat = self._a_pattern
-            rows = pat.indices
-            cols = np.repeat(np.arange(pat.shape[1]), np.diff(pat.indptr))
-            self._prob.update(Ax=dense[rows, cols])
-            self._prob_dt = dt
+        else:
+            self._prob.update(Ax=a.flatten(order="F"))
         return self._prob
 
-    def _bounds(self, g0: np.ndarray, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(l, u) of A q_next at a state whose constraint offsets are g0."""
-        w_max = self.spec.motor.max_speed
-        n = self.spec.n_wheels
-        upper = np.concatenate([np.full(n, w_max), -g0 + self._g1 @ q / dt])
-        lower = np.concatenate([np.full(n, -w_max), np.full(len(g0), -np.inf)])
-        return lower, upper
+    def _solve(self, q: np.ndarray, g0q: np.ndarray, qc: np.ndarray, x_lin: np.ndarray, dt: float) -> _Solution | None:
+        """One QP with the end rows linearised at ``x_lin``; None if OSQP fails."""
+        n, w_max = self.spec.n_wheels, self.spec.motor.max_speed
+        g1 = self._g1 / dt
+        e0, d = self._expansion(x_lin)
+        slack = _TIGHTEN * (1.0 + np.abs(e0))
+        # Row by row, A x <= u: g0(q) + G1 (x − q)/T; e0 + D (x − x_lin) + G1 (x − q)/T; e0 + D (x − x_lin).
+        a = np.vstack([self._jr, g1, d + g1, d])
+        upper = np.concatenate(
+            [
+                np.full(n, w_max),
+                -g0q + g1 @ q,
+                -e0 + d @ x_lin + g1 @ q - slack,
+                -e0 + d @ x_lin - slack,
+            ]
+        )
+        lower = np.concatenate([np.full(n, -w_max), np.full(len(upper) - n, -np.inf)])
+        prob = self._problem(a)
+        prob.update(q=-qc, l=lower, u=upper)
+        res = prob.solve(raise_error=False)  # a failure falls back, in _one
+        self.qp_stats["osqp"] += 1
+        x = res.x
+        if res.info.status_val not in _SOLVED or x is None or not np.all(np.isfinite(x)):
+            return None
+        k = int(np.argmax(np.abs(res.y) * np.linalg.norm(a, axis=1)))
+        return _Solution(np.asarray(x, dtype=float), k)
 
     # ------------------------------------------------------------ one robot
-    def _one(self, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float) -> tuple:
-        """(q_next, λ, σ, binding, wheel, infeasible) for one sanitized robot state."""
+    def _one(self, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float) -> _Plan:
+        """The plan for one sanitized robot state."""
         # λ and σ of the command, as every shield reports them (σ of the λ-scaled command).
         lam = float(velocity_reserve(self.spec, qc))
         xi = (qc * min(1.0, lam) - q) / dt
         g0, g1 = constraint_values(self.spec, q, xi, self.margins, w)
         if not (np.all(g0 <= 0) and np.all(np.isfinite(g1))):
             return self._fallback(q, w, qc, dt, infeasible=True)
+        if float(velocity_reserve(self.spec, q)) < _OUTSIDE:
+            return self._fallback(q, w, qc, dt, infeasible=False)  # past the speed limit: its pull back in
         rising = g1 > 0
         sigma = float(np.min(np.maximum(-g0[rising] / g1[rising], 0.0))) if np.any(rising) else math.inf
-        if lam >= 1.0 and sigma >= 1.0:
-            self.stats["passed"] += 1  # already feasible: its own projection
-            return qc.copy(), lam, sigma, 0, -1, False
-        prob = self._problem(dt)
-        lower, upper = self._bounds(g0, q, dt)
-        prob.update(q=-qc, l=lower, u=upper)
-        res = prob.solve(raise_error=False)  # a failure falls back, below
-        self.stats["solves"] += 1
-        x = res.x
-        if res.info.status_val not in _SOLVED or x is None or not np.all(np.isfinite(x)):
+        if lam >= 1.0 and sigma >= 1.0 and self._end_holds(q, qc, dt):
+            self.stats["passed"] += 1  # already feasible at both ends: its own projection
+            return _Plan(qc.copy(), lam, sigma, 0, -1, False)
+        sol = self._iterate(q, g0, qc, dt)
+        if sol is None:
             return self._fallback(q, w, qc, dt, infeasible=False)
-        x = self._clamp(q, np.asarray(x, dtype=float), g0, dt)
-        k = int(np.argmax(np.abs(res.y) * self._row_norms(dt)))
-        return x, lam, sigma, int(self._kind[k]), int(self._wheel[k]), False
+        self.stats["solves"] += 1
+        x, row = self._clamp(q, sol.twist, g0, dt), sol.row
+        if not self._end_holds(q, x, dt):
+            x, row = self._shrink(q, x, dt)
+        return _Plan(x, lam, sigma, int(self._kind[row]), int(self._wheel[row]), False)
 
-    def _fallback(self, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float, infeasible: bool) -> tuple:
-        """The reserve shield's step: it brakes where the state already violates a limit."""
+    def _iterate(self, q: np.ndarray, g0q: np.ndarray, qc: np.ndarray, dt: float) -> _Solution | None:
+        """Up to :data:`LINEARISATIONS` QPs, each linearising the end rows at the last solution (first at q)."""
+        sol, x_lin = None, q
+        for _ in range(LINEARISATIONS):
+            new = self._solve(q, g0q, qc, x_lin, dt)
+            if new is None:
+                return sol  # the last solution, if any: the exact check and the shrink still apply
+            sol = new
+            if self._end_holds(q, self._clamp(q, sol.twist, g0q, dt), dt):
+                break
+            x_lin = sol.twist
+        return sol
+
+    def _shrink(self, q: np.ndarray, x: np.ndarray, dt: float) -> _Solution:
+        """The reserve shield's end-of-period bisection on q + s (x − q); returns the step and the worst end row."""
+        self.qp_stats["shrunk"] += 1
+        n = self.spec.n_wheels
+        g0, g1 = constraint_values(self.spec, x, (x - q) / dt, self.margins, mechanics.wheel_speeds(self.spec, x))
+        which, k = np.unravel_index(int(np.argmax(np.stack([g0 + g1, g0]))), (2, 5 * n))
+        row = n + 5 * n * (1 + int(which)) + int(k)  # in the stacked order: end rows with ξ, then held
+        lo, hi = 0.0, 1.0  # s = 0 (stay at q) holds at a feasible state; lo only ever moves to an s that holds
+        for _ in range(_END_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self._end_holds(q, q + mid * (x - q), dt) else (lo, mid)
+        return _Solution(q + lo * (x - q), row)
+
+    def _fallback(self, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float, infeasible: bool) -> _Plan:
+        """The reserve shield's step: recovery where the state violates a limit, the pull back into the polytope."""
         self.stats["fallbacks"] += 1
-        rep = (ref := self.reserve.filter(q, w, qc, dt)).report
-        return ref.twist, rep.lam, rep.sigma, rep.binding, rep.binding_wheel, infeasible or rep.state_infeasible
-
-    def _row_norms(self, dt: float) -> np.ndarray:
-        cache = self.__dict__.setdefault("_norms", {})
-        if dt not in cache:
-            cache[dt] = np.linalg.norm(self._matrix(dt), axis=1)
-        return cache[dt]
+        rep = (ref := self.reserve.filter(q, w, qc, dt)).report  # one robot: the report holds scalars
+        return _Plan(
+            ref.twist,
+            float(rep.lam),
+            float(rep.sigma),
+            int(rep.binding),
+            int(rep.binding_wheel),
+            infeasible or bool(rep.state_infeasible),
+        )
 
     def _clamp(self, q: np.ndarray, x: np.ndarray, g0: np.ndarray, dt: float) -> np.ndarray:
         """Remove the solver's last ~1e-9 of violation: scale ξ by its σ (< 1 only by a hair), then λ."""
@@ -197,12 +317,13 @@ class QPShield:
         batch = q.ndim == 2
         qs, ws, qcs = (q, w, qc) if batch else (q[None], w[None], qc[None])
         # A non-finite state was sanitized to rest; finish() then commands the stop.
-        out = [self._one(qk, wk, qck, dt) for qk, wk, qck in zip(qs, ws, qcs, strict=True)]
-        cols = list(zip(*out, strict=True))
-        q_next = np.array(cols[0], dtype=float).reshape(qs.shape)
-        lam, sigma = np.array(cols[1], dtype=float), np.array(cols[2], dtype=float)
-        binding, wheel = np.array(cols[3], dtype=int), np.array(cols[4], dtype=int)
-        infeasible = np.array(cols[5], dtype=bool)
+        plans = [self._one(qk, wk, qck, dt) for qk, wk, qck in zip(qs, ws, qcs, strict=True)]
+        q_next = np.array([p.twist for p in plans], dtype=float).reshape(qs.shape)
+        lam = np.array([p.lam for p in plans], dtype=float)
+        sigma = np.array([p.sigma for p in plans], dtype=float)
+        binding = np.array([p.binding for p in plans], dtype=int)
+        wheel = np.array([p.wheel for p in plans], dtype=int)
+        infeasible = np.array([p.infeasible for p in plans], dtype=bool)
         if not batch:
             q_next, lam, sigma, binding, wheel, infeasible = (
                 a[0] for a in (q_next, lam, sigma, binding, wheel, infeasible)

@@ -1,4 +1,4 @@
-"""QPShield: a feasible, minimum-norm projection onto the reserve shield's set, and a working shield."""
+"""QPShield: a feasible projection onto the reserve shield's set (both ends of the period), and a working shield."""
 
 from __future__ import annotations
 
@@ -9,11 +9,24 @@ import numpy as np
 import pytest
 
 import kiwi_env  # noqa: F401  (registers the envs)
-from shields import BINDING_NAMES, ReserveShield, acceleration_reserve, make_shield, velocity_reserve
+from kiwi_model import mechanics
+from kiwi_model.generate import random_robots
+from kiwi_tools.stress import RolloutTask, run_rollout
+from shields import (
+    BINDING_NAMES,
+    ReserveShield,
+    acceleration_reserve,
+    make_shield,
+    shield_margins,
+    velocity_reserve,
+)
 from shields.qp import QPShield
+from shields.reserve import constraint_values
 
 DT = 0.02
 ROBOTS = ["kiwi", "kiwi_tall", "omni4"]
+#: Generated robots (3-6 wheels, CoG offsets, torque- or grip-bound motors): the QP must hold on any spec.
+RANDOM = random_robots(0, 6)
 
 
 def _states(spec, rng, count, scale=0.5):
@@ -135,3 +148,66 @@ def test_env_steps_with_the_qp_shield():
         if terminated or truncated:
             obs, _ = env.reset()
     env.close()
+
+
+def _worst_row(spec, margins, q, w, x, dt):
+    """The largest of the reserve shield's rows for the step q -> x: at q with ξ, at x with ξ and with none."""
+    xi = (x - q) / dt
+    g0, g1 = constraint_values(spec, q, xi, margins, w)
+    e0, e1 = constraint_values(spec, x, xi, margins, mechanics.wheel_speeds(spec, x))
+    return float(max(np.max(g0 + g1), np.max(e0), np.max(e0 + e1)))
+
+
+def _corner_commands(spec, rng, count):
+    """What the env sends under random corner actions: each axis at ±its top speed (λ of the unit axis)."""
+    top = np.array([velocity_reserve(spec, e) for e in np.eye(3)])
+    return (rng.integers(0, 2, size=(count, 3)) * 2.0 - 1.0) * top * rng.choice([0.3, 1.0], (count, 1))
+
+
+@pytest.mark.parametrize("spec", [pytest.param(s, id=s.name) for s in RANDOM])
+def test_output_holds_the_reserve_rows_at_both_ends_of_the_period(spec):
+    # The rows the reserve shield enforces, with the shield's margins: at the current twist with the
+    # planned ξ, and at the next twist both with ξ applied and with none (docs/model.md).
+    qp = QPShield(spec)
+    assert qp.margins == shield_margins(spec)
+    rng = np.random.default_rng(4)
+    q, qc = _states(spec, rng, 120)
+    qc[::2] = _corner_commands(spec, rng, 60)
+    checked = 0
+    for qk, qck in zip(q, qc, strict=True):
+        res = qp.filter(qk, None, qck, DT)
+        assert velocity_reserve(spec, res.twist) >= 1 - 1e-9
+        if res.report.state_infeasible:
+            continue  # the reserve shield's recovery: nothing is feasible from here
+        checked += 1
+        w = mechanics.wheel_speeds(spec, qk)
+        assert _worst_row(spec, qp.margins, qk, w, res.twist, DT) <= 1e-7, (qk, qck, res.twist)
+    assert checked > 60
+    assert qp.stats["solves"] > 20
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_spinning_plan_holds_at_the_end_of_the_period(robot, request):
+    # Spinning with a corner command: the projection keeps most of the yaw rate, and the velocity
+    # terms and the torque-speed line at the next twist are what a plan checked only at q breaks.
+    spec = request.getfixturevalue(robot)
+    qp = QPShield(spec)
+    top = np.array([velocity_reserve(spec, e) for e in np.eye(3)])
+    q = np.array([0.06, 0.0, -0.6 * top[2]])
+    for sign in ([1, 1, 1], [-1, -1, -1], [-1, 1, 1], [1, -1, -1]):
+        res = qp.filter(q, None, np.array(sign) * top, DT)
+        assert _worst_row(spec, qp.margins, q, mechanics.wheel_speeds(spec, q), res.twist, DT) <= 1e-7
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_closed_loop_never_tips_or_slides_where_reserve_does_not(robot, request):
+    # kiwi stress's protocol at a small size: corner actions redrawn every step through both shields
+    # (the same action stream), clean encoders; sliding counted away from wall crashes.
+    spec = request.getfixturevalue(robot)
+    rows = {
+        name: run_rollout(RolloutTask(0, ROBOTS.index(robot), spec, name, 1, "clean", 300, 0))
+        for name in ("reserve", "qp")
+    }
+    assert rows["qp"].tipovers == 0
+    assert rows["qp"].sliding_free_steps <= 2 * rows["reserve"].sliding_free_steps
