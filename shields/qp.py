@@ -15,12 +15,15 @@ with the rows ``[tipover, slip+, slip−, τ_hi, τ_lo] × n`` of
 constant matrix G1. The first two rows are linear in q_next. The end rows
 are not: g0 holds the velocity terms (ω × v, ω² c, quadratic in the twist)
 and the torque–speed line at the new wheel speeds (piecewise linear). They
-are solved by sequential linearisation: g0(q_next) is replaced by its
-first-order expansion at the current iterate (central differences, exact for
-the quadratic terms; a kink of the torque envelope is averaged), tightened
-by a hair, and the QP is solved again from the new solution, at most
-:data:`LINEARISATIONS` times, until the exact rows hold at its solution.
-The first expansion is at the current twist q.
+are solved by sequential linearisation over a working set: the first QP
+holds the start rows only; each end row its solution breaks joins the QP,
+with g0(q_next) replaced by its first-order expansion at the last solution
+(central differences, exact for the quadratic terms; a kink of the torque
+envelope is averaged) and tightened by a hair, and the QP is solved again,
+at most :data:`LINEARISATIONS` times in all, until the exact end rows hold
+at its solution. (Every end row in every QP costs OSQP's ADMM several
+times the iterations for no better answer: an end row and its start row are
+nearly parallel.)
 
 Whatever the iterations reach, the result is then checked against the exact
 rows, as the reserve shield checks its own step: the solver's last ~1e-9
@@ -44,9 +47,9 @@ polytope, or the first solve fails, it takes the reserve shield's step
 itself (its coasting recovery, its pull back into the polytope, its
 scaling).
 
-One persistent OSQP problem (the matrix's values change with each
-linearisation, its pattern never), warm-started, polished, solved to tight
-tolerances.
+OSQP solves each QP, polished and to tight tolerances; one call's QPs
+share one problem (set up per call, so the answer depends on the call's
+inputs alone), each warm-started from the last.
 """
 
 from __future__ import annotations
@@ -102,18 +105,27 @@ class _Plan(NamedTuple):
     infeasible: bool
 
 
+class _EndRows(NamedTuple):
+    """What one QP of a call is built from: the rows at the start, and which end rows it holds where."""
+
+    g0q: np.ndarray  # (5n,) g0 at the current twist (its measured wheel speeds)
+    x_lin: np.ndarray  # (3,) the twist the end rows are linearised at
+    working: np.ndarray  # (10n,) bool: the end rows in the QP (with ξ, then held), in the stacked order
+
+
 class _Solution(NamedTuple):
-    """The last QP's solution and the row (index into the stacked rows) that pushes hardest on it."""
+    """A QP's solution, the row (index into the stacked rows) that pushes hardest on it, and its problem."""
 
     twist: np.ndarray
     row: int
+    problem: osqp.OSQP
 
 
 class QPShield:
     """Projection of the command onto the reserve shield's feasible set at both ends of the period (OSQP).
 
     Same protocol as every shield (:class:`shields.base.Shield`); a batch is
-    solved robot by robot through the one persistent problem. The report's
+    solved robot by robot, each robot exactly as alone. The report's
     ``lam`` and ``sigma`` are those of the command (as every shield reports
     them), ``binding`` is the constraint that pushes hardest on the solution
     (largest ``|y_i| ‖A_i‖`` of the OSQP duals), or the end row that failed
@@ -152,7 +164,6 @@ class QPShield:
         # Stacked rows: n wheel speeds, then the 5n rows at the start, with ξ at the end, held at the end.
         self._kind = np.array([_WHEEL_SPEED] * n + [k for _ in range(3) for k in kinds for _ in range(n)])
         self._wheel = np.tile(np.arange(n), 1 + 3 * len(_BLOCKS))
-        self._prob: osqp.OSQP | None = None
         self.stats = {"solves": 0, "fallbacks": 0, "passed": 0}
         self.qp_stats = {"osqp": 0, "shrunk": 0}
 
@@ -160,6 +171,11 @@ class QPShield:
         return f"QPShield({self.spec.name or 'robot'}, {self.margins})"
 
     # ------------------------------------------------------------ the rows
+    def _end_values(self, q: np.ndarray, x: np.ndarray, dt: float) -> np.ndarray:
+        """Every row at the end twist x, with ξ = (x − q)/T applied then held with none: (10n,), stacked order."""
+        g0, g1 = constraint_values(self.spec, x, (x - q) / dt, self.margins, mechanics.wheel_speeds(self.spec, x))
+        return np.concatenate([g0 + g1, g0])
+
     def _end_holds(self, q: np.ndarray, x: np.ndarray, dt: float) -> bool:
         """The reserve shield's end-of-period test of the step q -> x: every row at x, with ξ and with none, <= 0.
 
@@ -167,8 +183,7 @@ class QPShield:
         enforces them in closed form (σ and λ scaling, to rounding, as the
         reserve shield does), and they hold on the whole segment from q to x.
         """
-        g0, g1 = constraint_values(self.spec, x, (x - q) / dt, self.margins, mechanics.wheel_speeds(self.spec, x))
-        return not ((g0 > 0).any() or (g0 + g1 > 0).any())
+        return not (self._end_values(q, x, dt) > 0).any()
 
     def _expansion(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """g0 at the twist x (envelope at its own wheel speeds) and its Jacobian D = ∂g0/∂x, (5n,) and (5n, 3)."""
@@ -181,43 +196,45 @@ class QPShield:
 
     # ------------------------------------------------------------ the problem
     def _problem(self, a: np.ndarray) -> osqp.OSQP:
-        """The persistent OSQP problem with constraint matrix ``a`` (dense pattern, set up once)."""
-        if self._prob is None:
-            m = a.shape[0]
-            pattern = sparse.csc_matrix(
-                (a.flatten(order="F"), np.tile(np.arange(m), 3), np.arange(4) * m), shape=a.shape
-            )
-            self._prob = osqp.OSQP()
-            self._prob.setup(
-                sparse.triu(sparse.eye(3), format="csc"),
-                np.zeros(3),
-                pattern,
-                np.full(m, -np.inf),
-                np.full(m, np.inf),
-                **_OSQP_SETTINGS,
-            )
-        else:
-            self._prob.update(Ax=a.flatten(order="F"))
-        return self._prob
+        """A new OSQP problem with constraint matrix ``a`` (dense pattern) for one call's solves.
 
-    def _solve(self, q: np.ndarray, g0q: np.ndarray, qc: np.ndarray, x_lin: np.ndarray, dt: float) -> _Solution | None:
-        """One QP with the end rows linearised at ``x_lin``; None if OSQP fails."""
+        Each call sets up its own (≈ 0.1 ms, a small part of a solve), so its
+        answer depends on its inputs alone: a batch gives each robot exactly
+        what it gets alone, and a repeated call the same bits. Within the call
+        each linearisation only updates the matrix's values, and each solve is
+        warm-started from the last.
+        """
+        m = a.shape[0]
+        pattern = sparse.csc_matrix((a.flatten(order="F"), np.tile(np.arange(m), 3), np.arange(4) * m), shape=a.shape)
+        prob = osqp.OSQP()
+        prob.setup(
+            sparse.triu(sparse.eye(3), format="csc"),
+            np.zeros(3),
+            pattern,
+            np.full(m, -np.inf),
+            np.full(m, np.inf),
+            **_OSQP_SETTINGS,
+        )
+        return prob
+
+    def _solve(
+        self, prob: osqp.OSQP | None, q: np.ndarray, qc: np.ndarray, rows: _EndRows, dt: float
+    ) -> _Solution | None:
+        """One QP, its working end rows linearised at ``rows.x_lin`` (on ``prob``, or a new one); None if OSQP fails."""
         n, w_max = self.spec.n_wheels, self.spec.motor.max_speed
         g1 = self._g1 / dt
+        x_lin = rows.x_lin
         e0, d = self._expansion(x_lin)
         slack = _TIGHTEN * (1.0 + np.abs(e0))
         # Row by row, A x <= u: g0(q) + G1 (x − q)/T; e0 + D (x − x_lin) + G1 (x − q)/T; e0 + D (x − x_lin).
         a = np.vstack([self._jr, g1, d + g1, d])
-        upper = np.concatenate(
-            [
-                np.full(n, w_max),
-                -g0q + g1 @ q,
-                -e0 + d @ x_lin + g1 @ q - slack,
-                -e0 + d @ x_lin - slack,
-            ]
-        )
+        end = np.concatenate([-e0 + d @ x_lin + g1 @ q - slack, -e0 + d @ x_lin - slack])
+        upper = np.concatenate([np.full(n, w_max), -rows.g0q + g1 @ q, np.where(rows.working, end, np.inf)])
         lower = np.concatenate([np.full(n, -w_max), np.full(len(upper) - n, -np.inf)])
-        prob = self._problem(a)
+        if prob is None:
+            prob = self._problem(a)
+        else:
+            prob.update(Ax=a.flatten(order="F"))
         prob.update(q=-qc, l=lower, u=upper)
         res = prob.solve(raise_error=False)  # a failure falls back, in _one
         self.qp_stats["osqp"] += 1
@@ -225,7 +242,7 @@ class QPShield:
         if res.info.status_val not in _SOLVED or x is None or not np.all(np.isfinite(x)):
             return None
         k = int(np.argmax(np.abs(res.y) * np.linalg.norm(a, axis=1)))
-        return _Solution(np.asarray(x, dtype=float), k)
+        return _Solution(np.asarray(x, dtype=float), k, prob)
 
     # ------------------------------------------------------------ one robot
     def _one(self, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float) -> _Plan:
@@ -253,30 +270,29 @@ class QPShield:
         return _Plan(x, lam, sigma, int(self._kind[row]), int(self._wheel[row]), False)
 
     def _iterate(self, q: np.ndarray, g0q: np.ndarray, qc: np.ndarray, dt: float) -> _Solution | None:
-        """Up to :data:`LINEARISATIONS` QPs, each linearising the end rows at the last solution (first at q)."""
-        sol, x_lin = None, q
+        """Up to :data:`LINEARISATIONS` QPs; the end rows that failed join the working set, all linearised anew."""
+        sol, rows = None, _EndRows(g0q, q, np.zeros(2 * g0q.size, dtype=bool))
         for _ in range(LINEARISATIONS):
-            new = self._solve(q, g0q, qc, x_lin, dt)
+            new = self._solve(sol and sol.problem, q, qc, rows, dt)
             if new is None:
                 return sol  # the last solution, if any: the exact check and the shrink still apply
             sol = new
-            if self._end_holds(q, self._clamp(q, sol.twist, g0q, dt), dt):
+            failed = self._end_values(q, self._clamp(q, sol.twist, g0q, dt), dt) > 0
+            if not failed.any():
                 break
-            x_lin = sol.twist
+            rows = _EndRows(g0q, sol.twist, rows.working | failed)
         return sol
 
-    def _shrink(self, q: np.ndarray, x: np.ndarray, dt: float) -> _Solution:
+    def _shrink(self, q: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, int]:
         """The reserve shield's end-of-period bisection on q + s (x − q); returns the step and the worst end row."""
         self.qp_stats["shrunk"] += 1
-        n = self.spec.n_wheels
-        g0, g1 = constraint_values(self.spec, x, (x - q) / dt, self.margins, mechanics.wheel_speeds(self.spec, x))
-        which, k = np.unravel_index(int(np.argmax(np.stack([g0 + g1, g0]))), (2, 5 * n))
-        row = n + 5 * n * (1 + int(which)) + int(k)  # in the stacked order: end rows with ξ, then held
+        # The worst end row, in the stacked order (after the n wheel speeds and the 5n start rows).
+        row = 6 * self.spec.n_wheels + int(np.argmax(self._end_values(q, x, dt)))
         lo, hi = 0.0, 1.0  # s = 0 (stay at q) holds at a feasible state; lo only ever moves to an s that holds
         for _ in range(_END_BISECTIONS):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if self._end_holds(q, q + mid * (x - q), dt) else (lo, mid)
-        return _Solution(q + lo * (x - q), row)
+        return q + lo * (x - q), row
 
     def _fallback(self, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float, infeasible: bool) -> _Plan:
         """The reserve shield's step: recovery where the state violates a limit, the pull back into the polytope."""

@@ -114,9 +114,9 @@ def test_batch_matches_one_at_a_time(kiwi_tall):
     batch = QPShield(kiwi_tall).filter(q, None, qc, DT)
     one = QPShield(kiwi_tall)
     assert batch.twist.shape == (12, 3) and batch.wheel_setpoints.shape == (12, 3)
-    for k in range(12):
+    for k in (*range(12), 3, 0):  # each robot's answer is its own alone, whatever was solved before
         r = one.filter(q[k], None, qc[k], DT)
-        np.testing.assert_allclose(r.twist, batch.twist[k], atol=1e-7)
+        np.testing.assert_array_equal(r.twist, batch.twist[k])
         assert r.report.binding == batch.report.binding[k]
 
 
