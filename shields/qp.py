@@ -164,6 +164,8 @@ class QPShield:
         # Stacked rows: n wheel speeds, then the 5n rows at the start, with ξ at the end, held at the end.
         self._kind = np.array([_WHEEL_SPEED] * n + [k for _ in range(3) for k in kinds for _ in range(n)])
         self._wheel = np.tile(np.arange(n), 1 + 3 * len(_BLOCKS))
+        self._cost = sparse.triu(sparse.eye(3), format="csc")  # ½‖x‖² (the −q_c·x part is set per call)
+        self._algebra = osqp.default_algebra()
         self.stats = {"solves": 0, "fallbacks": 0, "passed": 0}
         self.qp_stats = {"osqp": 0, "shrunk": 0}
 
@@ -206,15 +208,8 @@ class QPShield:
         """
         m = a.shape[0]
         pattern = sparse.csc_matrix((a.flatten(order="F"), np.tile(np.arange(m), 3), np.arange(4) * m), shape=a.shape)
-        prob = osqp.OSQP()
-        prob.setup(
-            sparse.triu(sparse.eye(3), format="csc"),
-            np.zeros(3),
-            pattern,
-            np.full(m, -np.inf),
-            np.full(m, np.inf),
-            **_OSQP_SETTINGS,
-        )
+        prob = osqp.OSQP(algebra=self._algebra)  # named: the default is looked up by trying imports, every time
+        prob.setup(self._cost, np.zeros(3), pattern, np.full(m, -np.inf), np.full(m, np.inf), **_OSQP_SETTINGS)
         return prob
 
     def _solve(
