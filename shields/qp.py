@@ -70,7 +70,7 @@ from shields.reserve import Margins, ReserveShield, constraint_values, velocity_
 
 __all__ = ["LINEARISATIONS", "QPShield"]
 
-#: Most QP solves per call, each with the end rows linearised at the previous solution.
+#: Most QP solves per call: the first holds the start rows; each next one adds the end rows the last broke.
 LINEARISATIONS = 4
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")

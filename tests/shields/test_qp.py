@@ -97,6 +97,15 @@ def test_infeasible_state_falls_back_to_braking(kiwi):
     assert np.linalg.norm(res.twist) <= np.linalg.norm(q)
 
 
+def test_state_past_the_speed_limit_takes_the_reserve_pull_back_in(kiwi_tall):
+    # An odometry reading outside the wheel-speed polytope: the reserve shield's pull back in, step for step.
+    top = velocity_reserve(kiwi_tall, np.array([1.0, 0.0, 0.0]))
+    q, qc = np.array([1.02 * top, 0.0, 0.0]), np.array([top, 0.3, 0.0])
+    res, ref = QPShield(kiwi_tall).filter(q, None, qc, DT), ReserveShield(kiwi_tall).filter(q, None, qc, DT)
+    np.testing.assert_array_equal(res.twist, ref.twist)
+    assert velocity_reserve(kiwi_tall, res.twist) > velocity_reserve(kiwi_tall, q)
+
+
 def test_non_finite_inputs_never_return_nan(kiwi_tall):
     qp = QPShield(kiwi_tall)
     for q, qc in [
