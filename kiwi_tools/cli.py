@@ -33,6 +33,7 @@ FORWARDED: dict[str, tuple[str, str]] = {
     "curves": ("kiwi_tools.curves", "learning curves over seeds from training records"),
     "video": ("kiwi_tools.video", "record a video of an episode, headless"),
     "render": ("kiwi_env.render", "render one frame of an episode to a PNG"),
+    "export-policy": ("agents.export_policy", "convert an SB3 zip you trust into weights that load without unpickling"),
 }
 
 

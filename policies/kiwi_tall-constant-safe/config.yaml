@@ -36,3 +36,6 @@ run:
   robot: kiwi_tall
   env: KiwiDrive-v0
   seed: 1
+  sb3_zip: model.zip
+  weights: policy.safetensors
+  weights_sha256: 42e28f51d853447eed0efe7b5d7bf6b3d16b1a32d43e9f2d12e5cdc1af48ffef

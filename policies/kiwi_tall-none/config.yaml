@@ -36,3 +36,6 @@ run:
   robot: kiwi_tall
   env: KiwiDrive-v0
   seed: 1
+  sb3_zip: model.zip
+  weights: policy.safetensors
+  weights_sha256: ed389eb8062ff2db357d43caee165714573b1bfe0ee156374f0da53cb26fbaa8

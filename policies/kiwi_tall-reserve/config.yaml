@@ -36,3 +36,6 @@ run:
   robot: kiwi_tall
   env: KiwiDrive-v0
   seed: 1
+  sb3_zip: model.zip
+  weights: policy.safetensors
+  weights_sha256: 41bab5c2a07eb31788c80c9d90b7335da22c8bd19e428574a0ff9878ef4434e1
