@@ -7,4 +7,4 @@ import json
 from agents.evaluate.policy import evaluate_model
 
 if __name__ == "__main__":  # pragma: no cover
-    print(json.dumps(evaluate_model("policies/kiwi_tall-reserve/model.zip", 5), indent=1))
+    print(json.dumps(evaluate_model("policies/kiwi_tall-reserve", 5), indent=1))

@@ -10,6 +10,13 @@ The robot and shield default to the ones the policy was trained with (read
 from the ``config.yaml`` beside the model, as ``kiwi train`` writes it), else
 ``kiwi_tall`` and ``reserve``; pass ``--shield`` to run a policy through
 another shield.
+
+MODEL is a policy folder (``policy.safetensors`` and the ``config.yaml`` that
+rebuilds its network and records its SHA-256), its ``policy.safetensors``, or
+the ``model.zip`` beside them, which is then not opened. Any other SB3 zip is
+refused when it holds pickled objects (unpickling runs any code they carry):
+convert one you trust with ``kiwi export-policy ZIP --trust-pickle``, or pass
+``--trust-pickle`` to load it with SB3 anyway (a warning).
 """
 
 from __future__ import annotations
@@ -32,18 +39,21 @@ def add_parser(sub: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("model", metavar="MODEL", help="a model.zip written by kiwi train")
+    p.add_argument("model", metavar="MODEL", help="a policy folder, its policy.safetensors or model.zip (kiwi train)")
     p.add_argument("--episodes", type=int, default=100, help="seeded episodes (default 100)")
     p.add_argument("--robot", default=None, help="robot preset or YAML path (default: as trained)")
     p.add_argument("--shield", default=None, help="shield (default: as trained)")
     p.add_argument("--env", default=None, help="environment id (default: as trained)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
     p.add_argument("--json", default=None, metavar="PATH", help="also write the result as JSON")
+    p.add_argument(
+        "--trust-pickle", action="store_true", help="load an SB3 zip that holds pickles (runs any code it carries)"
+    )
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
-    r = evaluate_model(args.model, args.episodes, args.robot, args.shield, args.env, args.seed)
+    r = evaluate_model(args.model, args.episodes, args.robot, args.shield, args.env, args.seed, args.trust_pickle)
     print(format_result(r))
     if args.json:
         write_json(Path(args.json), r)

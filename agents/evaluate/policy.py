@@ -6,24 +6,11 @@ from pathlib import Path
 from typing import Any
 
 from agents.choices import check_choices, require_cli
+from agents.policy_io import load_policy, policy_path, trained_with
 from agents.train.episodes import evaluate_policy, make_env
-from kiwi_model.config import ConfigError, parse_yaml
+from kiwi_model.config import ConfigError
 
 __all__ = ["evaluate_model", "format_result", "trained_with"]
-
-
-def trained_with(model: str | Path) -> dict[str, Any]:
-    """The ``run`` block (robot, shield, env, seed) and ``shield_params`` of the config.yaml beside ``model``, or {}."""
-    cfg = Path(model).with_name("config.yaml")
-    if not cfg.is_file():
-        return {}
-    data = parse_yaml(cfg.read_text(), str(cfg)) or {}
-    if not isinstance(data, dict):
-        return {}
-    run = data.get("run")
-    meta = dict(run) if isinstance(run, dict) else {}
-    meta["shield_params"] = data.get("shield_params") or {}
-    return meta
 
 
 def evaluate_model(
@@ -33,13 +20,20 @@ def evaluate_model(
     shield: str | None = None,
     env_id: str | None = None,
     seed: int = 0,
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
-    """Load a PPO zip and evaluate it (see :func:`agents.train.evaluate_policy`)."""
-    import torch
-    from stable_baselines3 import PPO
+    """Load a policy (:func:`agents.policy_io.load_policy`) and evaluate it (see :func:`agents.train.evaluate_policy`).
 
-    path = Path(model)
-    require_cli(path.is_file(), "MODEL", f"{path} not found; give a model.zip written by kiwi train", "kiwi evaluate")
+    Args:
+        model: a policy folder, its ``policy.safetensors`` or ``model.zip``, or another SB3 zip.
+        episodes: seeded episodes, episode i reset with seed ``seed + i``.
+        robot, shield, env_id: default: as trained (the config.yaml beside the model).
+        seed: seed of the first episode.
+        trust_pickle: load an SB3 zip that holds pickles (``--trust-pickle``); refused otherwise.
+    """
+    import torch
+
+    path = policy_path(model, "kiwi evaluate", "MODEL")
     require_cli(episodes > 0, "--episodes", f"must be > 0, got {episodes}", "kiwi evaluate")
     meta = trained_with(path)
     robot = robot or meta.get("robot", "kiwi_tall")
@@ -49,7 +43,7 @@ def evaluate_model(
     env_id = env_id or meta.get("env", "KiwiDrive-v0")
     check_choices(shield, env_id, robot, "kiwi evaluate")
     torch.set_num_threads(1)
-    policy = PPO.load(path, device="cpu")
+    policy = load_policy(path, "kiwi evaluate", "MODEL", trust_pickle)
     env = make_env(robot, shield, env_id, shield_params=params)
     want, got = policy.observation_space.shape, env.observation_space.shape
     if want != got:
@@ -64,7 +58,7 @@ def evaluate_model(
         result = evaluate_policy(policy, env, episodes, seed)
     finally:
         env.close()
-    return {"model": str(path), "robot": robot, "shield": shield, "env": env_id, **result}
+    return {"model": str(Path(model)), "robot": robot, "shield": shield, "env": env_id, **result}
 
 
 def format_result(r: dict[str, Any]) -> str:

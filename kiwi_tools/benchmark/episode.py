@@ -36,14 +36,21 @@ def _env(task: Task) -> Any:
 
 
 class _PPOAgent:
-    """A trained stable-baselines3 policy, acting deterministically."""
+    """A trained stable-baselines3 policy, acting deterministically.
+
+    Loaded from its safe weights (:func:`agents.policy_io.load_policy`); an SB3 zip
+    holding pickles is refused, and the benchmark has no flag to trust one: a
+    ``ppo:PATH`` can come from a shared YAML, so convert a zip you trust first
+    (``kiwi export-policy``).
+    """
 
     def __init__(self, path: str) -> None:
         import torch
-        from stable_baselines3 import PPO
+
+        from agents.policy_io import load_policy
 
         torch.set_num_threads(1)
-        self.model = PPO.load(path, device="cpu")
+        self.model = load_policy(path, "kiwi benchmark", "agents", trust_pickle=False, flag=None)
 
     def reset(self) -> None:
         """Policies are memoryless here."""
