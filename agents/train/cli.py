@@ -8,12 +8,18 @@ rl-zoo3's names, loaded strictly into :class:`TrainConfig`).
 Outputs in ``--out`` (default ``runs/ROBOT-SHIELD-sSEED``), small enough to
 ship:
 
+``policy.safetensors``
+    the final policy's weights (tensors only: loading them runs no code);
+    ``kiwi evaluate`` and ``kiwi benchmark --agent ppo:PATH`` take the folder,
+    this file or the ``model.zip`` beside it, and rebuild the network from
+    ``config.yaml``.
 ``model.zip``
-    the final policy (loads with ``PPO.load``; ``kiwi evaluate`` and
-    ``kiwi benchmark --agent ppo:PATH`` take it).
+    the same policy in SB3's format, for SB3's own tools (``PPO.load``); its
+    pickles are not read by kiwi.
 ``config.yaml``
     the effective training config plus the command's robot, shield, env,
-    seed and timesteps: enough to rerun.
+    seed and timesteps: enough to rerun, and to rebuild the network; its
+    ``run`` block records the weights' SHA-256, checked on every load.
 ``safety_record.json``
     cumulative tipovers, sliding-wheel steps and collisions counted from
     ``info`` over every training step, and the wall time and steps/s.
@@ -24,6 +30,9 @@ ship:
 TensorBoard logs and checkpoints go to ``--logdir`` (default ``OUT/logs``,
 keep it out of a shipped folder with ``--logdir runs/NAME``); ``--resume``
 continues from the newest checkpoint there, timesteps and records included.
+A checkpoint holds the weights, the optimizer state and the counters, no
+pickle; a checkpoint zip that holds pickles (SB3's ``model.save``, an older
+kiwi train) is refused unless ``--trust-pickle``.
 """
 
 from __future__ import annotations
@@ -55,6 +64,11 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", default=None, help="output folder (default runs/ROBOT-SHIELD-sSEED)")
     p.add_argument("--logdir", default=None, help="TensorBoard logs and checkpoints (default OUT/logs)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --logdir")
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="--resume may load a checkpoint zip that holds pickles (runs any code it carries)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
@@ -72,6 +86,7 @@ def _main(args: argparse.Namespace) -> int:
         logdir=args.logdir,
         resume=args.resume,
         progress_bar=not args.no_progress,
+        trust_pickle=args.trust_pickle,
     )
     ev, tr = rec["final_eval"], rec["training"]
     ttg = "-" if ev["time_to_goal_mean"] is None else f"{ev['time_to_goal_mean']:.3f}"

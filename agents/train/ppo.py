@@ -8,10 +8,18 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import yaml
 
 from agents.choices import check_choices, require_cli
-from agents.jsonio import json_safe, write_json, write_text
+from agents.jsonio import json_safe, write_json
+from agents.policy_files import (
+    SB3_ZIP,
+    WEIGHTS_FILE,
+    check_pickles,
+    load_checkpoint,
+    pickled_entries,
+    save_weights,
+    write_policy_config,
+)
 from agents.train.config import TrainConfig
 from agents.train.episodes import make_env
 from agents.train.features import sb3_policy_kwargs
@@ -27,6 +35,8 @@ TRAIN_SHIELDS: tuple[str, ...] = ("reserve", "constant-safe", "none")
 EVAL_SEED_OFFSET = 1_000_000
 #: a run keeps at least this many checkpoints (checkpoint_freq shrinks for short runs).
 MIN_CHECKPOINTS = 4
+#: what the refusal of a pickled checkpoint suggests instead.
+PICKLED_CHECKPOINT = "kiwi train writes checkpoints without pickles; remove this one to resume from an older one"
 
 
 def checkpoint_interval(cfg: TrainConfig, total: int) -> int:
@@ -36,22 +46,34 @@ def checkpoint_interval(cfg: TrainConfig, total: int) -> int:
     return max(1, min(cfg.checkpoint_freq, total // MIN_CHECKPOINTS))
 
 
-def _resume(logdir: Path, venv: Any, tb: str | None, run: TrainingRun) -> tuple[Any, bool]:
+def _resume(
+    logdir: Path, venv: Any, tb: str | None, run: TrainingRun, cfg: TrainConfig, seed: int, trust_pickle: bool
+) -> tuple[Any, bool]:
     """The newest checkpoint that loads and belongs to this run, restored into ``run``; (None, False) if none.
 
-    A checkpoint of another robot, shield or env is refused (one line); an
+    A checkpoint holds the weights, the optimizer state and the counters, and no
+    pickle (:func:`agents.policy_files.save_checkpoint`): the model around them is
+    built from ``cfg`` as a fresh run builds it. A checkpoint zip that holds pickles
+    (SB3's own ``model.save``, a kiwi train before checkpoints lost them, or a planted
+    file) is refused unless ``trust_pickle``, then loaded with ``PPO.load``. A
+    checkpoint of another robot, shield, env or network is refused (one line); an
     unreadable one (a crash mid-write, a truncated file) is skipped for the next older.
     """
-    from stable_baselines3 import PPO
-
     found = checkpoints(logdir)
     if not found:
         print(f"kiwi train: no checkpoint in {logdir / 'checkpoints'}; starting afresh")
     for ckpt in found:
         try:
             state = json.loads(ckpt.with_suffix(".json").read_text())
-            model = PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
-        except Exception as exc:  # a damaged checkpoint: SB3 and zipfile raise many kinds
+            pickled = pickled_entries(ckpt, "kiwi train", "--resume")
+        except Exception as exc:  # a damaged checkpoint: zipfile and json raise many kinds
+            print(f"kiwi train: skipping unreadable checkpoint {ckpt.name} ({type(exc).__name__}: {exc})")
+            continue
+        if pickled:  # refused before anything is unpickled, unless the user trusts the file
+            check_pickles(ckpt, "kiwi train", "--resume", trust_pickle, instead=PICKLED_CHECKPOINT)
+        try:
+            model = _load_pickled(ckpt, venv, tb) if pickled else _load_checkpoint(ckpt, cfg, venv, seed, tb)
+        except Exception as exc:  # a damaged checkpoint: SB3, torch and zipfile raise many kinds
             print(f"kiwi train: skipping unreadable checkpoint {ckpt.name} ({type(exc).__name__}: {exc})")
             continue
         theirs = state.get("run", {})
@@ -69,6 +91,18 @@ def _resume(logdir: Path, venv: Any, tb: str | None, run: TrainingRun) -> tuple[
     if found:
         print("kiwi train: no readable checkpoint; starting afresh")
     return None, False
+
+
+def _load_checkpoint(ckpt: Path, cfg: TrainConfig, venv: Any, seed: int, tb: str | None) -> Any:
+    model = _new_model(cfg, venv, seed, tb)
+    load_checkpoint(model, ckpt, "kiwi train", "--resume")
+    return model
+
+
+def _load_pickled(ckpt: Path, venv: Any, tb: str | None) -> Any:
+    from stable_baselines3 import PPO
+
+    return PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
 
 
 def _linear(initial: float) -> Any:
@@ -116,8 +150,12 @@ def train(
     resume: bool = False,
     progress_bar: bool = True,
     tensorboard: bool = True,
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
-    """Train PPO through ``shield``; write model.zip, config.yaml, safety_record.json, curves.json.
+    """Train PPO through ``shield``; write policy.safetensors, model.zip, config.yaml, safety_record.json, curves.json.
+
+    ``trust_pickle`` lets ``resume`` load a checkpoint zip that holds pickles (SB3's
+    ``model.save`` format, as kiwi train wrote them before); refused otherwise.
 
     Returns:
         the safety record (as written), with the final evaluation and timing.
@@ -139,10 +177,10 @@ def train(
     venv = DummyVecEnv([env_fn] * cfg.n_envs)
     eval_env = make_env(robot, shield, env_id, shield_params=cfg.shield_params)  # default reward and options
     run = TrainingRun(out, logdir, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET, verbose=not progress_bar)
-    run.identity = {"robot": robot, "shield": shield, "env": env_id}
+    run.identity = {"robot": robot, "shield": shield, "env": env_id, "network": cfg.to_dict()["policy_kwargs"]}
     run.checkpoint_every = checkpoint_interval(cfg, total)
     tb = str(logdir / "tb") if tensorboard else None
-    model, resumed = _resume(logdir, venv, tb, run) if resume else (None, False)
+    model, resumed = _resume(logdir, venv, tb, run, cfg, seed, trust_pickle) if resume else (None, False)
     if model is None:
         model = _new_model(cfg, venv, seed, tb)
     remaining = total - model.num_timesteps
@@ -154,9 +192,13 @@ def train(
             tb_log_name="ppo",
             reset_num_timesteps=not resumed,
         )
-    # The model first, then its config: an interrupted run never pairs an old model with a new config.
-    save_model(model, out / "model.zip")
-    _write_config(out / "config.yaml", cfg, shield, robot, env_id, seed, total)
+    # The model first, then its config: an interrupted run never pairs an old model with a new config
+    # (and the config's SHA-256 of the weights catches one interrupted between the two).
+    save_model(model, out / SB3_ZIP)
+    sha = save_weights(model.policy.state_dict(), out / WEIGHTS_FILE)
+    run_block = {"shield": shield, "robot": robot, "env": env_id, "seed": seed}
+    weights = {"sb3_zip": SB3_ZIP, "weights": WEIGHTS_FILE, "weights_sha256": sha}
+    write_policy_config(out / "config.yaml", {**cfg.to_dict(), "n_timesteps": total}, {**run_block, **weights})
     if not run.curve or run.curve[-1]["timesteps"] != model.num_timesteps:
         run.evaluate(model, model.num_timesteps)
     record = json_safe(_safety_json(run, model.num_timesteps, shield, robot, env_id, seed))
@@ -184,15 +226,3 @@ def _safety_json(run: TrainingRun, t: int, shield: str, robot: str, env_id: str,
         "steps_per_s": round(t / elapsed, 1) if elapsed > 0 else None,
         "train_steps_per_s": round(t / (elapsed - run.eval_time), 1) if elapsed > run.eval_time else None,
     }
-
-
-def _write_config(path: Path, cfg: TrainConfig, shield: str, robot: str, env_id: str, seed: int, total: int) -> None:
-    header = (
-        "# Effective training config of this run; rerun with:\n"
-        f"#   kiwi train --shield {shield} --robot {robot} --env {env_id} --seed {seed} --timesteps {total}"
-        f" --config {path}\n"
-        "# (the `run` block is informational; kiwi train reads the rest.)\n"
-    )
-    data = {**cfg.to_dict(), "n_timesteps": total}
-    run = {"run": {"shield": shield, "robot": robot, "env": env_id, "seed": seed}}
-    write_text(path, header + yaml.safe_dump(data, sort_keys=False) + yaml.safe_dump(run, sort_keys=False))

@@ -13,6 +13,7 @@ from typing import Any
 import gymnasium as gym
 
 from agents.jsonio import write_bytes, write_json
+from agents.policy_files import save_checkpoint
 from agents.train.config import TrainConfig
 from agents.train.episodes import SafetyRecord, evaluate_policy
 
@@ -20,7 +21,11 @@ __all__ = ["TrainingRun", "checkpoints", "latest_checkpoint", "make_callbacks", 
 
 
 def save_model(model: Any, path: Path) -> None:
-    """``model.save`` written whole or not at all (a full disk or Ctrl-C keeps the previous zip)."""
+    """``model.save`` written whole or not at all (a full disk or Ctrl-C keeps the previous zip).
+
+    SB3's own format, for SB3's tools: its ``data`` holds pickles, so the project
+    itself reads the weights beside it (:mod:`agents.policy_files`) instead.
+    """
     buf = io.BytesIO()
     model.save(buf)
     write_bytes(path, buf.getvalue())
@@ -74,10 +79,10 @@ class TrainingRun:
         self.last_eval = t
 
     def checkpoint(self, model: Any, t: int) -> None:
-        """Save the model and this state under ``logdir/checkpoints``."""
+        """Save the model (weights, optimizer, counters: no pickle) and this state under ``logdir/checkpoints``."""
         folder = self.logdir / "checkpoints"
         folder.mkdir(parents=True, exist_ok=True)
-        save_model(model, folder / f"ckpt_{t:09d}.zip")
+        save_checkpoint(model, folder / f"ckpt_{t:09d}.zip")
         state = {
             "run": self.identity,
             "timesteps": t,
