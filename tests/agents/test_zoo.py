@@ -147,6 +147,8 @@ def test_rl_zoo3_trains_what_kiwi_train_trains_and_kiwi_evaluate_loads_it(tmp_pa
     assert all(torch.equal(a[k], b[k]) for k in a), "rl-zoo3 and kiwi train no longer train the same network"
 
     capsys.readouterr()
+    assert kiwi(["evaluate", str(zoo_zip), "--episodes", "1"]) == 2  # its pickles are refused until converted
+    assert kiwi(["export-policy", str(zoo_zip), "--trust-pickle"]) == 0  # the documented step: weights + config.yaml
     assert kiwi(["evaluate", str(zoo_zip), "--episodes", "1", "--json", str(tmp_path / "eval.json")]) == 0
     r = json.loads((tmp_path / "eval.json").read_text())
     assert r["episodes"] == 1 and r["shield"] == "reserve" and r["robot"] == "kiwi_tall"
