@@ -693,7 +693,77 @@ CLI_ROWS = [
         "bench.yaml: YAML aliases expand the value at line 13, column 7 to more than 100000 values",
         id="cli-benchmark-yaml-alias-bomb",
     ),
+    pytest.param(
+        lambda t: ["evaluate", _pickled_zip(t)],
+        "model.zip holds pickled Python objects (policy_class) that SB3 would unpickle",
+        id="cli-evaluate-pickled-zip",
+    ),
+    pytest.param(
+        lambda t: ["benchmark", "--config", _bench(t, ""), "--agent", f"ppo:{_pickled_zip(t)}", "--workers", "2"],
+        "model.zip holds pickled Python objects (policy_class)",
+        id="cli-benchmark-pickled-zip",
+    ),
+    pytest.param(
+        lambda t: ["train", "--shield", "reserve", "--out", str(t / "o"), "--resume", "--logdir", _pickled_ckpt(t)],
+        "ckpt_000000512.zip holds pickled Python objects (policy_class)",
+        id="cli-train-resume-pickled-checkpoint",
+    ),
+    pytest.param(
+        lambda t: ["export-policy", _pickled_zip(t)],
+        "refused: pass --trust-pickle if you trust whoever made it",
+        id="cli-export-policy-untrusted",
+    ),
+    pytest.param(
+        lambda t: ["evaluate", _tampered_policy(t)],
+        "SHA-256",
+        id="cli-evaluate-weights-sha256-mismatch",
+    ),
+    pytest.param(
+        lambda t: ["evaluate", _not_a_zip(t)],
+        "model.zip: not a readable zip file",
+        id="cli-evaluate-not-a-zip",
+    ),
 ]
+
+
+def _pickled_zip(tmp: Path) -> str:
+    """An SB3-shaped zip whose data holds one (harmless) pickle: refused before anything is unpickled."""
+    import base64
+    import json
+    import pickle
+    import zipfile
+
+    entry = {":type:": "<class 'type'>", ":serialized:": base64.b64encode(pickle.dumps(int)).decode()}
+    path = tmp / "model.zip"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("data", json.dumps({"policy_class": entry}))
+    return str(path)
+
+
+def _pickled_ckpt(tmp: Path) -> str:
+    folder = tmp / "logs" / "checkpoints"
+    folder.mkdir(parents=True)
+    Path(_pickled_zip(tmp)).rename(folder / "ckpt_000000512.zip")
+    (folder / "ckpt_000000512.json").write_text('{"run": {}, "timesteps": 512}')
+    return str(tmp / "logs")
+
+
+def _tampered_policy(tmp: Path) -> str:
+    import shutil
+
+    folder = tmp / "kiwi_tall-reserve"
+    shutil.copytree(ROOT / "policies" / "kiwi_tall-reserve", folder)
+    weights = folder / "policy.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 0x01
+    weights.write_bytes(bytes(data))
+    return str(folder)
+
+
+def _not_a_zip(tmp: Path) -> str:
+    path = tmp / "model.zip"
+    path.write_text("not a zip\n")
+    return str(path)
 
 
 @pytest.mark.parametrize(("argv", "words"), CLI_ROWS)
