@@ -30,8 +30,9 @@ __all__ = ["main"]
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``kiwi export-policy ZIP [--trust-pickle] [--out DIR] [--robot R] [--shield S] [--env E]``."""
+    text = (__doc__ or "").replace("``", "")  # --help shows the literals plain
     p = argparse.ArgumentParser(
-        prog="kiwi export-policy", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="kiwi export-policy", description=text, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("model", metavar="ZIP", help="an SB3 zip (model.zip)")
     p.add_argument("--trust-pickle", action="store_true", help="unpickle the zip (runs any code it carries)")
