@@ -68,3 +68,17 @@ def test_unwritable_out_fails_first_with_exit_2(tmp_path, command):
     assert proc.returncode == 2
     assert "--out: cannot write" in proc.stderr and "Traceback" not in proc.stderr
     assert "episodes in" not in proc.stdout and "rollouts in" not in proc.stdout  # nothing ran
+
+
+def test_a_written_file_has_an_ordinary_mode(tmp_path):
+    import os
+    import stat
+
+    path = tmp_path / "results.json"
+    write_json(path, {})
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+    path.chmod(0o640)
+    write_json(path, {"again": 1})
+    assert stat.S_IMODE(path.stat().st_mode) == 0o640  # a replaced file keeps its mode
