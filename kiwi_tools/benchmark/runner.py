@@ -8,6 +8,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from agents.policy_io import load_policy
 from kiwi_model.config import ConfigError
 from kiwi_model.spec import load_robot
 from kiwi_tools.benchmark.config import BenchmarkConfig
@@ -29,6 +30,9 @@ def run_benchmark(
             raise ConfigError(
                 "kiwi benchmark", "agents", f"{agent}: no such file; give a model.zip written by kiwi train"
             )
+        if agent.startswith("ppo:"):
+            # Refuse a pickled zip or tampered weights before any episode runs (no code is run to check).
+            load_policy(ppo_path(agent), "kiwi benchmark", "agents", flag=None)
     tasks = tasks_for(cfg)
     bar = tqdm(total=len(tasks), desc="benchmark", unit="ep", disable=not progress)
     records: list[dict[str, Any]] = []
