@@ -1,0 +1,41 @@
+# Effective training config of this run; rerun with:
+#   kiwi train --shield reserve+stop --robot kiwi_tall --env KiwiDriveObstacles-v0 --seed 1 --timesteps 300000 --config policies/kiwi_tall-obstacles-reserve+stop/config.yaml
+# (the `run` block is informational; kiwi train reads the rest.)
+n_timesteps: 300000
+policy: MlpPolicy
+n_envs: 8
+n_steps: 256
+batch_size: 256
+n_epochs: 10
+learning_rate: 0.0003
+lr_schedule: linear
+gamma: 0.99
+gae_lambda: 0.95
+clip_range: 0.2
+ent_coef: 0.0
+vf_coef: 0.5
+max_grad_norm: 0.5
+target_kl: null
+policy_kwargs:
+  net_arch:
+  - 64
+  - 64
+  activation_fn: tanh
+  log_std_init: -0.5
+  ortho_init: true
+  goal_features: true
+reward: {}
+env_options: {}
+shield_params: {}
+eval_freq: 50000
+eval_episodes: 20
+checkpoint_freq: 100000
+torch_threads: 1
+run:
+  shield: reserve+stop
+  robot: kiwi_tall
+  env: KiwiDriveObstacles-v0
+  seed: 1
+  sb3_zip: model.zip
+  weights: policy.safetensors
+  weights_sha256: bce2ff5853ec76d76d3bc297c409e1f3afe61656d2cff7cebacfe9ce822624b1
