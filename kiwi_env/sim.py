@@ -33,7 +33,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import operator
 from collections.abc import Sequence
 
 import numpy as np
@@ -41,7 +40,7 @@ import pymunk
 
 from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
 from kiwi_env.sim_types import GripPatch, SimConfig, StepReport, _as_patch, load_sim_config
-from kiwi_env.substeps import SubstepKernels
+from kiwi_env.substeps import SubstepKernels, compiled_kernels
 from kiwi_model import mechanics
 from kiwi_model.config import build
 from kiwi_model.spec import RobotSpec, load_robot
@@ -125,6 +124,7 @@ class Simulator(SubstepKernels):
         self._patches: tuple[GripPatch, ...] = ()
         radius = config.chassis_radius or float(np.max(np.hypot(*spec.positions.T))) + 0.03
         self.chassis_radius = radius
+        self._kernels = compiled_kernels()
         self.reset()
 
     # ------------------------------------------------------------ public state
@@ -329,6 +329,7 @@ class Simulator(SubstepKernels):
         self._line = (spec.motor.stall_torque, 1.0 / spec.motor.no_load_speed)
         kp = cfg.speed_kp
         self._resolve_consts = (n, dt, r, kp, cfg.speed_ki * dt, self._jw, self._j_unsat, self._inv_m / dt)
+        self._setup_kernels()
 
     # ------------------------------------------------------------ reset / step
     def reset(self, pose: Sequence[float] = (0.0, 0.0, 0.0), twist: Sequence[float] = (0.0, 0.0, 0.0)) -> StepReport:
@@ -431,22 +432,16 @@ class Simulator(SubstepKernels):
         target = tuple(lim if v > lim else (-lim if v < -lim else float(v)) for v in sp)
         q0 = self._q_last
         self._hit = None
-        sliding, saturated, loads, forces, torques, min_load, tipped = (
-            self._simulate3(target) if self._unrolled else self._simulate(target)
-        )
+        # One float array for the report, sliced into views (a dozen np.array calls cost more than the physics).
+        flat, flags, tipped = self._advance(target)
         self._set_prev = target
         self._steps += 1
         q1 = self._q_last = self._twist_tuple()
         inv_t = 1.0 / self.config.control_dt
         b = self._body._body
         p = _cp.cpBodyGetPosition(b)
-        # One float array for the report, sliced into views (a dozen np.array calls cost more than the physics).
-        accel = ((q1[0] - q0[0]) * inv_t, (q1[1] - q0[1]) * inv_t, (q1[2] - q0[2]) * inv_t)
-        head = (p.x, p.y, _cp.cpBodyGetAngle(b), *q1)
-        flat = np.array(
-            [*head, *self._w, *loads, *forces, *torques, *min_load, *self._odom, *self._odom_twist(), *accel]
-        )
-        flags = np.array([sliding, saturated])
+        flat[:6] = (p.x, p.y, _cp.cpBodyGetAngle(b), *q1)
+        flat[-3:] = ((q1[0] - q0[0]) * inv_t, (q1[1] - q0[1]) * inv_t, (q1[2] - q0[2]) * inv_t)
         k = 6
         views = []
         for size in (n, n, n, n, n, 3, 3, 3):
@@ -470,10 +465,6 @@ class Simulator(SubstepKernels):
             odom_twist=views[6],
             accel=views[7],
         )
-
-    def _odom_twist(self) -> list[float]:
-        w = self._w
-        return [sum(map(operator.mul, row, w)) for row in self._odo]
 
     def ray_cast(self, angles_body: np.ndarray, max_range: float) -> np.ndarray:
         """Ranges [m] from the body origin along body-frame angles, to walls and obstacles.

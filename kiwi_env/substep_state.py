@@ -12,6 +12,7 @@ grip patches under each wheel.
 from __future__ import annotations
 
 import math
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,16 @@ class SubstepState:
 
     _contacts: int
     _peak: tuple[float, ...]
+    _kernels: ModuleType | None  # kiwi_env.substeps_numba, or None for the Python loops
+    _unrolled: bool
+    # The compiled kernels' workspaces, where their inputs and outputs start, their mode-solve table.
+    _kf: np.ndarray
+    _ki: np.ndarray
+    _k_in: int
+    _k_out: int
+    _k_end: int
+    _k_keys: np.ndarray
+    _k_tab: np.ndarray
     # Everything else the kernels read is precomputed by Simulator._prepare and reset (see there).
     _A: Any
     _Ak: Any

@@ -15,7 +15,11 @@ from __future__ import annotations
 
 import math
 import operator
+import os
+import warnings
+from types import ModuleType
 
+import numpy as np
 import pymunk
 
 from kiwi_env.substep_state import SubstepState
@@ -25,17 +29,193 @@ from kiwi_env.substep_state import SubstepState
 _cp = pymunk.cp
 _MAX_MODE_ITERS = 12
 
+#: The environment variable that picks the kernels (shared with the shields' compiled kernels).
+KERNELS_ENV = "KIWI_KERNELS"
+KERNEL_CHOICES = ("auto", "numba", "reference")
+_compiled: ModuleType | None = None
+_numba_missing = False
+
+
+def compiled_kernels() -> ModuleType | None:
+    """The compiled substep kernels (:mod:`kiwi_env.substeps_numba`), or None for the Python loops.
+
+    ``KIWI_KERNELS`` chooses: ``reference`` runs the Python loops (the
+    specification), ``numba`` the compiled kernels (an ImportError without
+    numba), unset or ``auto`` the compiled kernels when numba imports, else the
+    Python loops with one warning per process. Read when a simulator is built.
+
+    Raises:
+        ValueError: ``KIWI_KERNELS`` holds something else (the message lists the choices).
+    """
+    global _compiled, _numba_missing
+    choice = os.environ.get(KERNELS_ENV, "").strip().lower() or "auto"
+    if choice not in KERNEL_CHOICES:
+        raise ValueError(f"{KERNELS_ENV}={choice!r} is not a kernel choice; choose one of: {', '.join(KERNEL_CHOICES)}")
+    if choice == "reference":
+        return None
+    if _compiled is None and (choice == "numba" or not _numba_missing):
+        try:
+            from kiwi_env import substeps_numba
+        except ImportError as exc:
+            if choice == "numba":
+                raise ImportError(f"{KERNELS_ENV}=numba needs numba: pip install 'kiwi-reserve[fast]'") from exc
+            if not _numba_missing:
+                warnings.warn(
+                    f"numba is not importable ({exc}): the simulator runs its Python substep loops, "
+                    "several times slower; pip install 'kiwi-reserve[fast]' for the compiled kernels",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+            _numba_missing = True
+            return None
+        _compiled = substeps_numba
+    return _compiled
+
 
 class SubstepKernels(SubstepState):
     """Mixin of :class:`kiwi_env.sim.Simulator`: the substep loops (their inputs are declared in the base)."""
 
-    def _simulate(self, target: tuple[float, ...]) -> tuple:
+    def _advance(self, target: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, bool]:
+        """One control period towards ``target``: the compiled kernel where it applies, else the Python loop.
+
+        Returns the report buffer of :meth:`kiwi_env.sim.Simulator.step` from index 6 on
+        (ω, loads, forces, torques, smallest loads, odometry pose and twist; the
+        pose, twist and acceleration are the caller's), the (2, n) slid and
+        saturated flags, and whether the robot tipped. Grip patches take the
+        Python loop (the kernels leave the world out, and a patch is found from the pose).
+        """
+        if self._kernels is not None and not self._patches:
+            return self._advance_compiled(target)
+        return self._buffers(self._simulate3(target) if self._unrolled else self._simulate(target))
+
+    def _buffers(self, result: tuple) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The Python loop's lists as :meth:`_advance` returns them."""
+        sliding, saturated, loads, forces, torques, min_load, tipped = result
+        pose_twist, accel = [0.0] * 6, [0.0] * 3  # the caller's
+        rep = np.array(
+            [*pose_twist, *self._w, *loads, *forces, *torques, *min_load, *self._odom, *self._odom_twist(), *accel]
+        )
+        return rep, np.array([sliding, saturated]), tipped
+
+    def _advance_compiled(self, target: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The period in the compiled kernel, its chassis velocities replayed into pymunk substep by substep.
+
+        pymunk integrates the pose and finds the contacts exactly as under the Python
+        loop. If it resolves a contact, the kernel's later substeps are void: the
+        kernel runs again up to the contact and the Python loop finishes the period.
+        """
+        n, nsub = self._n, self.config.substeps
+        body = self._body._body
+        v = _cp.cpBodyGetVelocity(body)
+        kf, ki, o_in, o_out = self._kf, self._ki, self._k_in, self._k_out
+        kf[o_in:o_out] = [
+            *self._w,
+            *self._integ,
+            *self._odom,
+            self._dw_prev,
+            *self._set_prev,
+            *target,
+            *self._peak,
+            v.x,
+            v.y,
+            _cp.cpBodyGetAngularVelocity(body),
+            _cp.cpBodyGetAngle(body),
+            *self._sat_side,
+            *self._codes,
+            *self._was_sliding,
+        ]
+        rep = np.empty(6 + 5 * n + 9)
+        flags = np.empty((2, n), dtype=bool)
+        self._run_kernel(nsub, rep, flags)
+        f = kf[o_out : self._k_end].tolist()
+        done = self._replay(f[2 * n + 4 :])
+        if done < nsub:
+            self._run_kernel(done, rep, flags)
+            self._commit(kf[o_out : self._k_end].tolist(), ki[: 3 * n + 1].tolist())
+            carry = (flags[0].tolist(), flags[1].tolist(), rep[6 + 4 * n : 6 + 5 * n].tolist(), bool(ki[3 * n]))
+            loop = self._simulate3 if self._unrolled else self._simulate
+            return self._buffers(loop(target, done, carry))
+        tipped = self._commit(f, ki[: 3 * n + 1].tolist())
+        return rep, flags, tipped
+
+    def _run_kernel(self, limit: int, rep: np.ndarray, flags: np.ndarray) -> None:
+        """The kernel over ``limit`` substeps, adding the mode solves it asks for until it has them all."""
+        kern = self._kernels.period  # type: ignore[union-attr]
+        while (key := kern(self._kf, self._ki, self._k_keys, self._k_tab, limit, self._unrolled, rep, flags)) >= 0:
+            self._add_solve(int(key))
+
+    def _add_solve(self, key: int) -> None:
+        """Put the mode combination ``key`` (Σ code_i 5^i) into the kernels' table, solved by :meth:`_solver`."""
+        n = self._n
+        codes = tuple((key // 5**i) % 5 for i in range(n))
+        inv = self._solver((codes, self._mus_nominal[0]))
+        free = np.flatnonzero(self._k_keys < 0)
+        if free.size <= 1:  # keep one -1 after the last entry: it ends the kernels' search
+            size = len(self._k_keys)
+            self._k_keys = np.concatenate([self._k_keys, np.full(size, -1, dtype=np.int64)])
+            self._k_tab = np.concatenate([self._k_tab, np.zeros_like(self._k_tab)])
+            free = np.flatnonzero(self._k_keys < 0)
+        slot = int(free[0])
+        self._k_tab[slot] = inv
+        self._k_keys[slot] = key
+
+    def _replay(self, vel: list[float]) -> int:
+        """Set each substep's chassis velocity and step pymunk; returns the substeps done (fewer after a contact)."""
+        body, space, dt = self._body._body, self._space._space, self.config.sim_dt
+        setv, setw, cpstep = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity, _cp.cpSpaceStep
+        contacts = self._contacts
+        done = 0
+        it = iter(vel)
+        for vx, vy, wz in zip(it, it, it, strict=True):
+            setv(body, (vx, vy))
+            setw(body, wz)
+            cpstep(space, dt)
+            done += 1
+            if self._contacts != contacts:
+                break
+        return done
+
+    def _commit(self, f: list[float], i: list[int]) -> bool:
+        """Take the kernel's end state (its outputs as lists); returns tipped."""
+        n = self._n
+        self._w, self._integ, self._odom = f[:n], f[n : 2 * n], f[2 * n : 2 * n + 3]
+        self._dw_prev = f[2 * n + 3]
+        self._sat_side, self._codes = i[:n], i[n : 2 * n]
+        self._was_sliding = [b != 0 for b in i[2 * n : 3 * n]]
+        return i[3 * n] != 0
+
+    def _setup_kernels(self) -> None:
+        """The compiled kernels' workspaces (constants written) and mode-solve table (after ``_prepare``)."""
+        kern = self._kernels
+        if kern is None:
+            return
+        n, nsub = self._n, self.config.substeps
+        size_f, size_i = kern.sizes(n, nsub)
+        self._kf = np.zeros(size_f)
+        self._ki = np.zeros(size_i, dtype=np.int64)
+        kern.pack_constants(self, self._kf)
+        offsets = kern.offsets.py_func(n, nsub)
+        self._k_in, self._k_out = offsets[6], offsets[7]
+        self._k_end = offsets[8] + 3 * nsub  # the outputs end after the substeps' velocities
+        self._k_keys = np.full(8, -1, dtype=np.int64)
+        self._k_tab = np.zeros((8, n, n))
+        self._k_keys[0] = 0  # all rolling: the fast path's solve, first in the table
+        self._k_tab[0] = self._inv_roll
+
+    def _odom_twist(self) -> list[float]:
+        w = self._w
+        return [sum(map(operator.mul, row, w)) for row in self._odo]
+
+    def _simulate(self, target: tuple[float, ...], start: int = 0, carry: tuple | None = None) -> tuple:
         """The substep loop (see the module docstring); returns per-step wheel data.
 
         The common substep (every wheel was rolling and no motor saturated) takes a
         fast path: one solve with the all-rolling inverse, then a check that no
         wheel needs more than μ_s N dt and every PI torque lies in the envelope.
         Anything else goes to :meth:`_resolve`, which settles the wheel modes.
+
+        ``start`` and ``carry`` (sliding, saturated, smallest loads, tipped so far)
+        resume a period at a substep (after a compiled kernel's first substeps).
         """
         cfg = self.config
         n, nsub, dt = self._n, cfg.substeps, cfg.sim_dt
@@ -52,7 +232,6 @@ class SubstepKernels(SubstepState):
         mus_dt = self._mu_s * dt
         mot = self._spec.motor
         tau_s, inv_w0 = mot.stall_torque, 1.0 / mot.no_load_speed
-        peak = self._peak
         r0, r1, r2 = self._odo
         inv_mdt = inv_m / dt
         inv_roll = self._inv_roll
@@ -60,21 +239,14 @@ class SubstepKernels(SubstepState):
         w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
         s0 = self._set_prev
         ds = [t - a for t, a in zip(target, s0, strict=True)]
-        sliding = [False] * n
-        saturated = [False] * n
-        min_load = [math.inf] * n
-        tipped = False
+        sliding, saturated, min_load, tipped = carry or ([False] * n, [False] * n, [math.inf] * n, False)
         odom = self._odom
         patches = bool(self._patches)
         dw_prev = self._dw_prev
-        # The chassis state is read once; pymunk only changes it when it resolves a contact.
-        v = getv(body)
-        vxw, vyw = v.x, v.y
-        wz = getw(body)
-        th = geta(body)
-        contacts = self._contacts
+        # The chassis state is read in the first substep and then only after pymunk resolved a contact.
+        contacts = -1
         P = N = tau = [0.0] * n
-        for k in range(nsub):
+        for k in range(start, nsub):
             if self._contacts != contacts:
                 contacts = self._contacts
                 v = getv(body)
@@ -160,7 +332,7 @@ class SubstepKernels(SubstepState):
         forces = [p / dt for p in P]
         return sliding, saturated, N, forces, tau, min_load, tipped
 
-    def _simulate3(self, target: tuple[float, ...]) -> tuple:
+    def _simulate3(self, target: tuple[float, ...], start: int = 0, carry: tuple | None = None) -> tuple:
         """:meth:`_simulate` unrolled for three wheels (the kiwi drive): same physics, same order.
 
         Python spends several times longer on a 3-element comprehension than on the
@@ -178,7 +350,6 @@ class SubstepKernels(SubstepState):
         (l0x, l0y), (l1x, l1y), (l2x, l2y) = self._L
         (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._inv_roll
         (o00, o01, o02), (o10, o11, o12), (o20, o21, o22) = self._odo
-        p0, p1, p2 = self._peak
         inv_m, inv_I, r = self._inv_m, self._inv_I, self._r
         inv_ju, r_ju = 1.0 / self._j_unsat, r / self._j_unsat
         jw = self._jw
@@ -193,24 +364,16 @@ class SubstepKernels(SubstepState):
         i0, i1, i2 = integ
         q0, q1, q2 = self._set_prev
         d0, d1, d2 = target[0] - q0, target[1] - q1, target[2] - q2
-        sliding = [False] * 3
-        saturated = [False] * 3
-        mn0 = mn1 = mn2 = math.inf
-        tipped = False
+        sliding, saturated, (mn0, mn1, mn2), tipped = carry or ([False] * 3, [False] * 3, [math.inf] * 3, False)
         odom = self._odom
         ox, oy, oth = odom
         patches = bool(self._patches)
         slow = patches or any(was) or any(sat_side)
         dw_prev = self._dw_prev
-        # The chassis state is read once; pymunk only changes it when it resolves a contact.
-        v = getv(body)
-        vxw, vyw = v.x, v.y
-        wz = getw(body)
-        th = geta(body)
-        contacts = self._contacts
+        contacts = -1  # the chassis state is read in the first substep, then only after a contact (see _simulate)
         P0 = P1 = P2 = N0 = N1 = N2 = T0 = T1 = T2 = 0.0
         half_dt = 0.5 * dt
-        for k in range(nsub):
+        for k in range(start, nsub):
             if self._contacts != contacts:
                 contacts = self._contacts
                 v = getv(body)
