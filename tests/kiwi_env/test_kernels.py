@@ -1,0 +1,239 @@
+"""The compiled substep kernels against the Python loops they copy: bit for bit.
+
+Every comparison runs the same scenario twice, once with ``KIWI_KERNELS=numba``
+and once with ``KIWI_KERNELS=reference``, and asks for byte-equal reports (or
+observations, rewards and infos). Each scenario also checks that it reached
+the branches that matter (slip, saturated motors, contacts handed back to the
+Python loop mid-period, tipping), so a comparison cannot pass by staying on
+the fast path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import kiwi_env  # noqa: F401  (registers the envs)
+from kiwi_env.sim import BoxObstacle, CircleObstacle, SimConfig, Simulator
+from kiwi_env.substeps import compiled_kernels
+from kiwi_model.generate import random_robots
+from kiwi_model.spec import RobotSpec, load_robot
+
+pytest.importorskip("numba")
+
+PRESETS = ("kiwi", "kiwi_tall", "omni4")
+#: A small walled arena with an obstacle of each kind, so random driving hits things often.
+ARENA = SimConfig(arena_size=(3.0, 3.0))
+OBSTACLES = (CircleObstacle(0.8, 0.5, 0.3), BoxObstacle(-0.7, -0.6, 0.4, 0.3, 0.5))
+
+
+def _sim(spec: RobotSpec, kernels: str, monkeypatch: pytest.MonkeyPatch, config: SimConfig = ARENA) -> Simulator:
+    monkeypatch.setenv("KIWI_KERNELS", kernels)
+    sim = Simulator(spec, config, obstacles=OBSTACLES)
+    assert (sim._kernels is not None) == (kernels == "numba")
+    return sim
+
+
+def _drive(sim: Simulator, steps: int, seed: int, faults: bool = False) -> tuple[list, dict[str, int]]:
+    """Aggressive random setpoints (up to 1.5 Ω_max, a new draw every step) with resets; returns reports and counts."""
+    rng = np.random.default_rng(seed)
+    lim = sim.spec.motor.max_speed
+    n = sim.spec.n_wheels
+    counts = {"slid": 0, "saturated": 0, "collided": 0, "tipped": 0, "resumed": 0}
+    loop_name = "_simulate3" if sim._unrolled else "_simulate"
+    loop = getattr(sim, loop_name)
+
+    def counted(target, start=0, carry=None):
+        counts["resumed"] += start > 0
+        return loop(target, start, carry)
+
+    setattr(sim, loop_name, counted)
+
+    def start() -> None:
+        sim.reset(pose=(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-3, 3)), twist=rng.uniform(-0.5, 0.5, 3))
+        if faults and rng.random() < 0.5:
+            sim.set_motor_scale(int(rng.integers(n)), float(rng.uniform(0.2, 1.0)))
+
+    reports = []
+    start()
+    for k in range(steps):
+        scale = rng.choice([0.2, 0.6, 1.0, 1.5])
+        rep = sim.step(rng.uniform(-scale * lim, scale * lim, n))
+        reports.append(rep)
+        counts["slid"] += bool(rep.sliding.any())
+        counts["saturated"] += bool(rep.saturated.any())
+        counts["collided"] += rep.collided
+        counts["tipped"] += rep.tipped
+        if faults and k % 97 == 50:
+            spec = sim.spec
+            sim.set_payload(mass=spec.mass * 1.5, cog_height=spec.cog_height * 1.2)
+        if rep.tipped or (rep.collided and rng.random() < 0.3):
+            start()
+    return reports, counts
+
+
+def _assert_same_reports(a: list, b: list) -> None:
+    assert len(a) == len(b)
+    for k, (ra, rb) in enumerate(zip(a, b, strict=True)):
+        for f in dataclasses.fields(ra):
+            x, y = getattr(ra, f.name), getattr(rb, f.name)
+            if isinstance(x, np.ndarray):
+                assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), f"step {k}: {f.name} {x} != {y}"
+            else:
+                assert x == y, f"step {k}: {f.name} {x!r} != {y!r}"
+
+
+def _compare(spec: RobotSpec, steps: int, seed: int, monkeypatch, config: SimConfig = ARENA, **kw) -> dict[str, int]:
+    compiled, counts = _drive(_sim(spec, "numba", monkeypatch, config), steps, seed, **kw)
+    reference, ref_counts = _drive(_sim(spec, "reference", monkeypatch, config), steps, seed, **kw)
+    _assert_same_reports(compiled, reference)
+    return ref_counts | {"resumed": counts["resumed"]}
+
+
+# ------------------------------------------------------------------ the simulator, bit for bit
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("model_matching", [False, True])
+def test_presets_bit_identical(name, model_matching, monkeypatch):
+    """Presets under aggressive random setpoints: slip, saturation, walls, obstacles, tipping, faults."""
+    config = dataclasses.replace(ARENA, model_matching=model_matching, bumper_stop=not model_matching)
+    counts = _compare(load_robot(name), 1500, 7, monkeypatch, config, faults=True)
+    assert counts["slid"] > 100 and counts["saturated"] > 100
+    assert counts["collided"] > 5 and counts["resumed"] > 5  # contacts handed the period back to Python
+    assert counts["tipped"] > 0 or name != "kiwi_tall"
+
+
+@pytest.mark.parametrize("k", range(8))
+def test_generated_robots_bit_identical(k, monkeypatch):
+    """Random robots (3 to 6 wheels, any geometry, motors weaker or stronger than the grip)."""
+    spec = random_robots(11, 8)[k]
+    counts = _compare(spec, 600, k, monkeypatch)
+    assert counts["slid"] + counts["saturated"] > 50
+
+
+def test_generic_order_for_three_wheels_bit_identical(monkeypatch):
+    """A three-wheel robot through the generic loop (``_unrolled`` off) still matches its Python twin."""
+    spec = load_robot("kiwi_tall")
+    runs = []
+    for kernels in ("numba", "reference"):
+        sim = _sim(spec, kernels, monkeypatch)
+        sim._unrolled = False
+        runs.append(_drive(sim, 600, 3)[0])
+    _assert_same_reports(*runs)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        SimConfig(arena_size=(3.0, 3.0), sim_dt=0.001),  # 20 substeps
+        SimConfig(arena_size=(3.0, 3.0), speed_ki=0.0, roller_damping=5.0),
+        SimConfig(arena_size=(3.0, 3.0), control_dt=0.05, sim_dt=0.005, speed_kp=20.0),
+    ],
+    ids=["20-substeps", "p-only-drives", "slow-control"],
+)
+def test_other_settings_bit_identical(config, monkeypatch):
+    counts = _compare(load_robot("kiwi"), 500, 5, monkeypatch, config)
+    assert counts["slid"] > 0
+
+
+def test_grip_patches_take_the_python_loop_and_agree(monkeypatch):
+    """A patch is found from the pose, which the kernel does not have: the Python loop runs, same results."""
+    runs = []
+    for kernels in ("numba", "reference"):
+        sim = _sim(load_robot("kiwi"), kernels, monkeypatch)
+        sim.set_grip_patches([(0.0, 0.0, 0.8, 0.3)])
+        runs.append(_drive(sim, 300, 2)[0])
+    _assert_same_reports(*runs)
+
+
+def test_solve_table_grows(monkeypatch):
+    """More wheel-mode combinations than the table first holds: it grows, results stay identical."""
+    spec = next(s for s in random_robots(11, 8) if s.n_wheels == 6)
+    sim = _sim(spec, "numba", monkeypatch)
+    first = len(sim._k_keys)
+    compiled, _ = _drive(sim, 600, 1)
+    reference, _ = _drive(_sim(spec, "reference", monkeypatch), 600, 1)
+    _assert_same_reports(compiled, reference)
+    used = int((sim._k_keys >= 0).sum())
+    assert used > first and len(sim._k_keys) > first
+    assert len(sim._solves) >= used  # every kernel solve came from the Python solver's cache
+
+
+# ------------------------------------------------------------------ the envs, bit for bit
+def _rollout(env_id: str, shield: str, steps: int, kernels: str, monkeypatch) -> list:
+    monkeypatch.setenv("KIWI_KERNELS", kernels)
+    env = gym.make(env_id, shield=shield)
+    assert (env.unwrapped.sim._kernels is not None) == (kernels == "numba")
+    obs, info = env.reset(seed=4)
+    env.action_space.seed(4)
+    out = [(obs.tobytes(), _bits(info))]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        out.append((obs.tobytes(), reward, terminated, truncated, _bits(info)))
+        if terminated or truncated:
+            obs, info = env.reset()
+            out.append((obs.tobytes(), _bits(info)))
+    env.close()
+    return out
+
+
+def _bits(info: dict) -> list:
+    """An info dict as exact values (arrays as bytes, floats by repr, which round-trips)."""
+    return [(k, v.tobytes() if isinstance(v, np.ndarray) else repr(v)) for k, v in info.items()]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "shield"),
+    [("KiwiDrive-v0", "reserve"), ("KiwiDrive-v0", "none"), ("KiwiDriveObstacles-v0", "reserve")],
+)
+def test_env_rollouts_bit_identical(env_id, shield, monkeypatch):
+    """Observations, rewards, terminations and infos of a random-action rollout, both paths."""
+    a = _rollout(env_id, shield, 2000, "numba", monkeypatch)
+    b = _rollout(env_id, shield, 2000, "reference", monkeypatch)
+    assert a == b
+
+
+# ------------------------------------------------------------------ choosing the kernels
+def test_reference_is_selected_by_the_environment_variable(monkeypatch):
+    monkeypatch.setenv("KIWI_KERNELS", "reference")
+    assert compiled_kernels() is None
+    monkeypatch.setenv("KIWI_KERNELS", "numba")
+    assert compiled_kernels() is not None
+    monkeypatch.delenv("KIWI_KERNELS")
+    assert compiled_kernels() is not None  # numba is installed here
+
+
+def test_unknown_choice_lists_the_valid_ones(monkeypatch):
+    monkeypatch.setenv("KIWI_KERNELS", "fortran")
+    with pytest.raises(ValueError, match="auto, numba, reference"):
+        Simulator(load_robot("kiwi"))
+
+
+def test_without_numba_the_reference_runs_with_one_warning():
+    """numba made unimportable in a fresh interpreter: two simulators, one warning, the Python loops."""
+    code = (
+        "import sys, warnings\n"
+        "sys.modules['numba'] = None\n"
+        "warnings.simplefilter('always')\n"
+        "from kiwi_env.sim import Simulator\n"
+        "from kiwi_model.spec import load_robot\n"
+        "with warnings.catch_warnings(record=True) as seen:\n"
+        "    warnings.simplefilter('always')\n"
+        "    sims = [Simulator(load_robot('kiwi')) for _ in range(2)]\n"
+        "    sims[0].step([1.0, 2.0, 3.0])\n"
+        "print(sum('numba' in str(w.message) for w in seen), [s._kernels is None for s in sims])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=_env())
+    assert out.stdout.split("\n")[0] == "1 [True, True]"
+
+
+def _env() -> dict[str, str]:
+    import os
+
+    env = dict(os.environ)
+    env.pop("KIWI_KERNELS", None)
+    return env
