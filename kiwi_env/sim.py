@@ -65,6 +65,8 @@ _ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
 _ROBOT_CATEGORY = 0b10
 _SCENERY = pymunk.ShapeFilter(categories=0b01)
 _RAYS = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ _ROBOT_CATEGORY)
+# The rays' filter as Chipmunk's struct, converted once (Space.segment_query_first converts it per call).
+_RAYS_C = pymunk.ffi.new("cpShapeFilter *", tuple(_RAYS))[0]
 
 
 #: The preset whose drive lag J_eff / Kp the default PI gains were tuned to.
@@ -125,6 +127,7 @@ class Simulator(SubstepKernels):
         radius = config.chassis_radius or float(np.max(np.hypot(*spec.positions.T))) + 0.03
         self.chassis_radius = radius
         self._kernels = compiled_kernels()
+        self._ray_hit = pymunk.ffi.new("cpSegmentQueryInfo *")  # filled by every ray's query
         self.reset()
 
     # ------------------------------------------------------------ public state
@@ -403,6 +406,17 @@ class Simulator(SubstepKernels):
         # v_O = v_CoG − ω ẑ × c, in body axes.
         return (c * v.x + s * v.y + w * cy, -s * v.x + c * v.y - w * cx, w)
 
+    def _chassis(self) -> tuple[float, float, float, float, float, float]:
+        """Pose (x, y, θ) and twist (v_x, v_y, ω) of O, each pymunk value read once (as in :meth:`_twist_tuple`)."""
+        b = self._body._body
+        p = _cp.cpBodyGetPosition(b)
+        v = _cp.cpBodyGetVelocity(b)
+        w = _cp.cpBodyGetAngularVelocity(b)
+        th = _cp.cpBodyGetAngle(b)
+        c, s = math.cos(th), math.sin(th)
+        cx, cy = self._cog
+        return (p.x, p.y, th, c * v.x + s * v.y + w * cy, -s * v.x + c * v.y - w * cx, w)
+
     def _set_twist(self, q: Sequence[float]) -> None:
         vx, vy, w = q
         cx, cy = self._spec.cog
@@ -421,50 +435,56 @@ class Simulator(SubstepKernels):
         Raises:
             ValueError: wrong shape or a non-finite setpoint.
         """
-        n = self._n
-        arr = wheel_setpoints if isinstance(wheel_setpoints, np.ndarray) else np.asarray(wheel_setpoints, dtype=float)
-        sp = arr.tolist()
-        if arr.shape != (n,) or not all(isinstance(v, float | int) for v in sp):
-            raise ValueError(f"wheel_setpoints must have shape ({n},), got {np.shape(wheel_setpoints)}")
-        if not all(map(math.isfinite, sp)):
-            raise ValueError(f"wheel_setpoints must be finite, got {wheel_setpoints}")
-        lim = self._spec.motor.max_speed
-        target = tuple(lim if v > lim else (-lim if v < -lim else float(v)) for v in sp)
+        target = self._target(wheel_setpoints)
         q0 = self._q_last
         self._hit = None
         # One float array for the report, sliced into views (a dozen np.array calls cost more than the physics).
         flat, flags, tipped = self._advance(target)
         self._set_prev = target
         self._steps += 1
-        q1 = self._q_last = self._twist_tuple()
+        x, y, th, vx, vy, w = self._chassis()
+        self._q_last = (vx, vy, w)
         inv_t = 1.0 / self.config.control_dt
-        b = self._body._body
-        p = _cp.cpBodyGetPosition(b)
-        flat[:6] = (p.x, p.y, _cp.cpBodyGetAngle(b), *q1)
-        flat[-3:] = ((q1[0] - q0[0]) * inv_t, (q1[1] - q0[1]) * inv_t, (q1[2] - q0[2]) * inv_t)
-        k = 6
-        views = []
-        for size in (n, n, n, n, n, 3, 3, 3):
-            views.append(flat[k : k + size])
-            k += size
+        flat[:9] = (x, y, th, vx, vy, w, (vx - q0[0]) * inv_t, (vy - q0[1]) * inv_t, (w - q0[2]) * inv_t)
+        n = self._n
+        if n == 3:  # ten rows of three: the views in one call
+            pose, twist, accel, wheels, loads, forces, torques, min_load, odom, odom_twist = flat.reshape(10, 3)
+        else:
+            pose, twist, accel = flat[0:3], flat[3:6], flat[6:9]
+            wheels, loads, forces, torques, min_load = (flat[9 + k * n : 9 + (k + 1) * n] for k in range(5))
+            odom, odom_twist = flat[9 + 5 * n : 12 + 5 * n], flat[12 + 5 * n :]
+        sliding, saturated = flags
         return StepReport(
-            time=self._steps * self.config.control_dt,
-            pose=flat[0:3],
-            twist=flat[3:6],
-            wheel_speeds=views[0],
-            sliding=flags[0],
-            saturated=flags[1],
-            loads=views[1],
-            forces=views[2],
-            torques=views[3],
-            min_load=views[4],
-            tipped=tipped,
-            collided=self._hit is not None,
-            collided_with=self._hit,
-            odom_pose=views[5],
-            odom_twist=views[6],
-            accel=views[7],
+            self._steps * self.config.control_dt,
+            pose,
+            twist,
+            wheels,
+            sliding,
+            saturated,
+            loads,
+            forces,
+            torques,
+            min_load,
+            tipped,
+            self._hit is not None,
+            self._hit,
+            odom,
+            odom_twist,
+            accel,
         )
+
+    def _target(self, wheel_setpoints: np.ndarray) -> tuple[float, ...]:
+        """The setpoints checked and clipped to ±Ω_max, as floats."""
+        n = self._n
+        arr = wheel_setpoints if isinstance(wheel_setpoints, np.ndarray) else np.asarray(wheel_setpoints, dtype=float)
+        sp = arr.tolist()
+        # A float array's list holds floats; anything else (object, complex, text) is checked entry by entry.
+        if arr.shape != (n,) or (arr.dtype.kind != "f" and not all(isinstance(v, float | int) for v in sp)):
+            raise ValueError(f"wheel_setpoints must have shape ({n},), got {np.shape(wheel_setpoints)}")
+        if not all(map(math.isfinite, sp)):
+            raise ValueError(f"wheel_setpoints must be finite, got {wheel_setpoints}")
+        lim = self._spec.motor.max_speed
+        return tuple([lim if v > lim else (-lim if v < -lim else float(v)) for v in sp])
 
     def ray_cast(self, angles_body: np.ndarray, max_range: float) -> np.ndarray:
         """Ranges [m] from the body origin along body-frame angles, to walls and obstacles.
@@ -472,15 +492,19 @@ class Simulator(SubstepKernels):
         The robot's own shape is excluded; a ray that hits nothing returns ``max_range``.
         """
         angles = np.asarray(angles_body, dtype=float)
-        p = _cp.cpBodyGetPosition(self._body._body)
-        th = _cp.cpBodyGetAngle(self._body._body)
+        b = self._body._body
+        p = _cp.cpBodyGetPosition(b)
+        th = _cp.cpBodyGetAngle(b)
         ox, oy = p.x, p.y
-        query = self._space.segment_query_first
-        out = np.empty(angles.shape)
-        flat = out.reshape(-1)
-        for k, a in enumerate(angles.reshape(-1)):
-            wa = th + float(a)
-            end = (ox + max_range * math.cos(wa), oy + max_range * math.sin(wa))
-            hit = query((ox, oy), end, 0.0, _RAYS)
-            flat[k] = max_range if hit is None else hit.alpha * max_range
-        return out
+        origin = (ox, oy)
+        # Chipmunk's query itself, into one result struct: Space.segment_query_first allocates a
+        # struct and builds a SegmentQueryInfo with two Vec2d per ray, for the same alpha.
+        query, space, hit, null = _cp.cpSpaceSegmentQueryFirst, self._space._space, self._ray_hit, pymunk.ffi.NULL
+        cos, sin = math.cos, math.sin
+        ranges = []
+        for a in angles.reshape(-1).tolist():
+            wa = th + a
+            end = (ox + max_range * cos(wa), oy + max_range * sin(wa))
+            shape = query(space, origin, end, 0.0, _RAYS_C, hit)
+            ranges.append(max_range if shape == null else hit.alpha * max_range)
+        return np.array(ranges).reshape(angles.shape)

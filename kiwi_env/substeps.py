@@ -78,10 +78,10 @@ class SubstepKernels(SubstepState):
     def _advance(self, target: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, bool]:
         """One control period towards ``target``: the compiled kernel where it applies, else the Python loop.
 
-        Returns the report buffer of :meth:`kiwi_env.sim.Simulator.step` from index 6 on
+        Returns the report buffer of :meth:`kiwi_env.sim.Simulator.step` from index 9 on
         (ω, loads, forces, torques, smallest loads, odometry pose and twist; the
-        pose, twist and acceleration are the caller's), the (2, n) slid and
-        saturated flags, and whether the robot tipped. Grip patches take the
+        pose, twist and acceleration before them are the caller's), the (2, n)
+        slid and saturated flags, and whether the robot tipped. Grip patches take the
         Python loop (the kernels leave the world out, and a patch is found from the pose).
         """
         if self._kernels is not None and not self._patches:
@@ -91,10 +91,8 @@ class SubstepKernels(SubstepState):
     def _buffers(self, result: tuple) -> tuple[np.ndarray, np.ndarray, bool]:
         """The Python loop's lists as :meth:`_advance` returns them."""
         sliding, saturated, loads, forces, torques, min_load, tipped = result
-        pose_twist, accel = [0.0] * 6, [0.0] * 3  # the caller's
-        rep = np.array(
-            [*pose_twist, *self._w, *loads, *forces, *torques, *min_load, *self._odom, *self._odom_twist(), *accel]
-        )
+        head = [0.0] * 9  # pose, twist, acceleration: the caller's
+        rep = np.array([*head, *self._w, *loads, *forces, *torques, *min_load, *self._odom, *self._odom_twist()])
         return rep, np.array([sliding, saturated]), tipped
 
     def _advance_compiled(self, target: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -124,7 +122,7 @@ class SubstepKernels(SubstepState):
             *self._codes,
             *self._was_sliding,
         ]
-        rep = np.empty(6 + 5 * n + 9)
+        rep = np.empty(15 + 5 * n)
         flags = np.empty((2, n), dtype=bool)
         self._run_kernel(nsub, rep, flags)
         f = kf[o_out : self._k_end].tolist()
@@ -132,7 +130,7 @@ class SubstepKernels(SubstepState):
         if done < nsub:
             self._run_kernel(done, rep, flags)
             self._commit(kf[o_out : self._k_end].tolist(), ki[: 3 * n + 1].tolist())
-            carry = (flags[0].tolist(), flags[1].tolist(), rep[6 + 4 * n : 6 + 5 * n].tolist(), bool(ki[3 * n]))
+            carry = (flags[0].tolist(), flags[1].tolist(), rep[9 + 4 * n : 9 + 5 * n].tolist(), bool(ki[3 * n]))
             loop = self._simulate3 if self._unrolled else self._simulate
             return self._buffers(loop(target, done, carry))
         tipped = self._commit(f, ki[: 3 * n + 1].tolist())

@@ -33,7 +33,7 @@ Besides them: ``keys`` and ``tab``, the mode solves the caller has so far
 ``SubstepState._solver``, -1 after the last; a kernel that meets a combination
 not in the table returns its key, and the caller adds it and runs the period
 again), ``rep`` (the report buffer of ``Simulator.step``, written from index
-6: ω, loads, forces, torques and smallest loads, the odometry pose and twist)
+9: ω, loads, forces, torques and smallest loads, the odometry pose and twist)
 and ``flags`` (bool (2, n): slid, saturated in any substep).
 """
 
@@ -408,13 +408,13 @@ def period(kf, ki, keys, tab, limit, unrolled, rep, flags):
     kf[o_out + 2 * n + 3] = dw_prev
     ki[3 * n] = 1 if tipped else 0
     inv_dt = kf[C_INV_DT]
-    t = 6 + 5 * n
+    t = 9 + 5 * n
     for i in range(n):
-        rep[6 + i] = w[i]
-        rep[6 + n + i] = Nv[i]
-        rep[6 + 2 * n + i] = Pv[i] * inv_dt if unrolled else Pv[i] / dt
-        rep[6 + 3 * n + i] = tv[i]
-        rep[6 + 4 * n + i] = min_load[i]
+        rep[9 + i] = w[i]
+        rep[9 + n + i] = Nv[i]
+        rep[9 + 2 * n + i] = Pv[i] * inv_dt if unrolled else Pv[i] / dt
+        rep[9 + 3 * n + i] = tv[i]
+        rep[9 + 4 * n + i] = min_load[i]
     rep[t], rep[t + 1], rep[t + 2] = odom[0], odom[1], odom[2]
     # The odometry twist as Simulator._odom_twist sums it.
     rep[t + 3], rep[t + 4], rep[t + 5] = _sum(0.0, odo0, w), _sum(0.0, odo1, w), _sum(0.0, odo2, w)
