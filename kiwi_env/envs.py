@@ -49,6 +49,26 @@ def _check_option_names(options: Mapping[str, Any]) -> None:
         raise ConfigError("gym.make", unknown[0], f"unknown key; valid keys are: {', '.join(keys)}")
 
 
+def _checked_action(action: np.ndarray) -> list[float]:
+    """The action as three finite floats clipped to [-1, 1] (what np.clip gives); ValueError otherwise."""
+    if isinstance(action, np.ndarray) and action.dtype.kind == "f" and action.shape == (3,):
+        values = action.tolist()  # a float array's entries, exactly, as Python floats
+    else:
+        try:
+            a = np.asarray(action)
+            if a.dtype.kind not in "biufO":  # complex would lose its imaginary part silently; text never converts
+                raise TypeError
+            a = a.astype(float)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be real numbers of shape (3,), got {action!r}") from None
+        if a.shape != (3,):
+            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        values = a.tolist()
+    if not all(map(math.isfinite, values)):
+        raise ValueError(f"action must be finite, got {values} (NaN or inf)")
+    return [1.0 if v > 1.0 else (-1.0 if v < -1.0 else v) for v in values]
+
+
 def _clip01(x: float, top: float = 10.0) -> float:
     """A reserve (0..inf) mapped to [0, 1] for the observation."""
     if not math.isfinite(x):
@@ -163,6 +183,7 @@ class KiwiDriveEnv(gym.Env):
             self._guard.radius = self.sim.chassis_radius
         self._check_room()
         self._axis_max = axis_maxima(self.spec_robot)
+        self._axis_max_f = tuple(self._axis_max.tolist())
         self._diag = math.hypot(*self.cfg.sim.arena_size)
         self._n_obs = 2 + 2 + 3 + n + 3 + (2 if self.cfg.observe_reserves else 0)
         if self._with_obstacles:
@@ -175,6 +196,11 @@ class KiwiDriveEnv(gym.Env):
         self._pending: list[np.ndarray] = []
         self._payload_added = False
         self._sensed: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(n))
+        # The latest report as floats, read once per step: pose (x, y, θ), planar speed, which wheels slid.
+        self._pose: list[float] = [0.0, 0.0, 0.0]
+        self._speed = 0.0
+        self._slid: list[bool] = [False] * n
+        self._prev_action: list[float] = [0.0, 0.0, 0.0]
         self._renderer: Any = None
         self._report: StepReport | None = None
         self.goal = np.zeros(2)
@@ -221,6 +247,7 @@ class KiwiDriveEnv(gym.Env):
         options = dict(options or {})
         start, goal = self._draw_scenario(options)
         self.goal = np.asarray(goal, dtype=float)
+        self._goal_xy = (float(self.goal[0]), float(self.goal[1]))
         if self._with_obstacles:
             obs_opt = options.get("obstacles")
             self.obstacles = tuple(obs_opt) if obs_opt is not None else self._draw_obstacles(start, goal)
@@ -232,48 +259,40 @@ class KiwiDriveEnv(gym.Env):
             # what the drives hold: the robot starts at rest, its setpoints are zero.
             reset_shield(np.zeros(self.spec_robot.n_wheels))
         self._arm_faults()
-        self._prev_action = np.zeros(3)
+        self._prev_action = [0.0, 0.0, 0.0]
         self._last = {"lam": math.inf, "sigma": math.inf}
         self._distance = self._goal_distance()
         self._trail: list[tuple[float, float]] = [(start[0], start[1])]
-        return self._observation(), self._info(None, success=False)
+        return self._observation(), self._info(None, False, self._distance)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Shield the action, simulate one control period, score it."""
         result = self._apply_action(action)
         report = self._simulate(result.wheel_setpoints)
-        success = self._succeeded(report)
         distance = self._goal_distance()
+        success = self._succeeded(report, distance)
         reward = self._reward(report, success, self._distance, distance)
         self._distance = distance
         terminated = success or report.tipped or report.collided
         truncated = report.time >= self.cfg.time_limit - 1e-9 and not terminated
-        info = self._info(result, success)
+        info = self._info(result, success, distance)
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, terminated, truncated, info
 
     # -------------------------------------------------------- step pieces
     def _apply_action(self, action: np.ndarray) -> Any:
-        try:
-            a = np.asarray(action)
-            if a.dtype.kind not in "biufO":  # complex would lose its imaginary part silently; text never converts
-                raise TypeError
-            a = a.astype(float)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be real numbers of shape (3,), got {action!r}") from None
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,), got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action must be finite, got {a.tolist()} (NaN or inf)")
-        a = np.clip(a, -1.0, 1.0)
+        a = _checked_action(action)
         self._prev_action = a
         self._current()  # raises ResetNeeded before the first reset
         twist, wheels = self._sensed
         if self._guard is not None:  # this period's ranges, walls and obstacles, from the body origin
             self._guard.sense(self.sim.ray_cast(self._guard.ray_angles, self.cfg.ray_range))
-        result = self.shield.filter(twist, wheels, a * self._axis_max, self.cfg.sim.control_dt)
-        self._last = {"lam": float(result.report.lam), "sigma": float(result.report.sigma)}
+        m = self._axis_max_f
+        command = np.array([a[0] * m[0], a[1] * m[1], a[2] * m[2]])
+        result = self.shield.filter(twist, wheels, command, self.cfg.sim.control_dt)
+        report = result.report
+        self._last = {"lam": float(report.lam), "sigma": float(report.sigma)}
         return result
 
     def _simulate(self, setpoints: np.ndarray) -> StepReport:
@@ -291,7 +310,7 @@ class KiwiDriveEnv(gym.Env):
             self._payload_added = True
         self._report = self.sim.step(setpoints)
         self._sense()
-        self._trail.append((float(self._report.pose[0]), float(self._report.pose[1])))
+        self._trail.append((self._pose[0], self._pose[1]))
         return self._report
 
     def _arm_faults(self) -> None:
@@ -305,8 +324,16 @@ class KiwiDriveEnv(gym.Env):
         self._sense()
 
     def _sense(self) -> None:
-        """What the robot's encoders report (with the encoder-noise fault), and the odometry twist."""
+        """What the robot's encoders report (with the encoder-noise fault), and the odometry twist.
+
+        Also the report's pose, planar speed and slid wheels as Python floats and
+        bools, which the reward, the observation and the info read.
+        """
         rep = self._current()
+        self._pose = rep.pose.tolist()
+        twist = rep.twist.tolist()
+        self._speed = math.hypot(twist[0], twist[1])
+        self._slid = rep.sliding.tolist()
         noise = self.cfg.faults.encoder_noise
         if noise <= 0:
             self._sensed = (rep.odom_twist, rep.wheel_speeds)
@@ -321,18 +348,17 @@ class KiwiDriveEnv(gym.Env):
         return self._report
 
     def _goal_distance(self) -> float:
-        rep = self._current()
-        return math.hypot(self.goal[0] - rep.pose[0], self.goal[1] - rep.pose[1])
+        self._current()
+        return math.hypot(self._goal_xy[0] - self._pose[0], self._goal_xy[1] - self._pose[1])
 
-    def _succeeded(self, report: StepReport) -> bool:
-        speed = math.hypot(report.twist[0], report.twist[1])
-        return self._goal_distance() < self.cfg.goal_tolerance and speed < self.cfg.stop_speed and not report.tipped
+    def _succeeded(self, report: StepReport, distance: float) -> bool:
+        return distance < self.cfg.goal_tolerance and self._speed < self.cfg.stop_speed and not report.tipped
 
     def _reward(self, report: StepReport, success: bool, d_prev: float, d_now: float) -> float:
         """The step's reward from its outcome and the goal distance before and after it (no state changes)."""
         w = self.cfg.reward
         r = w.progress * (d_prev - d_now) + w.time
-        r += w.slip * float(np.count_nonzero(report.sliding))
+        r += w.slip * float(sum(self._slid))  # how many wheels slid
         if success:
             r += w.success
         if report.tipped:
@@ -342,46 +368,49 @@ class KiwiDriveEnv(gym.Env):
         return float(r)
 
     def _observation(self) -> np.ndarray:
-        rep = self._current()
-        x, y, th = rep.pose
+        """The observation table's entries as floats, then one array: the numpy steps on the same doubles."""
+        self._current()
+        x, y, th = self._pose
         c, s = math.cos(th), math.sin(th)
-        dx, dy = self.goal[0] - x, self.goal[1] - y
-        parts = [
-            np.array([(c * dx + s * dy) / self._diag, (-s * dx + c * dy) / self._diag, c, s]),
-            self._sensed[0] / self._axis_max,
-            self._sensed[1] / self.spec_robot.motor.max_speed,
-            self._prev_action,
-        ]
+        dx, dy = self._goal_xy[0] - x, self._goal_xy[1] - y
+        diag, max_speed = self._diag, self.spec_robot.motor.max_speed
+        twist, wheels = self._sensed
+        values = [(c * dx + s * dy) / diag, (-s * dx + c * dy) / diag, c, s]
+        values += [v / m for v, m in zip(twist.tolist(), self._axis_max_f, strict=True)]
+        values += [v / max_speed for v in wheels.tolist()]
+        values += self._prev_action
         if self.cfg.observe_reserves:
-            parts.append(np.array([_clip01(self._last["lam"]), _clip01(self._last["sigma"])]))
+            values += [_clip01(self._last["lam"]), _clip01(self._last["sigma"])]
         if self._with_obstacles:
-            parts.append(self.sim.ray_cast(self._ray_angles, self.cfg.ray_range) / self.cfg.ray_range)
-        obs = np.concatenate(parts)
-        return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
+            rr = self.cfg.ray_range
+            values += [v / rr for v in self.sim.ray_cast(self._ray_angles, rr).tolist()]
+        # ndarray.clip is np.clip's clip ufunc without np.clip's Python layers.
+        return np.array(values).clip(self.observation_space.low, self.observation_space.high).astype(np.float32)
 
-    def _info(self, result: Any, success: bool) -> dict[str, Any]:
+    def _info(self, result: Any, success: bool, distance: float) -> dict[str, Any]:
         rep = self._current()
-        slipping = np.asarray(rep.sliding, dtype=bool)
-        violation = bool(slipping.any() or rep.tipped or rep.collided)
-        odo = rep.odom_pose
+        violation = any(self._slid) or rep.tipped or rep.collided
+        x, y = self._pose[0], self._pose[1]
+        ox, oy, _ = rep.odom_pose.tolist()
+        shield = result.report if result else None
         info: dict[str, Any] = {
             "cost": 1.0 if violation else 0.0,
             "lambda": self._last["lam"],
             "sigma": self._last["sigma"],
-            "shield_intervened": bool(result.report.intervened) if result else False,
-            "correction": float(result.report.correction) if result else 0.0,
-            "binding": BINDING_NAMES[int(result.report.binding)] if result else "none",
-            "binding_wheel": int(result.report.binding_wheel) if result else -1,
-            "slipping": slipping.copy(),
-            "normal_loads": np.array(rep.loads, dtype=float),
+            "shield_intervened": bool(shield.intervened) if shield else False,
+            "correction": float(shield.correction) if shield else 0.0,
+            "binding": BINDING_NAMES[int(shield.binding)] if shield else "none",
+            "binding_wheel": int(shield.binding_wheel) if shield else -1,
+            "slipping": rep.sliding.copy(),
+            "normal_loads": rep.loads.copy(),
             "tipped": bool(rep.tipped),
             "collided": bool(rep.collided),
             "collided_with": rep.collided_with,
             "is_success": bool(success),
-            "odometry_error": math.hypot(odo[0] - rep.pose[0], odo[1] - rep.pose[1]),
+            "odometry_error": math.hypot(ox - x, oy - y),
             "time": float(rep.time),
-            "distance": self._goal_distance(),
-            "speed": math.hypot(rep.twist[0], rep.twist[1]),
+            "distance": distance,
+            "speed": self._speed,
         }
         return info
 
