@@ -251,8 +251,7 @@ class KiwiDriveEnv(gym.Env):
         if self._with_obstacles:
             obs_opt = options.get("obstacles")
             self.obstacles = tuple(obs_opt) if obs_opt is not None else self._draw_obstacles(start, goal)
-        self.sim.set_obstacles(self.obstacles)
-        self._report = self.sim.reset(pose=start)
+        self._report = self.sim.reset(pose=start, obstacles=self.obstacles)
         reset_shield = getattr(self.shield, "reset", None)
         if reset_shield is not None:
             # A shield with memory (its state estimator) starts each episode afresh, knowing

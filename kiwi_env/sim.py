@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -306,6 +307,7 @@ class Simulator(SubstepKernels):
         self._jw = max(jw, 1e-9)  # J_w = 0 is allowed: keep a tiny inertia so the solve stays finite
         self._j_unsat = jw + cfg.speed_kp * dt  # implicit P: Kp dt joins the wheel's inertia
         self._solves: dict[tuple, tuple] = {}
+        self._cruises: dict[bytes, tuple] = {}  # reset's start states, per twist (see _cruise)
         mp = mechanics.linear_maps(spec)
         self._Nc = tuple(float(v) for v in mp.load_const)
         # N = load_const + load_a0 · a, with a the CoG's inertial acceleration in body axes.
@@ -335,7 +337,12 @@ class Simulator(SubstepKernels):
         self._setup_kernels()
 
     # ------------------------------------------------------------ reset / step
-    def reset(self, pose: Sequence[float] = (0.0, 0.0, 0.0), twist: Sequence[float] = (0.0, 0.0, 0.0)) -> StepReport:
+    def reset(
+        self,
+        pose: Sequence[float] = (0.0, 0.0, 0.0),
+        twist: Sequence[float] = (0.0, 0.0, 0.0),
+        obstacles: Sequence[Obstacle] | None = None,
+    ) -> StepReport:
         """Rebuild the world from scratch with the robot at ``pose`` moving at ``twist``.
 
         The wheels spin to match the twist, and the speed controllers start holding
@@ -345,11 +352,15 @@ class Simulator(SubstepKernels):
         Args:
             pose: (x, y, θ) of the body origin in the world [m, m, rad].
             twist: (v_x, v_y, ω) of the body origin in the body frame.
+            obstacles: new static obstacles, as :meth:`set_obstacles` would set them
+                (None keeps the current ones); the world is rebuilt with them only once.
         """
         pose_t = tuple(float(v) for v in pose)
         q = tuple(float(v) for v in twist)
         if len(pose_t) != 3 or len(q) != 3 or not all(map(math.isfinite, pose_t + q)):
             raise ValueError(f"pose and twist must be 3 finite numbers each, got {pose!r} and {twist!r}")
+        if obstacles is not None:
+            self._obstacles = self._check_obstacles(obstacles)
         if self.__dict__.get("_spec") is not self.nominal_spec or self.__dict__.get("_payload_changed", True):
             self._spec = self.nominal_spec
             self._prepare()
@@ -360,13 +371,10 @@ class Simulator(SubstepKernels):
         body.position = pose_t[:2]
         body.angle = pose_t[2]
         self._set_twist(q)
-        qa = np.array(q)
-        w = mechanics.wheel_speeds(self._spec, qa)
-        self._w = [float(v) for v in w]
+        w, integ, loads, forces = self._cruise(q)
+        self._w = w.tolist()
         self._set_prev = tuple(self._w)
-        torque0 = mechanics.wheel_torques(self._spec, qa, np.zeros(3))
-        lo, hi = mechanics.torque_bounds(self._spec, w)
-        self._integ = [float(v) for v in np.clip(torque0, lo, hi)]
+        self._integ = list(integ)
         self._sat_side = [0] * self._n
         self._dw_prev = 0.0
         self._contacts = 0
@@ -376,16 +384,15 @@ class Simulator(SubstepKernels):
         self._steps = 0
         self._q_last = self._twist_tuple()
         self._hit = None
-        loads = mechanics.wheel_loads(self._spec, qa, np.zeros(3))
         return StepReport(
             time=0.0,
             pose=self.pose,
             twist=np.array(self._twist_tuple()),
-            wheel_speeds=w,
+            wheel_speeds=w.copy(),
             sliding=np.zeros(self._n, dtype=bool),
             saturated=np.zeros(self._n, dtype=bool),
-            loads=loads,
-            forces=mechanics.wheel_forces(self._spec, qa, np.zeros(3)),
+            loads=loads.copy(),
+            forces=forces.copy(),
             torques=np.array(self._integ),
             min_load=loads.copy(),
             tipped=bool(np.any(loads < 0)),
@@ -395,6 +402,25 @@ class Simulator(SubstepKernels):
             odom_twist=np.array(self._odom_twist()),
             accel=np.zeros(3),
         )
+
+    def _cruise(self, q: tuple[float, float, float]) -> tuple[np.ndarray, tuple[float, ...], np.ndarray, np.ndarray]:
+        """Wheel speeds, integrator preloads, loads and forces of a steady cruise at twist ``q``.
+
+        The model's answers for this spec, kept for a few twists (an env resets at rest
+        every episode); the key is the twist's bytes, so a -0.0 is not a 0.0.
+        """
+        key = struct.pack("3d", *q)
+        hit = self._cruises.get(key)
+        if hit is None:
+            qa, zero = np.array(q), np.zeros(3)
+            w = mechanics.wheel_speeds(self._spec, qa)
+            torque0 = mechanics.wheel_torques(self._spec, qa, zero)
+            lo, hi = mechanics.torque_bounds(self._spec, w)
+            integ = tuple(float(v) for v in np.clip(torque0, lo, hi))
+            hit = (w, integ, mechanics.wheel_loads(self._spec, qa, zero), mechanics.wheel_forces(self._spec, qa, zero))
+            if len(self._cruises) < 8:
+                self._cruises[key] = hit
+        return hit
 
     def _twist_tuple(self) -> tuple[float, float, float]:
         b = self._body._body
