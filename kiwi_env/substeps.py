@@ -199,6 +199,8 @@ class SubstepKernels(SubstepState):
         self._k_tab = np.zeros((8, n, n))
         self._k_keys[0] = 0  # all rolling: the fast path's solve, first in the table
         self._k_tab[0] = self._inv_roll
+        # No substeps: numba compiles or loads the kernel now, when the simulator is built, not in a first step.
+        self._run_kernel(0, np.empty(15 + 5 * n), np.empty((2, n), dtype=bool))
 
     def _odom_twist(self) -> list[float]:
         w = self._w
