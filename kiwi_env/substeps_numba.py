@@ -106,7 +106,7 @@ def pack_constants(sim: Any, kf: np.ndarray) -> None:
 
 
 @njit(cache=True, nogil=True)
-def _terms(c, x):
+def _terms(c: np.ndarray, x: np.ndarray) -> float:
     """Σ c_i x_i written out, ``c0 x0 + c1 x1 + ...`` (the unrolled loop's sums)."""
     acc = c[0] * x[0]
     for i in range(1, x.shape[0]):
@@ -115,7 +115,7 @@ def _terms(c, x):
 
 
 @njit(cache=True, nogil=True)
-def _sum(init, c, x):
+def _sum(init: float, c: np.ndarray, x: np.ndarray) -> float:
     """``init`` + Σ c_i x_i, left to right (``sum(map(mul, c, x))`` is ``init`` = 0.0)."""
     acc = init
     for i in range(x.shape[0]):
@@ -124,7 +124,27 @@ def _sum(init, c, x):
 
 
 @njit(cache=True, nogil=True)
-def resolve(kf, ki, keys, tab, sets, s, gx, gy, w, integ, side_state, codes, was, sliding, saturated, peak, P, N, tau):
+def resolve(
+    kf: np.ndarray,
+    ki: np.ndarray,
+    keys: np.ndarray,
+    tab: np.ndarray,
+    sets: np.ndarray,
+    s: np.ndarray,
+    gx: float,
+    gy: float,
+    w: np.ndarray,
+    integ: np.ndarray,
+    side_state: np.ndarray,
+    codes: np.ndarray,
+    was: np.ndarray,
+    sliding: np.ndarray,
+    saturated: np.ndarray,
+    peak: np.ndarray,
+    P: np.ndarray,
+    N: np.ndarray,
+    tau: np.ndarray,
+) -> tuple[bool, int]:
     """``SubstepKernels._resolve``: one substep's wheel modes by active-set iteration.
 
     Updates the wheel state (``w``, ``integ``, ``side_state``, ``codes``, ``was``,
@@ -257,7 +277,16 @@ def resolve(kf, ki, keys, tab, sets, s, gx, gy, w, integ, side_state, codes, was
 
 
 @njit(cache=True, nogil=True)
-def period(kf, ki, keys, tab, limit, unrolled, rep, flags):
+def period(
+    kf: np.ndarray,
+    ki: np.ndarray,
+    keys: np.ndarray,
+    tab: np.ndarray,
+    limit: int,
+    unrolled: bool,
+    rep: np.ndarray,
+    flags: np.ndarray,
+) -> int:
     """One period's first ``limit`` substeps with pymunk left out (module docstring); returns :data:`OK` or a key.
 
     ``unrolled`` takes ``SubstepKernels._simulate3``'s order of operations (three
