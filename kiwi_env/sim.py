@@ -378,6 +378,7 @@ class Simulator(SubstepKernels):
         self._sat_side = [0] * self._n
         self._dw_prev = 0.0
         self._contacts = 0
+        self._touching = False
         self._codes = [0] * self._n
         self._was_sliding = [False] * self._n
         self._odom = list(pose_t)

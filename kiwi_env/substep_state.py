@@ -25,6 +25,7 @@ class SubstepState:
     """Base of :class:`kiwi_env.substeps.SubstepKernels`: the state the kernels read, the mode solves, the grip."""
 
     _contacts: int
+    _touching: bool  # pymunk resolved a contact in the last period
     _peak: tuple[float, ...]
     _kernels: ModuleType | None  # kiwi_env.substeps_numba, or None for the Python loops
     _unrolled: bool

@@ -82,11 +82,17 @@ class SubstepKernels(SubstepState):
         (ω, loads, forces, torques, smallest loads, odometry pose and twist; the
         pose, twist and acceleration before them are the caller's), the (2, n)
         slid and saturated flags, and whether the robot tipped. Grip patches take the
-        Python loop (the kernels leave the world out, and a patch is found from the pose).
+        Python loop (the kernels leave the world out, and a patch is found from the pose),
+        and so does a period after one with a contact: a chassis pressed against a wall
+        touches it every substep, which would void the kernel's run each time.
         """
-        if self._kernels is not None and not self._patches:
-            return self._advance_compiled(target)
-        return self._buffers(self._simulate3(target) if self._unrolled else self._simulate(target))
+        contacts = self._contacts
+        if self._kernels is not None and not self._patches and not self._touching:
+            out = self._advance_compiled(target)
+        else:
+            out = self._buffers(self._simulate3(target) if self._unrolled else self._simulate(target))
+        self._touching = self._contacts != contacts
+        return out
 
     def _buffers(self, result: tuple) -> tuple[np.ndarray, np.ndarray, bool]:
         """The Python loop's lists as :meth:`_advance` returns them."""
