@@ -9,6 +9,12 @@ and tuples that ``Simulator._prepare`` precomputes (declared, with the cached
 mode solves and the grip lookup the kernels call, in
 :mod:`kiwi_env.substep_state`); the world itself (the pymunk space, contacts,
 reset, the report) lives in :mod:`kiwi_env.sim`.
+
+These Python loops are the specification. ``_advance`` runs a period through
+their compiled twins in :mod:`kiwi_env.substeps_numba` when numba is there
+(:func:`compiled_kernels`, ``KIWI_KERNELS``), bit for bit the same, and hands
+back to them what the twins leave out: the rest of a period once pymunk
+resolves a contact, and grip patches.
 """
 
 from __future__ import annotations
