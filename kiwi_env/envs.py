@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from kiwi_env.env_config import EnvConfig, FaultConfig, RewardWeights
+from kiwi_env.env_inputs import Scenario, check_option_names, checked_action, clip01
 from kiwi_env.layout import Obstacle, random_layout
 from kiwi_env.sim import Simulator, StepReport
 from kiwi_model.config import ConfigError
@@ -32,48 +33,6 @@ __all__ = ["EnvConfig", "FaultConfig", "KiwiDriveEnv", "KiwiDriveObstaclesEnv", 
 
 # A drawn start (and goal) keeps this much room between the chassis and the walls [m].
 _WALL_CLEARANCE = 0.2
-
-
-class Scenario(NamedTuple):
-    """An episode's start and goal, world frame."""
-
-    start: tuple[float, float, float]  # (x, y, θ) of the body origin [m, m, rad]
-    goal: tuple[float, float]  # [m]
-
-
-def _check_option_names(options: Mapping[str, Any]) -> None:
-    """A typo among gym.make's keywords: list the env's own arguments too, not only the options."""
-    unknown = sorted(set(options) - set(EnvConfig.option_names()))
-    if unknown:
-        keys = sorted({"config", "render_mode", "robot", "shield", "shield_params", *EnvConfig.option_names()})
-        raise ConfigError("gym.make", unknown[0], f"unknown key; valid keys are: {', '.join(keys)}")
-
-
-def _checked_action(action: np.ndarray) -> list[float]:
-    """The action as three finite floats clipped to [-1, 1] (what np.clip gives); ValueError otherwise."""
-    if isinstance(action, np.ndarray) and action.dtype.kind == "f" and action.shape == (3,):
-        values = action.tolist()  # a float array's entries, exactly, as Python floats
-    else:
-        try:
-            a = np.asarray(action)
-            if a.dtype.kind not in "biufO":  # complex would lose its imaginary part silently; text never converts
-                raise TypeError
-            a = a.astype(float)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be real numbers of shape (3,), got {action!r}") from None
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,), got {a.shape}")
-        values = a.tolist()
-    if not all(map(math.isfinite, values)):
-        raise ValueError(f"action must be finite, got {values} (NaN or inf)")
-    return [1.0 if v > 1.0 else (-1.0 if v < -1.0 else v) for v in values]
-
-
-def _clip01(x: float, top: float = 10.0) -> float:
-    """A reserve (0..inf) mapped to [0, 1] for the observation."""
-    if not math.isfinite(x):
-        return 1.0 if x > 0 else 0.0
-    return min(max(x, 0.0), top) / top
 
 
 class KiwiDriveEnv(gym.Env):
@@ -164,7 +123,7 @@ class KiwiDriveEnv(gym.Env):
         shield_params: Mapping[str, Any] | None = None,
         **options: Any,
     ) -> None:
-        _check_option_names(options)
+        check_option_names(options)
         shield = self.default_shield if shield is None else shield
         self.cfg = EnvConfig.load(config, **options)
         self.spec_robot: RobotSpec = load_robot(robot)
@@ -286,7 +245,7 @@ class KiwiDriveEnv(gym.Env):
 
     # -------------------------------------------------------- step pieces
     def _apply_action(self, action: np.ndarray) -> Any:
-        a = _checked_action(action)
+        a = checked_action(action)
         self._prev_action = a
         self._current()  # raises ResetNeeded before the first reset
         twist, wheels = self._sensed
@@ -390,7 +349,7 @@ class KiwiDriveEnv(gym.Env):
         values += [v / max_speed for v in wheels.tolist()]
         values += self._prev_action
         if self.cfg.observe_reserves:
-            values += [_clip01(self._last["lam"]), _clip01(self._last["sigma"])]
+            values += [clip01(self._last["lam"]), clip01(self._last["sigma"])]
         if self._with_obstacles:
             rr = self.cfg.ray_range
             self._rays = self.sim.ray_cast(self._ray_angles, rr)
