@@ -9,9 +9,15 @@ or a wheel lifts (tipover). Both are closed forms over the linear pieces in
 The constraint rows and the margins are in :mod:`shields.constraints`; the
 batched :class:`ReserveShield` step here is the specification, and
 :mod:`shields.reserve_fast` is its one-robot plain-float twin (bit-identical).
+The shield runs the compiled kernels of both (:mod:`shields.reserve_numba`,
+the same floats) when numba is there and ``KIWI_KERNELS`` does not ask for
+these references (:mod:`shields.numba_dispatch`).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -33,6 +39,7 @@ from shields.constraints import (
     shield_margins,
     tight_scales,
 )
+from shields.numba_dispatch import compiled_kernels
 from shields.reserve_fast import _ScalarReserve
 
 __all__ = [
@@ -146,7 +153,9 @@ class ReserveShield:
       there as hard as every limit that holds at coasting allows. The violated
       rows are relieved at once instead of being ignored.
 
-    A non-finite state commands a stop.
+    A non-finite state commands a stop. One robot and batches run compiled
+    kernels when numba is there (the same floats; ``KIWI_KERNELS=reference``
+    runs the numpy step and its one-robot plain-float twin instead).
 
     Args:
         spec: the robot.
@@ -192,10 +201,24 @@ class ReserveShield:
         # ndarray.ndim directly: np.ndim's dispatch costs ~0.1 µs a call on the 1-robot path.
         nd_q = twist.ndim if type(twist) is np.ndarray else np.ndim(twist)
         nd_c = command.ndim if type(command) is np.ndarray else np.ndim(command)
-        if nd_q == 1 and nd_c == 1:
-            fast = self.__dict__.get("_fast") or self._scalar
-            return fast.filter(twist, wheel_speeds, command, dt)
-        return self._filter_batch(twist, wheel_speeds, command, dt)
+        paths = self.__dict__.get("_paths") or self._choose_paths()
+        return paths[0 if nd_q == 1 and nd_c == 1 else 1](twist, wheel_speeds, command, dt)
+
+    def _choose_paths(self) -> tuple[Callable[..., ShieldResult], Callable[..., ShieldResult]]:
+        """(one robot, batch): the compiled kernels, or the references (``KIWI_KERNELS=reference``, no numba)."""
+        if compiled_kernels():
+            from shields import reserve_numba, sigma_numba
+
+            packed = sigma_numba.pack(self.spec, self.margins)
+            brake = self.recovery == "brake"
+            paths: tuple[Callable[..., ShieldResult], Callable[..., ShieldResult]] = (
+                partial(reserve_numba.reserve_one, packed, self.end_hold, brake),
+                partial(reserve_numba.reserve_batch, packed, self.end_hold, brake),
+            )
+        else:
+            paths = (self._scalar.filter, self._filter_batch)
+        self.__dict__["_paths"] = paths
+        return paths
 
     @property
     def _scalar(self) -> _ScalarReserve:

@@ -1,0 +1,465 @@
+"""Compiled kernels (numba) of the reserve shield step, for one robot and for a batch.
+
+The readable implementations stay the specification: the batched numpy
+step :meth:`shields.reserve.ReserveShield._filter_batch` and its one-robot
+twin in :mod:`shields.reserve_fast`. The kernels here run the same
+floating-point operations in the same order, robot by robot (numpy's rules
+and the shared pieces are in :mod:`shields.sigma_numba`), so the result is
+the same bit for bit, report included; ``tests/shields/test_kernels.py``
+checks it on the presets, on generated robots and on the unusual branches
+(infeasible states and the recovery, the pull back inside the speed limit,
+NaN and huge inputs).
+
+One difference in the work, not in the result: the end-of-period
+bisection tries only the rows that can exceed zero over the bisected
+interval (:func:`_live_rows`, the screening of :mod:`shields.reserve_fast`,
+float for float) and stops at the first violated row. Its test is whether
+any row is above zero, which neither the order of the rows nor rows that
+stay below zero can change.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shields.base import BINDING_NAMES, ShieldResult, result_for_one
+from shields.constraints import _END_BISECTIONS, _OUTSIDE
+from shields.sigma_numba import (
+    _BIG,
+    _CX,
+    _CY,
+    _D_MAX,
+    _EMPTY,
+    _G0C,
+    _G0X,
+    _G0Y,
+    _INF,
+    _JAC,
+    _KIND,
+    _KTAU,
+    _N,
+    _R,
+    _R0_MAX,
+    _R1_MAX,
+    _RC_MAX,
+    _TAU_P,
+    _TAU_S,
+    _W0,
+    _WHEEL,
+    Packed,
+    _argmax,
+    _batch_inputs,
+    _batch_result,
+    _detail,
+    _envelope,
+    _finish,
+    _g0,
+    _g1,
+    _lam_of,
+    _np_max,
+    _np_min,
+    _np_min_acc,
+    _ratio,
+    _report_arrays,
+    _sanitize,
+    _speeds,
+    jit,
+)
+
+__all__ = ["reserve_batch", "reserve_one"]
+
+_jit = jit
+_WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
+
+
+# ---------------------------------------------------------------- the end of the period
+@_jit
+def _end_values(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: tuple[float, float, float],
+    t: tuple[float, float, float],
+    s: float,
+    g1: np.ndarray,
+    hold: bool,
+    w: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """ReserveShield._end_violation at scale s into out; whether some row is > 0."""
+    e0, e1, e2 = q[0] + s * (t[0] - q[0]), q[1] + s * (t[1] - q[1]), q[2] + s * (t[2] - q[2])
+    _speeds(model, e0, e1, e2, w)
+    _g0(tab, model, e0, e1, e2, w, out)
+    violated = False
+    for k in range(5 * int(model[_N])):
+        applied = out[k] + s * g1[k]
+        v = _np_max(out[k], applied) if hold else applied
+        out[k] = v
+        if v > 0:
+            violated = True
+    return violated
+
+
+@_jit
+def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
+    """The largest value of c0 + c1 s + c2 s² over s in [0, s_hi] (shields.reserve_fast's)."""
+    top = c0 + s_hi * (c1 + s_hi * c2)
+    if c0 > top:
+        top = c0
+    if c2 < 0 and 0 < -c1 < -2 * c2 * s_hi:  # the vertex lies inside (0, s_hi)
+        sv = -c1 / (2 * c2)
+        vertex = c0 + sv * (c1 + sv * c2)
+        if vertex > top:
+            top = vertex
+    return top
+
+
+@_jit
+def _live_rows(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: tuple[float, float, float],
+    t: tuple[float, float, float],
+    s_hi: float,
+    x: tuple[float, float, float],
+    g1: np.ndarray,
+    hold: bool,
+    env: np.ndarray,
+    live: np.ndarray,
+) -> int:
+    """_ScalarReserve._live_rows: the rows that may exceed 0 at the period's end for a scale in [0, s_hi].
+
+    The rest stay below 0 at every scale by more than rounding (the bound and
+    its floats are the reference's), so the bisection, which only asks
+    whether some row is > 0, may leave them out. Fills live[:count] in
+    ascending order and returns count.
+    """
+    n = int(model[_N])
+    q0, q1, q2 = q
+    u0, u1, u2 = t[0] - q0, t[1] - q1, t[2] - q2
+    cx, cy = model[_CX], model[_CY]
+    # a0x(s) = −(q2 + s u2)(q1 + s u1) − cx (q2 + s u2)², a0y(s) = (q2 + s u2)(q0 + s u0) − cy (q2 + s u2)².
+    ax0, ax1, ax2 = -q2 * q1 - cx * q2 * q2, -(q2 * u1 + u2 * q1) - 2 * cx * q2 * u2, -u2 * u1 - cx * u2 * u2
+    ay0, ay1, ay2 = q2 * q0 - cy * q2 * q2, (q2 * u0 + u2 * q0) - 2 * cy * q2 * u2, u2 * u0 - cy * u2 * u2
+    m0, m1, m2 = abs(q0) + s_hi * abs(u0), abs(q1) + s_hi * abs(u1), abs(q2) + s_hi * abs(u2)
+    tau_p, tau_s, w0, kt, r = model[_TAU_P], model[_TAU_S], model[_W0], model[_KTAU], model[_R]
+    w_top = 0.0
+    for i in range(n):
+        j = _JAC + 3 * i
+        j0, j1, j2 = model[j], model[j + 1], model[j + 2]
+        # ω_i is linear in s: its largest |ω_i| on [0, s_hi] is at an end.
+        wa = abs((q0 * j0 + q1 * j1 + q2 * j2) / r)
+        wb = abs(((q0 + s_hi * u0) * j0 + (q1 + s_hi * u1) * j1 + (q2 + s_hi * u2) * j2) / r)
+        mw = wa if wa > wb else wb
+        w_top = mw if mw > w_top else w_top
+        line = tau_s * (1.0 - mw / w0)
+        env[i] = -kt * (line if line < tau_p else tau_p)
+    # One slack for all rows, from the largest coefficients: larger only keeps more rows live.
+    size = (
+        model[_R0_MAX] * (m2 * m1 + abs(cx) * m2 * m2)
+        + model[_R1_MAX] * (m2 * m0 + abs(cy) * m2 * m2)
+        + model[_RC_MAX]
+        + kt * (tau_p + tau_s * (1.0 + w_top / w0))
+        + s_hi * model[_D_MAX] * (abs(x[0]) + abs(x[1]) + abs(x[2]))
+    )
+    slack = 1e-7 * size + 1e-12
+    count = 0
+    for k in range(5 * n):
+        c0 = tab[_G0X, k] * ax0 + tab[_G0Y, k] * ay0 + tab[_G0C, k] + (0.0 if k < 3 * n else env[(k - 3 * n) % n])
+        c1_hold = tab[_G0X, k] * ax1 + tab[_G0Y, k] * ay1
+        c2 = tab[_G0X, k] * ax2 + tab[_G0Y, k] * ay2
+        # The row with s ξ applied, and held with none: both must stay below 0.
+        if _quadratic_top(c0, c1_hold + g1[k], c2, s_hi) + slack >= 0 or (
+            hold and _quadratic_top(c0, c1_hold, c2, s_hi) + slack >= 0
+        ):
+            live[count] = k
+            count += 1
+    return count
+
+
+@_jit
+def _end_violated(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: tuple[float, float, float],
+    t: tuple[float, float, float],
+    s: float,
+    g1: np.ndarray,
+    hold: bool,
+    w: np.ndarray,
+    live: np.ndarray,
+    count: int,
+    first: int,
+) -> int:
+    """A row of live[:count] violated at the period's end at scale s (−1 if none): the bisection's test.
+
+    Whether some row is > 0 does not depend on the order the rows are tried
+    in, so this tries ``first`` (the row that failed last) first, stops at
+    the first violated row and computes the wheel speeds only if it reaches
+    a torque row. Each row is the float :func:`_end_values` gives it.
+    """
+    n = int(model[_N])
+    e0, e1, e2 = q[0] + s * (t[0] - q[0]), q[1] + s * (t[1] - q[1]), q[2] + s * (t[2] - q[2])
+    a0x = -e2 * e1 - e2 * e2 * model[_CX]
+    a0y = e2 * e0 - e2 * e2 * model[_CY]
+    envelope = False
+    for j in range(-1, count):
+        k = first if j < 0 else live[j]
+        if j >= 0 and k == first:
+            continue
+        base = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k]
+        if k < 3 * n:
+            base = base + 0.0
+        else:
+            if not envelope:  # w[i] becomes −τ_hi of wheel i, w[n + i] its τ_lo
+                _speeds(model, e0, e1, e2, w)
+                for i in range(n):
+                    w[i], w[n + i] = _envelope(model, w[i])
+                envelope = True
+            base = base + w[k - 3 * n]
+        applied = base + s * g1[k]
+        v = _np_max(base, applied) if hold else applied
+        if v > 0:
+            return k
+    return -1
+
+
+@_jit
+def _end_scale(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: tuple[float, float, float],
+    t: tuple[float, float, float],
+    s: float,
+    x: tuple[float, float, float],
+    infeasible: bool,
+    hold: bool,
+    bufs: np.ndarray,
+    live: np.ndarray,
+) -> tuple[float, int]:
+    """ReserveShield._end_scale for one robot: (scale, the row that bound at the end or -1).
+
+    bufs[1] holds the rows' g1 for ξ = x (as :func:`_detail` leaves it).
+    """
+    if infeasible or not s > 0:
+        return s, -1
+    m = 5 * int(model[_N])
+    g1, g_end, w = bufs[1], bufs[2], bufs[3]
+    if not _end_values(tab, model, q, t, s, g1, hold, w, g_end):
+        return s, -1
+    end_row = first = _argmax(g_end, m)
+    size = abs(q[0]) + abs(q[1]) + abs(q[2]) + abs(t[0]) + abs(t[1]) + abs(t[2])
+    size += abs(x[0]) + abs(x[1]) + abs(x[2]) + abs(q[2] * q[1]) + abs(q[2] * q[0]) + q[2] * q[2]
+    if size < model[_BIG]:  # no row can overflow: the reference's screening holds
+        count = _live_rows(tab, model, q, t, s, x, g1, hold, bufs[4], live)
+    else:
+        count = m
+        for k in range(m):
+            live[k] = k
+    lo, hi = 0.0, s
+    for _ in range(_END_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        k = _end_violated(tab, model, q, t, mid, g1, hold, w, live, count, first)
+        if k < 0:
+            lo = mid
+        else:
+            hi, first = mid, k
+    return lo, end_row
+
+
+@_jit
+def _brake(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q0: float,
+    q1: float,
+    q2: float,
+    w: np.ndarray,
+    dt: float,
+    brake: bool,
+    g0: np.ndarray,
+) -> tuple[float, float, float]:
+    """ReserveShield._brake for one robot: the recovery's next twist."""
+    _g0(tab, model, q0, q1, q2, w, g0)
+    m = 5 * int(model[_N])
+    r_min = _INF
+    if brake:
+        x0, x1, x2 = -q0 / dt, -q1 / dt, -q2 / dt
+        for k in range(m):
+            r = _ratio(g0[k], _g1(tab, k, x0, x1, x2)) if g0[k] <= 0 else _INF
+            r_min = _np_min_acc(r_min, r)
+        f = _np_min(1.0, r_min)
+        return q0 * (1.0 - f), q1 * (1.0 - f), q2 * (1.0 - f)
+    c0 = -(-q2 * q1 - q2 * q2 * model[_CX])  # the coasting acceleration −a0(q), α = 0
+    c1 = -(q2 * q0 - q2 * q2 * model[_CY])
+    c2 = 0.0
+    t0, t1, t2 = -q0 / dt - c0, -q1 / dt - c1, -q2 / dt - c2  # toward rest, from coasting
+    for k in range(m):
+        base = g0[k] + _g1(tab, k, c0, c1, c2)
+        r = _ratio(base, _g1(tab, k, t0, t1, t2)) if base <= 0 else _INF
+        r_min = _np_min_acc(r_min, r)
+    f = _np_min(1.0, r_min)
+    return q0 + dt * (c0 + f * t0), q1 + dt * (c1 + f * t1), q2 + dt * (c2 + f * t2)
+
+
+@_jit
+def _pull_in(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: tuple[float, float, float],
+    w: np.ndarray,
+    nq: tuple[float, float, float],
+    infeasible: bool,
+    dt: float,
+    hold: bool,
+    bufs: np.ndarray,
+    live: np.ndarray,
+) -> tuple[float, float, float]:
+    """ReserveShield._pull_in for one robot: q_next inside the velocity limit."""
+    ws = bufs[4]
+    _speeds(model, nq[0], nq[1], nq[2], ws)
+    lam_next = _lam_of(model, ws)
+    f = _np_min(1.0, lam_next)
+    i0, i1, i2 = nq[0] * f, nq[1] * f, nq[2] * f
+    if not lam_next < 1.0 or infeasible:
+        return i0, i1, i2
+    _speeds(model, q[0], q[1], q[2], ws)
+    if not _lam_of(model, ws) < _OUTSIDE:
+        return i0, i1, i2
+    x = ((i0 - q[0]) / dt, (i1 - q[1]) / dt, (i2 - q[2]) / dt)
+    sigma = _detail(tab, model, q[0], q[1], q[2], x[0], x[1], x[2], w, bufs[0], bufs[1])[0]
+    s, _ = _end_scale(tab, model, q, (i0, i1, i2), _np_min(1.0, sigma), x, infeasible, hold, bufs, live)
+    if s < 1.0:
+        return q[0] + s * (i0 - q[0]), q[1] + s * (i1 - q[1]), q[2] + s * (i2 - q[2])
+    return i0, i1, i2
+
+
+# ---------------------------------------------------------------- the reserve shield step
+@_jit
+def _reserve_row(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q_in: np.ndarray,
+    w_in: np.ndarray,
+    qc_in: np.ndarray,
+    dt: float,
+    hold: bool,
+    brake: bool,
+    bufs: np.ndarray,
+    live: np.ndarray,
+    out: np.ndarray,
+) -> tuple[float, float, float, int, int, bool, bool]:
+    """ReserveShield._filter_batch for one robot: out = (q_next, ω_set); (λ, σ, correction, binding, wheel, ...)."""
+    w, ws = bufs[5], bufs[4]
+    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_in, w_in, qc_in, w)
+    q = (q0, q1, q2)
+    _speeds(model, c0, c1, c2, ws)
+    lam = _lam_of(model, ws)
+    f = _np_min(1.0, lam)
+    t = (c0 * f, c1 * f, c2 * f)
+    x = ((t[0] - q0) / dt, (t[1] - q1) / dt, (t[2] - q2) / dt)
+    sigma, binding, wheel, infeasible = _detail(tab, model, q0, q1, q2, x[0], x[1], x[2], w, bufs[0], bufs[1])
+    s, end_row = _end_scale(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, bufs, live)
+    nq = (q0 + s * (t[0] - q0), q1 + s * (t[1] - q1), q2 + s * (t[2] - q2))
+    if end_row >= 0:
+        binding, wheel = int(tab[_KIND, end_row]), int(tab[_WHEEL, end_row])
+    if infeasible:
+        nq = _brake(tab, model, q0, q1, q2, w, dt, brake, bufs[0])
+    nq = _pull_in(tab, model, q, w, nq, infeasible, dt, hold, bufs, live)
+    if sigma >= 1.0 and lam < 1.0:
+        _speeds(model, c0, c1, c2, ws)
+        for i in range(int(model[_N])):
+            ws[i] = abs(ws[i])
+        binding, wheel = _WHEEL_SPEED, _argmax(ws, int(model[_N]))
+    correction, binding, wheel, infeasible, intervened = _finish(
+        model, (c0, c1, c2), nq, bad, binding, wheel, infeasible, out
+    )
+    return lam, sigma, correction, binding, wheel, infeasible, intervened
+
+
+@_jit
+def _reserve_one_kernel(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: np.ndarray,
+    w: np.ndarray,
+    qc: np.ndarray,
+    dt: float,
+    hold: bool,
+    brake: bool,
+    out: np.ndarray,
+) -> tuple[float, float, float, int, int, bool, bool]:
+    bufs = np.empty((6, tab.shape[1]))
+    live = np.empty(tab.shape[1], dtype=np.int64)
+    return _reserve_row(tab, model, q, w, qc, dt, hold, brake, bufs, live, out)
+
+
+@_jit
+def _reserve_batch_kernel(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: np.ndarray,
+    w: np.ndarray,
+    qc: np.ndarray,
+    dt: float,
+    hold: bool,
+    brake: bool,
+    out: np.ndarray,
+    lam: np.ndarray,
+    sigma: np.ndarray,
+    correction: np.ndarray,
+    binding: np.ndarray,
+    wheel: np.ndarray,
+    infeasible: np.ndarray,
+    intervened: np.ndarray,
+) -> None:
+    bufs = np.empty((6, tab.shape[1]))
+    live = np.empty(tab.shape[1], dtype=np.int64)
+    given = w.shape[1] > 0  # else w is (1, 0): wheel speeds from each twist
+    for i in range(q.shape[0]):
+        res = _reserve_row(tab, model, q[i], w[i if given else 0], qc[i], dt, hold, brake, bufs, live, out[i])
+        lam[i], sigma[i], correction[i] = res[0], res[1], res[2]
+        binding[i], wheel[i], infeasible[i], intervened[i] = res[3], res[4], res[5], res[6]
+
+
+def reserve_one(
+    p: Packed,
+    hold: bool,
+    brake: bool,
+    twist: np.ndarray,
+    wheel_speeds: np.ndarray | None,
+    command: np.ndarray,
+    dt: float,
+) -> ShieldResult:
+    """The reserve shield step for one robot, compiled (the same result as ReserveShield's own paths)."""
+    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
+    if q.shape != (3,) or qc.shape != (3,):
+        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
+    if wheel_speeds is None:
+        w = _EMPTY
+    else:
+        w = np.asarray(wheel_speeds, dtype=float)
+        if w.shape != (p.n,):
+            raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
+    out = np.empty(3 + p.n)
+    lam, sigma, corr, binding, wheel, infeasible, intervened = _reserve_one_kernel(
+        p.tab, p.model, q, w, qc, float(dt), hold, brake, out
+    )
+    return result_for_one(out[:3], out[3:], lam, sigma, intervened, corr, binding, wheel, infeasible)
+
+
+def reserve_batch(
+    p: Packed,
+    hold: bool,
+    brake: bool,
+    twist: np.ndarray,
+    wheel_speeds: np.ndarray | None,
+    command: np.ndarray,
+    dt: float,
+) -> ShieldResult:
+    """The reserve shield step for a batch (N, 3) (any leading axes), compiled; row by row as ReserveShield's."""
+    q, w, qc, lead = _batch_inputs(p, twist, wheel_speeds, command)
+    count = q.shape[0]
+    out = np.empty((count, 3 + p.n))
+    report = _report_arrays(count)
+    _reserve_batch_kernel(p.tab, p.model, q, w, qc, float(dt), hold, brake, out, *report)
+    return _batch_result(p, out, lead, report)

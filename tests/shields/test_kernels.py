@@ -1,0 +1,230 @@
+"""The compiled shield kernels against the readable references, bit for bit.
+
+Every float of the result (twist, wheel setpoints, λ, σ, correction) must
+have the same bits as the reference's (NaN: NaN on both sides), every flag
+and code the same value, and a single robot's report the same Python types.
+The inputs are drawn to reach every branch: feasible states and commands of
+every size, states that violate a limit at rest (the recovery), states past
+the wheel-speed limit (the pull back in), measured wheel speeds, NaN, inf and
+huge inputs; on the presets and on generated robots. The branches are
+counted, so a draw that stopped reaching one fails instead of passing quietly.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from kiwi_model import load_robot
+from kiwi_model.generate import random_robots
+from shields import Margins, ReserveShield, acceleration_reserve, numba_dispatch, velocity_reserve
+from shields.constraints import _OUTSIDE, constraint_values
+
+pytest.importorskip("numba")
+# The references warn on the NaN, inf and huge inputs drawn here; the kernels compute the same floats silently.
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:invalid value encountered:RuntimeWarning", "ignore:overflow encountered:RuntimeWarning"
+)
+
+from shields import reserve_numba, sigma_numba  # noqa: E402  (needs numba)
+
+REPORT = ("lam", "sigma", "intervened", "correction", "binding", "binding_wheel", "state_infeasible")
+SPECS = [load_robot(name) for name in ("kiwi", "kiwi_tall", "omni4")] + random_robots(17, 9)
+IDS = ["kiwi", "kiwi_tall", "omni4"] + [f"generated-{k}" for k in range(9)]
+
+
+def _bits(x: object) -> object:
+    """A float's bits (every NaN alike), or the value itself."""
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else struct.pack("<d", x)
+    return x
+
+
+def assert_same_array(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape and a.dtype == b.dtype, (what, a.shape, b.shape, a.dtype, b.dtype)
+    if a.dtype.kind == "f":
+        nan = np.isnan(a)
+        assert np.array_equal(nan, np.isnan(b)), what
+        assert np.array_equal(a[~nan].view(np.int64), b[~nan].view(np.int64)), what
+    else:
+        assert np.array_equal(a, b), what
+
+
+def assert_same_result(got, ref, one_robot: bool) -> None:
+    assert_same_array(got.twist, ref.twist, "twist")
+    assert_same_array(got.wheel_setpoints, ref.wheel_setpoints, "wheel_setpoints")
+    for field in REPORT:
+        g, r = getattr(got.report, field), getattr(ref.report, field)
+        if one_robot:
+            assert type(g) is type(r), (field, type(g), type(r))
+            assert _bits(g) == _bits(r), (field, g, r)
+        else:
+            assert_same_array(g, r, field)
+
+
+def draw_cases(spec, rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(twists, measured wheel speeds, commands): a mix that reaches every branch of the shield step."""
+    q = rng.normal(size=(count, 3)) * rng.choice([0.05, 0.3, 1.0], (count, 1))
+    q *= np.minimum(1.0, np.asarray(velocity_reserve(spec, q)))[:, None] * rng.uniform(0.1, 1.0, (count, 1))
+    kind = rng.integers(0, 10, count)
+    # Past the wheel-speed limit by a little (an odometry reading: the pull back in) or far (spinning
+    # past the motors' torque line: infeasible at rest, the recovery).
+    lam = np.asarray(velocity_reserve(spec, q))[:, None]
+    q = np.where((kind == 1)[:, None], q * lam * rng.uniform(1.001, 1.5, (count, 1)), q)
+    q = np.where((kind == 2)[:, None], q * lam * rng.uniform(1.5, 4.0, (count, 1)), q)
+    qc = rng.normal(size=(count, 3)) * rng.choice([0.01, 0.1, 0.5, 1.5, 5.0], (count, 1))
+    qc = np.where((kind == 3)[:, None], q + 1e-4 * rng.normal(size=(count, 3)), qc)  # a command it can follow
+    w = np.asarray(spec.jacobian @ q.T).T / spec.wheel_radius + rng.normal(size=(count, spec.n_wheels)) * 0.2
+    w[kind == 4] *= 3.0  # encoders past the no-load speed
+    bad = rng.integers(0, 40, count)
+    for col, value in ((0, np.nan), (1, np.inf), (2, -np.inf), (0, 1e300), (1, 1e150)):
+        q[bad == col, col % 3] = value
+        qc[bad == col + 5, (col + 1) % 3] = value
+        w[bad == col + 10, col % spec.n_wheels] = value
+    return q, w, qc
+
+
+def _shields(spec):
+    return [
+        ReserveShield(spec),
+        ReserveShield(spec, Margins()),
+        ReserveShield(spec, end_hold=False),
+        ReserveShield(spec, recovery="brake"),
+    ]
+
+
+def _compiled(shield):
+    packed = sigma_numba.pack(shield.spec, shield.margins)
+    args = (packed, shield.end_hold, shield.recovery == "brake")
+    return (lambda *a: reserve_numba.reserve_one(*args, *a)), (lambda *a: reserve_numba.reserve_batch(*args, *a))
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=IDS)
+def test_batch_kernel_is_the_numpy_step(spec):
+    rng = np.random.default_rng(5)
+    for shield in _shields(spec):
+        _, batch = _compiled(shield)
+        for dt in (0.02, 0.005):
+            q, w, qc = draw_cases(spec, rng, 600)
+            for wheels in (None, w):
+                assert_same_result(batch(q, wheels, qc, dt), shield._filter_batch(q, wheels, qc, dt), False)
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=IDS)
+def test_one_robot_kernel_is_the_plain_float_step(spec):
+    rng = np.random.default_rng(6)
+    for shield in _shields(spec):
+        one, _ = _compiled(shield)
+        q, w, qc = draw_cases(spec, rng, 150)
+        for k in range(len(q)):
+            for wheels in (None, w[k]):
+                assert_same_result(
+                    one(q[k], wheels, qc[k], 0.02), shield._scalar.filter(q[k], wheels, qc[k], 0.02), True
+                )
+
+
+def test_the_draws_reach_every_branch(kiwi_tall):
+    """Recovery, pull back in, end-of-period bisection, unchanged commands and each kind of bad input."""
+    shield = ReserveShield(kiwi_tall)
+    q, w, qc = draw_cases(kiwi_tall, np.random.default_rng(5), 600)
+    known = np.isfinite(q).all(-1) & np.isfinite(w).all(-1)
+    usable = known & (np.abs(q).max(-1) < 1e100) & (np.abs(w).max(-1) < 1e100) & np.isfinite(qc).all(-1)
+    q_ok, w_ok = np.where(usable[:, None], q, 0.0), np.where(usable[:, None], w, 0.0)
+    qc_ok = np.where(usable[:, None], qc, 0.0)
+    g0, _ = constraint_values(kiwi_tall, q_ok, np.zeros(3), shield.margins, w_ok)
+    at_rest = (g0 > 0).any(-1)
+    q_t = qc_ok * np.minimum(1.0, np.asarray(velocity_reserve(kiwi_tall, qc_ok)))[:, None]
+    xi = (q_t - q_ok) / 0.02
+    sigma = np.asarray(acceleration_reserve(kiwi_tall, q_ok, xi, shield.margins, w_ok))
+    _, end_row = shield._end_scale(q_ok, q_t, np.minimum(1.0, sigma), xi, at_rest)
+    res = shield._filter_batch(q, w, qc, 0.02)
+    counts = {
+        "recovery": usable & at_rest,
+        "pull back in": usable & ~at_rest & (np.asarray(velocity_reserve(kiwi_tall, q_ok)) < _OUTSIDE),
+        "bisection": usable & (end_row >= 0),
+        "passed unchanged": ~res.report.intervened,
+        "unknown state": ~known,
+        "unusable command": ~np.isfinite(qc).all(-1),
+        "huge input": known & ~usable & np.isfinite(qc).all(-1),
+    }
+    counts = {k: int(v.sum()) for k, v in counts.items()}
+    assert min(counts.values()) >= 5, counts
+
+
+@pytest.mark.parametrize("spec", SPECS[:4], ids=IDS[:4])
+def test_sigma_kernels_are_acceleration_reserve(spec):
+    rng = np.random.default_rng(7)
+    q, w, qc = draw_cases(spec, rng, 400)
+    xi = (qc - q) / 0.02
+    for margins in (None, Margins(k_mu=0.8, k_n=0.7, k_tau=0.95)):
+        packed = sigma_numba.pack(spec, margins)
+        for wheels in (None, w):
+            ref = np.asarray(acceleration_reserve(spec, q, xi, margins, wheels))
+            assert_same_array(sigma_numba.sigma_many(packed, q, xi, wheels), ref, "sigma")
+        for k in range(0, len(q), 7):
+            ref = acceleration_reserve(spec, q[k], xi[k], margins)
+            assert _bits(sigma_numba.sigma_one(packed, q[k], xi[k])) == _bits(ref)
+
+
+def test_leading_axes_and_shape_errors(kiwi_tall):
+    shield = ReserveShield(kiwi_tall)
+    one, batch = _compiled(shield)
+    q, w, qc = draw_cases(kiwi_tall, np.random.default_rng(8), 24)
+    got = batch(q.reshape(4, 6, 3), w.reshape(4, 6, -1), qc.reshape(4, 6, 3), 0.02)
+    assert_same_result(
+        got, shield._filter_batch(q.reshape(4, 6, 3), w.reshape(4, 6, -1), qc.reshape(4, 6, 3), 0.02), False
+    )
+    with pytest.raises(ValueError, match=r"shape \(3,\) or \(N, 3\)"):
+        one(np.zeros(2), None, np.zeros(3), 0.02)
+    with pytest.raises(ValueError, match="wheel_speeds must have shape"):
+        one(np.zeros(3), np.zeros(4), np.zeros(3), 0.02)
+    with pytest.raises(ValueError, match=r"shape \(3,\) or \(N, 3\)"):
+        batch(np.zeros((2, 3)), None, np.zeros((3, 3)), 0.02)
+    with pytest.raises(ValueError, match="wheel_speeds must have shape"):
+        batch(np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 3)), 0.02)
+
+
+# ---------------------------------------------------------------- which path runs
+def test_kiwi_kernels_picks_the_path(kiwi_tall, monkeypatch):
+    monkeypatch.setenv("KIWI_KERNELS", "reference")
+    shield = ReserveShield(kiwi_tall)
+    shield.filter(np.zeros(3), None, np.ones(3), 0.02)
+    one, batch = shield.__dict__["_paths"]
+    assert one == shield._scalar.filter and batch == shield._filter_batch
+    monkeypatch.setenv("KIWI_KERNELS", "numba")
+    shield = ReserveShield(kiwi_tall)
+    shield.filter(np.zeros(3), None, np.ones(3), 0.02)
+    assert shield.__dict__["_paths"][0].func is reserve_numba.reserve_one
+    monkeypatch.setenv("KIWI_KERNELS", "fast")
+    with pytest.raises(
+        ValueError, match="KIWI_KERNELS='fast' is not a kernel choice; choose one of: auto, numba, reference"
+    ):
+        ReserveShield(kiwi_tall).filter(np.zeros(3), None, np.ones(3), 0.02)
+
+
+def test_without_numba_the_reference_runs_with_one_warning(monkeypatch):
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
+    monkeypatch.setattr(numba_dispatch, "_numba", None)
+    monkeypatch.delenv("KIWI_KERNELS", raising=False)
+    with pytest.warns(RuntimeWarning, match="numba is not importable"):
+        assert numba_dispatch.compiled_kernels() is False
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert numba_dispatch.compiled_kernels() is False  # once per process
+    monkeypatch.setenv("KIWI_KERNELS", "numba")
+    with pytest.raises(ImportError, match=r"KIWI_KERNELS=numba needs numba"):
+        numba_dispatch.compiled_kernels()
+
+
+def test_import_shields_does_not_import_numba():
+    code = "import sys, shields; s = shields.make_shield('reserve', 'kiwi_tall'); print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"
