@@ -22,12 +22,19 @@ direction is kept). Two presets are derived from any spec:
 
 Every shield ends with what the base's firmware does: each wheel setpoint is
 clipped to ±Ω_max on its own.
+
+The numpy steps here are the specification; one robot and batches run their
+compiled kernels (:mod:`shields.constant_numba`, the same floats, the λ and σ
+of the report included) when numba is there and ``KIWI_KERNELS`` does not ask
+for the reference (:mod:`shields.numba_dispatch`).
 """
 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -35,6 +42,7 @@ from kiwi_model import mechanics
 from kiwi_model.config import require
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, ShieldResult, finish, sanitize_state
+from shields.numba_dispatch import compiled_kernels
 from shields.reserve import acceleration_reserve, constraint_values, velocity_reserve
 
 __all__ = ["ConstantLimitShield", "LimitBox", "NoShield", "axis_maxima", "datasheet_box", "safe_box"]
@@ -151,6 +159,17 @@ def _clip_wheels(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return np.where(clipped[..., None], mechanics.twist_from_wheel_speeds(spec, np.clip(w, -lim, lim)), q), clipped
 
 
+_Step = Callable[[np.ndarray, np.ndarray | None, np.ndarray, float], ShieldResult]
+
+
+def _dispatch(shield: ConstantLimitShield | NoShield, twist: np.ndarray, command: np.ndarray) -> _Step:
+    """The step for these inputs: (one robot, batch) chosen once, compiled or the numpy reference."""
+    paths = shield.__dict__.get("_paths") or shield._choose_paths()
+    nd_q = twist.ndim if type(twist) is np.ndarray else np.ndim(twist)
+    nd_c = command.ndim if type(command) is np.ndarray else np.ndim(command)
+    return paths[0 if nd_q == 1 and nd_c == 1 else 1]
+
+
 def _report_reserves(spec: RobotSpec, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float) -> tuple:
     """λ and σ of the raw command, for the report only (these shields do not use them)."""
     lam = np.asarray(velocity_reserve(spec, qc))
@@ -190,6 +209,27 @@ class ConstantLimitShield:
         dt: float,
     ) -> ShieldResult:
         """One smoother step; see :class:`shields.base.Shield`."""
+        return _dispatch(self, twist, command)(twist, wheel_speeds, command, dt)
+
+    def _choose_paths(self) -> tuple[_Step, _Step]:
+        if compiled_kernels():
+            from shields import constant_numba, sigma_numba
+
+            packed = sigma_numba.pack(self.spec)  # the report's λ and σ: the exact boundary
+            box = np.concatenate([self._vmax, self._amax, self._dmax]).astype(float)
+            paths: tuple[_Step, _Step] = (
+                partial(constant_numba.box_one, packed, box, self.scale_velocities),
+                partial(constant_numba.box_batch, packed, box, self.scale_velocities),
+            )
+        else:
+            paths = (self._filter_numpy, self._filter_numpy)
+        self.__dict__["_paths"] = paths
+        return paths
+
+    def _filter_numpy(
+        self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
+    ) -> ShieldResult:
+        """The reference step (batched numpy), for one robot or many."""
         spec = self.spec
         q, w, qc, bad = sanitize_state(spec, twist, wheel_speeds, command)
         lam, sigma = _report_reserves(spec, q, w, qc, dt)
@@ -234,6 +274,26 @@ class NoShield:
         dt: float,
     ) -> ShieldResult:
         """Pass the command through the firmware's wheel clip; see :class:`shields.base.Shield`."""
+        return _dispatch(self, twist, command)(twist, wheel_speeds, command, dt)
+
+    def _choose_paths(self) -> tuple[_Step, _Step]:
+        if compiled_kernels():
+            from shields import constant_numba, sigma_numba
+
+            packed = sigma_numba.pack(self.spec)  # the report's λ and σ: the exact boundary
+            paths: tuple[_Step, _Step] = (
+                partial(constant_numba.none_one, packed),
+                partial(constant_numba.none_batch, packed),
+            )
+        else:
+            paths = (self._filter_numpy, self._filter_numpy)
+        self.__dict__["_paths"] = paths
+        return paths
+
+    def _filter_numpy(
+        self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
+    ) -> ShieldResult:
+        """The reference step (batched numpy), for one robot or many."""
         spec = self.spec
         q, w, qc, bad = sanitize_state(spec, twist, wheel_speeds, command)
         lam, sigma = _report_reserves(spec, q, w, qc, dt)

@@ -16,13 +16,25 @@ import math
 import struct
 import subprocess
 import sys
+from functools import partial
 
 import numpy as np
 import pytest
 
 from kiwi_model import load_robot
 from kiwi_model.generate import random_robots
-from shields import Margins, ReserveShield, acceleration_reserve, numba_dispatch, velocity_reserve
+from shields import (
+    ConstantLimitShield,
+    LimitBox,
+    Margins,
+    NoShield,
+    ReserveShield,
+    acceleration_reserve,
+    datasheet_box,
+    numba_dispatch,
+    safe_box,
+    velocity_reserve,
+)
 from shields.constraints import _OUTSIDE, constraint_values
 
 pytest.importorskip("numba")
@@ -31,7 +43,7 @@ pytestmark = pytest.mark.filterwarnings(
     "ignore:invalid value encountered:RuntimeWarning", "ignore:overflow encountered:RuntimeWarning"
 )
 
-from shields import reserve_numba, sigma_numba  # noqa: E402  (needs numba)
+from shields import constant_numba, reserve_numba, sigma_numba  # noqa: E402  (needs numba)
 
 REPORT = ("lam", "sigma", "intervened", "correction", "binding", "binding_wheel", "state_infeasible")
 SPECS = [load_robot(name) for name in ("kiwi", "kiwi_tall", "omni4")] + random_robots(17, 9)
@@ -155,6 +167,44 @@ def test_the_draws_reach_every_branch(kiwi_tall):
     }
     counts = {k: int(v.sum()) for k, v in counts.items()}
     assert min(counts.values()) >= 5, counts
+
+
+def _boxes(spec):
+    """The raw base and the constant boxes, each with its compiled (one robot, batch) steps."""
+    packed = sigma_numba.pack(spec)
+    odd = LimitBox((0.3, 0.2, 1.0), (0.5, 1.5, 2.0), (2.5, 0.7, 6.0))
+    out = [(NoShield(spec), partial(constant_numba.none_one, packed), partial(constant_numba.none_batch, packed))]
+    for box in (safe_box(spec), datasheet_box(spec), odd):
+        for scale in (False, True):
+            arr = np.array([*box.max_velocity, *box.max_accel, *box.max_decel])
+            out.append(
+                (
+                    ConstantLimitShield(spec, box, scale),
+                    partial(constant_numba.box_one, packed, arr, scale),
+                    partial(constant_numba.box_batch, packed, arr, scale),
+                )
+            )
+    return out
+
+
+@pytest.mark.parametrize("spec", SPECS[:6], ids=IDS[:6])
+def test_none_and_box_kernels_are_the_numpy_steps(spec):
+    rng = np.random.default_rng(9)
+    for shield, one, batch in _boxes(spec):
+        q, w, qc = draw_cases(spec, rng, 300)
+        for wheels in (None, w):
+            assert_same_result(batch(q, wheels, qc, 0.02), shield._filter_numpy(q, wheels, qc, 0.02), False)
+        for k in range(0, len(q), 3):
+            wk = w[k] if k % 2 else None
+            assert_same_result(one(q[k], wk, qc[k], 0.02), shield._filter_numpy(q[k], wk, qc[k], 0.02), True)
+
+
+def test_the_box_draws_reach_every_branch(kiwi_tall):
+    """Wheel clip, box binding, untouched commands, for both box modes."""
+    q, w, qc = draw_cases(kiwi_tall, np.random.default_rng(9), 300)
+    for shield, _, _ in _boxes(kiwi_tall)[1:3]:
+        b = shield._filter_numpy(q, w, qc, 0.02).report.binding
+        assert min((b == 0).sum(), (b == 1).sum(), (b == 5).sum()) >= 5, np.bincount(b)
 
 
 @pytest.mark.parametrize("spec", SPECS[:4], ids=IDS[:4])
