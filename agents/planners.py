@@ -2,10 +2,11 @@
 
 * :class:`GotoPlanner` drives straight at the goal at a fixed heading and
   brakes in time. Its braking deceleration comes from the shield it runs
-  under: with the reserve shield it asks :func:`shields.acceleration_reserve`
-  for the deceleration available in the current direction at the current
-  speed (direction-aware); with a constant box it uses the box's
-  ``max_decel`` along that direction.
+  under: with the reserve shield it asks the acceleration reserve σ
+  (:func:`shields.reserve.reserve_functions`: the compiled kernel of
+  :func:`shields.acceleration_reserve`, the same floats) for the deceleration
+  available in the current direction at the current speed (direction-aware);
+  with a constant box it uses the box's ``max_decel`` along that direction.
 * :class:`PathPlanner` is its obstacle-aware variant for
   ``KiwiDriveObstacles-v0``: grid A* over the same inflated occupancy grid
   the env uses to guarantee a path exists (:mod:`kiwi_env.layout`), then pure
@@ -27,17 +28,16 @@ import numpy as np
 
 from kiwi_env.layout import OccupancyGrid
 from kiwi_model.spec import RobotSpec
-from shields import ConstantLimitShield, LimitBox, ReserveShield, acceleration_reserve, datasheet_box, velocity_reserve
+from shields import ConstantLimitShield, LimitBox, ReserveShield, datasheet_box
 from shields.constant import axis_maxima
+from shields.reserve import reserve_functions
 
 __all__ = ["GotoPlanner", "PathPlanner", "make_planner"]
 
 
-def _box_along(limits: tuple[float, float, float], u: np.ndarray) -> float:
+def _box_along(limits: tuple[float, float, float], u: tuple[float, float, float]) -> float:
     """The largest magnitude a such that a·u stays inside the per-axis box ``limits``."""
-    with np.errstate(divide="ignore"):
-        ratios = np.where(np.abs(u) > 1e-12, np.asarray(limits) / np.abs(u), np.inf)
-    return float(np.min(ratios))
+    return min(lim / abs(x) if abs(x) > 1e-12 else math.inf for lim, x in zip(limits, u, strict=True))
 
 
 class GotoPlanner:
@@ -79,6 +79,8 @@ class GotoPlanner:
             # A raw base (or an unknown shield): plan with what a data sheet says.
             self.box = datasheet_box(spec)
         self._heading0: float | None = None
+        # λ and σ of one robot, with the margins the shield enforces: asked every step.
+        self._lam, self._sigma = reserve_functions(spec, getattr(self.shield, "margins", None))
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> GotoPlanner:
@@ -93,21 +95,21 @@ class GotoPlanner:
     # --------------------------------------------------------------- limits
     def top_speed(self, u: np.ndarray) -> float:
         """Fastest speed along body direction ``u`` (unit, ω = 0) under this shield [m/s]."""
-        u3 = np.array([u[0], u[1], 0.0])
-        lam = float(velocity_reserve(self.spec, u3))
+        u0, u1 = float(u[0]), float(u[1])
+        lam = self._lam(np.array([u0, u1, 0.0]))
         if self.box is not None:
-            lam = min(lam, _box_along(self.box.max_velocity, u3))
+            lam = min(lam, _box_along(self.box.max_velocity, (u0, u1, 0.0)))
         return lam
 
     def decel(self, q: np.ndarray, u: np.ndarray) -> float:
         """Deceleration available against motion along ``u`` at twist ``q`` [m/s^2]."""
-        u3 = np.array([u[0], u[1], 0.0])
+        u0, u1 = float(u[0]), float(u[1])
         if self.box is not None:
-            return _box_along(self.box.max_decel, u3)
-        margins = getattr(self.shield, "margins", None)  # plan with the margins the shield enforces
-        sigma = float(acceleration_reserve(self.spec, q, -u3, margins))
+            return _box_along(self.box.max_decel, (u0, u1, 0.0))
+        brake = np.array([-u0, -u1, -0.0])
+        sigma = self._sigma(q, brake)
         # An infeasible state (σ = 0) would stall the plan: fall back to rest's reserve.
-        return sigma if sigma > 0 else float(acceleration_reserve(self.spec, np.zeros(3), -u3, margins))
+        return sigma if sigma > 0 else self._sigma(np.zeros(3), brake)
 
     # --------------------------------------------------------------- policy
     def _decode(self, obs: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:

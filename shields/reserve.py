@@ -51,6 +51,7 @@ __all__ = [
     "coasting_accel",
     "constraint_labels",
     "constraint_values",
+    "reserve_functions",
     "shield_margins",
     "tight_scales",
     "velocity_reserve",
@@ -119,6 +120,31 @@ def velocity_reserve(spec: RobotSpec, q: np.ndarray) -> np.ndarray | float:
         lam = np.where(peak > 0, spec.motor.max_speed / np.where(peak > 0, peak, 1.0), np.inf)
     lam = np.where(np.isfinite(peak), lam, 0.0)
     return lam.item() if lam.ndim == 0 else lam
+
+
+def reserve_functions(
+    spec: RobotSpec, margins: Margins | None = None
+) -> tuple[Callable[[np.ndarray], float], Callable[[np.ndarray, np.ndarray], float]]:
+    """λ(q) and σ(q, ξ) of one robot as functions bound to ``spec`` and ``margins``, for callers in a loop.
+
+    The compiled kernels when numba is there (:mod:`shields.numba_dispatch`),
+    else :func:`velocity_reserve` and :func:`acceleration_reserve` themselves:
+    the same floats either way, a few µs a call instead of tens. σ takes the
+    wheel speeds of q.
+    """
+    if compiled_kernels():
+        from shields import sigma_numba
+
+        packed = sigma_numba.pack(spec, margins)
+        return partial(sigma_numba.lam_one, packed), partial(sigma_numba.sigma_one, packed)
+
+    def lam(q: np.ndarray) -> float:
+        return float(velocity_reserve(spec, q))
+
+    def sigma(q: np.ndarray, xi: np.ndarray) -> float:
+        return float(acceleration_reserve(spec, q, xi, margins))
+
+    return lam, sigma
 
 
 def coasting_accel(spec: RobotSpec, q: np.ndarray) -> np.ndarray:

@@ -29,7 +29,7 @@ from kiwi_model.spec import RobotSpec
 from shields.base import ShieldReport, ShieldResult
 from shields.constraints import _NOMINAL, Margins, _table
 
-__all__ = ["Packed", "jit", "pack", "sigma_many", "sigma_one"]
+__all__ = ["Packed", "jit", "lam_one", "pack", "sigma_many", "sigma_one"]
 
 #: The compiler settings of every shield kernel: cached, no GIL, numpy's float division, no fastmath.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -382,3 +382,16 @@ def sigma_many(p: Packed, q: np.ndarray, xi: np.ndarray, wheel_speeds: np.ndarra
         p.tab, p.model, np.ascontiguousarray(q.reshape(-1, 3)), np.ascontiguousarray(xi.reshape(-1, 3)), w, out
     )
     return out.reshape(lead)
+
+
+@_jit
+def _lam_one_kernel(model: np.ndarray, q0: float, q1: float, q2: float) -> float:
+    w = np.empty(int(model[_N]))
+    _speeds(model, q0, q1, q2, w)
+    return _lam_of(model, w)
+
+
+def lam_one(p: Packed, q: np.ndarray) -> float:
+    """velocity_reserve(spec, q) for one robot, compiled."""
+    q0, q1, q2 = np.asarray(q, dtype=float).tolist()
+    return _lam_one_kernel(p.model, q0, q1, q2)

@@ -36,6 +36,7 @@ from shields import (
     velocity_reserve,
 )
 from shields.constraints import _OUTSIDE, constraint_values
+from shields.reserve import reserve_functions
 
 pytest.importorskip("numba")
 # The references warn on the NaN, inf and huge inputs drawn here; the kernels compute the same floats silently.
@@ -220,6 +221,24 @@ def test_sigma_kernels_are_acceleration_reserve(spec):
         for k in range(0, len(q), 7):
             ref = acceleration_reserve(spec, q[k], xi[k], margins)
             assert _bits(sigma_numba.sigma_one(packed, q[k], xi[k])) == _bits(ref)
+
+
+@pytest.mark.parametrize("spec", SPECS[:4], ids=IDS[:4])
+def test_reserve_functions_give_the_references_floats(spec, monkeypatch):
+    """The one-robot λ and σ the planners call every step: compiled and reference, the same floats."""
+    q, _, qc = draw_cases(spec, np.random.default_rng(10), 200)
+    margins = Margins(k_mu=0.8, k_n=0.7, k_tau=0.95)
+    monkeypatch.setenv("KIWI_KERNELS", "numba")
+    lam_c, sigma_c = reserve_functions(spec, margins)
+    monkeypatch.setenv("KIWI_KERNELS", "reference")
+    lam_r, sigma_r = reserve_functions(spec, margins)
+    assert isinstance(lam_c, partial) and not isinstance(lam_r, partial)
+    for k in range(len(q)):
+        assert _bits(lam_c(qc[k])) == _bits(lam_r(qc[k])) == _bits(velocity_reserve(spec, qc[k]))
+        xi = (qc[k] - q[k]) / 0.02
+        assert (
+            _bits(sigma_c(q[k], xi)) == _bits(sigma_r(q[k], xi)) == _bits(acceleration_reserve(spec, q[k], xi, margins))
+        )
 
 
 def test_leading_axes_and_shape_errors(kiwi_tall):
