@@ -20,6 +20,10 @@ A robot that cannot brake at some u (σ = 0: the state already violates a
 limit) gets an infinite distance from there on. On a tall kiwi the braking
 reserve differs about twofold between directions, and so do these distances
 (``kiwi limits`` plots them around the robot).
+
+The stop guard asks for a profile every control period; it runs compiled
+(:mod:`shields.stopping_numba`, the same floats) when numba is there and
+``KIWI_KERNELS`` does not ask for the numpy reference here.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import numpy as np
 
 from kiwi_model.spec import RobotSpec
 from shields.constraints import Margins
+from shields.numba_dispatch import compiled_kernels
 from shields.reserve import acceleration_reserve, velocity_reserve
 
 __all__ = ["GRID", "BrakingProfile", "StopEstimate", "braking_profile", "constant_decel_distance", "stopping_distance"]
@@ -77,6 +82,21 @@ def braking_profile(
     (−v, 0)) and the robot keeps turning: the stop a guard needs, and often a
     shorter one than braking the spin along with it.
     """
+    if not compiled_kernels():
+        return _braking_profile_numpy(spec, twist, margins, keep_spin)
+    from shields import sigma_numba, stopping_numba
+
+    q = np.asarray(twist, dtype=float)
+    if q.shape[-1:] != (3,):
+        raise ValueError(f"twist must have shape (3,) or (N, 3), got {q.shape}")
+    distance, time = stopping_numba.braking_arrays(sigma_numba.pack(spec, margins), q, keep_spin, GRID)
+    return BrakingProfile(np.linspace(0.0, 1.0, GRID + 1), distance, time, np.hypot(q[..., 0], q[..., 1]))
+
+
+def _braking_profile_numpy(
+    spec: RobotSpec, twist: np.ndarray, margins: Margins | None = None, keep_spin: bool = False
+) -> BrakingProfile:
+    """:func:`braking_profile` in numpy: the specification of the compiled kernel."""
     q = np.asarray(twist, dtype=float)
     u = np.linspace(0.0, 1.0, GRID + 1)
     scale = np.stack([u, u, np.ones_like(u) if keep_spin else u], axis=-1)  # (GRID + 1, 3)

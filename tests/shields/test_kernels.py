@@ -37,6 +37,7 @@ from shields import (
 )
 from shields.constraints import _OUTSIDE, constraint_values
 from shields.reserve import reserve_functions
+from shields.stopping import _braking_profile_numpy, braking_profile
 
 pytest.importorskip("numba")
 # The references warn on the NaN, inf and huge inputs drawn here; the kernels compute the same floats silently.
@@ -239,6 +240,23 @@ def test_reserve_functions_give_the_references_floats(spec, monkeypatch):
         assert (
             _bits(sigma_c(q[k], xi)) == _bits(sigma_r(q[k], xi)) == _bits(acceleration_reserve(spec, q[k], xi, margins))
         )
+
+
+@pytest.mark.parametrize("spec", SPECS[:6], ids=IDS[:6])
+def test_braking_profile_kernel_is_the_numpy_profile(spec, monkeypatch):
+    q, _, _ = draw_cases(spec, np.random.default_rng(11), 200)
+    q[:3] = 0.0  # at rest: σ = inf, nothing to brake
+    for margins in (None, Margins(k_mu=0.8, k_n=0.7, k_tau=0.95)):
+        for keep_spin in (False, True):
+            ref = _braking_profile_numpy(spec, q, margins, keep_spin)
+            monkeypatch.setenv("KIWI_KERNELS", "numba")
+            got = braking_profile(spec, q, margins, keep_spin)
+            for field in ("u", "distance", "time", "speed"):
+                assert_same_array(getattr(got, field), getattr(ref, field), field)
+            one = braking_profile(spec, q[5], margins, keep_spin)
+            assert_same_array(one.distance, _braking_profile_numpy(spec, q[5], margins, keep_spin).distance, "one")
+            assert type(one.speed) is type(ref.speed[5])
+    assert np.isinf(ref.distance).any() and (ref.distance[:, -1] == 0).any()  # a state that cannot brake, and rest
 
 
 def test_leading_axes_and_shape_errors(kiwi_tall):
