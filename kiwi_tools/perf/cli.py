@@ -37,11 +37,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "perf",
         help="measure env steps/s, shield and simulator costs beside a peer env and a QP shield",
         description="One run: env steps/s (every shield, obstacles, CartPole-v1, gym-pusht PushT-v0 in a "
-        "peer interpreter), λ/σ and ReserveShield µs per call (1 robot and batches), QPShield, the "
-        "simulator per step and substep, and the shield's share of an env step. Prints a table, "
-        "writes DIR/perf.json.",
+        "peer interpreter), λ/σ and every shield's µs per call (1 robot and batches), QPShield, the "
+        "simulator per step and substep, the shield's share of an env step, the cold start (a fresh "
+        "interpreter's imports and first step) and the env's share of a small PPO learn(); each goal "
+        "beside its figure. Prints a table, writes DIR/perf.json.",
     )
-    p.add_argument("--quick", action="store_true", help="2k env steps, one repeat, no 100k batch (under a minute)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="2k env steps, one repeat, no 100k batch, no compiling cold start (a minute or two)",
+    )
     p.add_argument("--out", default="out/perf", metavar="DIR", help="folder for perf.json (default: out/perf)")
     p.add_argument(
         "--peer-python",

@@ -11,6 +11,8 @@ PEER_MISSING = "peer not available (make peer-venv)"
 SHIELDS: tuple[str, ...] = ("reserve", "constant-safe", "constant-datasheet", "none", "qp")
 #: The peer env id (gym-pusht, run in its own interpreter).
 PEER_ENV = "gym_pusht/PushT-v0"
+#: The QP peer shield: an OSQP solve every step, slower than the reserve shield by design.
+QP_PEER = "qp"
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,9 @@ class PerfConfig:
         share_steps: env steps of the time-breakdown run.
         timing_repeats: repeats of the micro-measurements.
         seed: seeds the envs, the action samples and the random states.
+        cold_repeats: fresh interpreters per cold-start measurement (the median is reported).
+        cold_compile: also measure a cold start that compiles the kernels (an empty numba cache).
+        ppo_steps: env steps of the PPO-training measurement (one update at the default config's 2,048).
     """
 
     robot: str = "kiwi_tall"
@@ -40,10 +45,13 @@ class PerfConfig:
     share_steps: int = 5_000
     timing_repeats: int = 5
     seed: int = 0
+    cold_repeats: int = 3
+    cold_compile: bool = True
+    ppo_steps: int = 2048
 
     @classmethod
     def quick(cls, **kw: Any) -> PerfConfig:
-        """``--quick``: 2k env steps, one repeat, no 100k batch."""
+        """``--quick``: 2k env steps, one repeat, no 100k batch, no compiling cold start."""
         base = {
             "env_steps": 2_000,
             "repeats": 1,
@@ -53,6 +61,8 @@ class PerfConfig:
             "sim_steps": 500,
             "share_steps": 1_000,
             "timing_repeats": 3,
+            "cold_repeats": 1,
+            "cold_compile": False,
         }
         return cls(**{**base, **kw})
 

@@ -9,17 +9,25 @@ import time
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 import kiwi_env  # noqa: F401  (registers the envs)
 
-from .config import SHIELDS, PerfConfig, Row
+from .config import QP_PEER, SHIELDS, PerfConfig, Row
 from .timing import Stopwatch, at_least, at_most, median
+
+#: KiwiDrive-v0 with the reserve shield, steps/s: 6× PushT-v0 where that runs ~4,000.
+ENV_GOAL = 25_000.0
+#: Every shield's env (but the QP peer's) against the reserve env's.
+SHIELD_ENV_GOAL = 0.9
 
 
 # ---------------------------------------------------------------- envs
 def env_rate(env_id: str, steps: int, repeats: int, seed: int = 0, **make_kw: Any) -> float:
     """Median env steps/s of ``gym.make(env_id, **make_kw)`` under random actions (resets included)."""
     env = gym.make(env_id, **make_kw)
+    env.reset(seed=seed)
+    env.step(env.action_space.sample())  # the first step may load compiled kernels: not a step's cost
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
@@ -36,13 +44,30 @@ def env_rate(env_id: str, steps: int, repeats: int, seed: int = 0, **make_kw: An
 
 
 def env_rows(cfg: PerfConfig) -> list[Row]:
-    """Steps/s of KiwiDrive-v0 with each shield, KiwiDriveObstacles-v0 (reserve) and CartPole-v1."""
-    rows = []
+    """Steps/s of KiwiDrive-v0 with each shield (and its ratio to the reserve's), KiwiDriveObstacles-v0, CartPole-v1."""
+    rows, rates = [], {}
     for shield in SHIELDS:
-        rate = env_rate("KiwiDrive-v0", cfg.env_steps, cfg.repeats, cfg.seed, robot=cfg.robot, shield=shield)
-        target, met = ("≥ 10,000", at_least(rate, 10_000)) if shield == "reserve" else ("", None)
+        rates[shield] = rate = env_rate(
+            "KiwiDrive-v0", cfg.env_steps, cfg.repeats, cfg.seed, robot=cfg.robot, shield=shield
+        )
+        target, met = (f"≥ {ENV_GOAL:,.0f}", at_least(rate, ENV_GOAL)) if shield == "reserve" else ("", None)
         rows.append(
             Row(f"env.KiwiDrive-v0.{shield}", "env", f"KiwiDrive-v0, shield {shield}", rate, "steps/s", target, met)
+        )
+    for shield in SHIELDS[1:]:
+        ratio = rates[shield] / rates["reserve"]
+        goal = shield != QP_PEER
+        rows.append(
+            Row(
+                f"ratio.KiwiDrive-v0.{shield}_vs_reserve",
+                "ratio",
+                f"KiwiDrive-v0, shield {shield} / shield reserve",
+                ratio,
+                "×",
+                f"≥ {SHIELD_ENV_GOAL}" if goal else "",
+                at_least(ratio, SHIELD_ENV_GOAL) if goal else None,
+                "" if goal else "the QP peer: an OSQP solve every step",
+            )
         )
     rate = env_rate("KiwiDriveObstacles-v0", cfg.env_steps, cfg.repeats, cfg.seed, robot=cfg.robot)
     rows.append(
@@ -53,9 +78,48 @@ def env_rows(cfg: PerfConfig) -> list[Row]:
     return rows
 
 
+_STATES: dict[tuple[str, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def env_states(cfg: PerfConfig, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(twists, wheel speeds, commands) the reserve shield core sees in KiwiDrive-v0 under random actions.
+
+    Recorded once per (robot, seed, count) in a process, so every shield is timed on the same states.
+    """
+    key = (cfg.robot, cfg.seed, count)
+    if key not in _STATES:
+        _STATES[key] = _record_states(cfg, count)
+    return _STATES[key]
+
+
+def _record_states(cfg: PerfConfig, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    env = gym.make("KiwiDrive-v0", robot=cfg.robot, shield="reserve")
+    env.reset(seed=cfg.seed)
+    env.action_space.seed(cfg.seed)
+    pipeline: Any = env.unwrapped.shield  # type: ignore[attr-defined]
+    core, seen = pipeline.core, []
+    inner = core.filter
+
+    def record(twist: np.ndarray, wheels: np.ndarray | None, command: np.ndarray, dt: float) -> Any:
+        w = core.spec.jacobian @ np.asarray(twist) / core.spec.wheel_radius if wheels is None else wheels
+        seen.append((np.array(twist, dtype=float), np.array(w, dtype=float), np.array(command, dtype=float)))
+        return inner(twist, wheels, command, dt)
+
+    core.filter = record  # an instance attribute shadows the method
+    while len(seen) < count:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    q, w, qc = (np.array([s[k] for s in seen[:count]]) for k in range(3))
+    return q, w, qc
+
+
 def step_breakdown(cfg: PerfConfig, shield: str = "reserve") -> dict[str, float]:
     """Seconds per env step spent in the shield, the simulator and the rest (random actions)."""
     env = gym.make("KiwiDrive-v0", robot=cfg.robot, shield=shield)
+    env.reset(seed=cfg.seed)
+    env.step(env.action_space.sample())  # the first step may load compiled kernels: not a step's cost
     env.reset(seed=cfg.seed)
     env.action_space.seed(cfg.seed)
     core: Any = env.unwrapped

@@ -50,20 +50,21 @@ def peer_rate(peer_python: str | Path | None, steps: int, repeats: int, seed: in
     return float(doc["rate"]), f"{versions}, Python {doc['python']}"
 
 
-def peer_rows(cfg: PerfConfig, peer_python: str | Path | None, ours: float | None) -> list[Row]:
-    """The peer's steps/s and our reserve env's ratio to it."""
+#: KiwiDrive-v0 (reserve) and KiwiDriveObstacles-v0 (reserve) against PushT-v0, steps/s ratios.
+PEER_GOAL, OBSTACLES_PEER_GOAL = 6.0, 4.0
+
+
+def peer_rows(
+    cfg: PerfConfig, peer_python: str | Path | None, ours: float | None, obstacles: float | None = None
+) -> list[Row]:
+    """The peer's steps/s and the ratios of our reserve envs (open arena, obstacles) to it."""
     rate, note = peer_rate(peer_python, cfg.env_steps, cfg.repeats, cfg.seed)
-    ratio = ours / rate if (rate and ours is not None) else None
-    return [
-        Row("peer.PushT-v0", "peer", "PushT-v0 (gym-pusht, pymunk, state obs)", rate, "steps/s", note=note),
-        Row(
-            "ratio.env_vs_peer",
-            "ratio",
-            "KiwiDrive-v0 (reserve) / PushT-v0",
-            ratio,
-            "×",
-            "≥ 4",
-            at_least(ratio, 4.0),
-            "" if ratio is not None else PEER_MISSING,
-        ),
-    ]
+    rows = [Row("peer.PushT-v0", "peer", "PushT-v0 (gym-pusht, pymunk, state obs)", rate, "steps/s", note=note)]
+    for key, what, value, goal in (
+        ("ratio.env_vs_peer", "KiwiDrive-v0 (reserve) / PushT-v0", ours, PEER_GOAL),
+        ("ratio.obstacles_vs_peer", "KiwiDriveObstacles-v0 (reserve) / PushT-v0", obstacles, OBSTACLES_PEER_GOAL),
+    ):
+        ratio = value / rate if (rate and value is not None) else None
+        note = "" if ratio is not None else (PEER_MISSING if not rate else "the env was not measured")
+        rows.append(Row(key, "ratio", what, ratio, "×", f"≥ {goal:g}", at_least(ratio, goal), note))
+    return rows

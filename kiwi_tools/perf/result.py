@@ -13,11 +13,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .coldstart import cold_rows
 from .config import PerfConfig, Row
 from .costs import qp_rows, shield_rows, sim_rows
 from .envs import env_rows, share_rows
 from .peer import peer_rows
 from .timing import one_core
+from .training import training_rows
 
 
 @dataclass
@@ -38,18 +40,22 @@ class PerfResult:
 
 
 #: The measurements of one run, in table order (the names :func:`measure` takes in ``sections``).
-SECTIONS: tuple[str, ...] = ("envs", "peer", "shields", "qp", "simulator", "step breakdown")
+SECTIONS: tuple[str, ...] = ("envs", "peer", "shields", "qp", "simulator", "step breakdown", "cold start", "training")
 
 
 def _sections(cfg: PerfConfig, peer_python: str | Path | None, res: PerfResult) -> dict[str, Callable[[], list[Row]]]:
     """Each section's measurement; the ratios read what earlier sections put in ``res`` (None if not run)."""
     return {
         "envs": lambda: env_rows(cfg),
-        "peer": lambda: peer_rows(cfg, peer_python, _value(res, "env.KiwiDrive-v0.reserve")),
+        "peer": lambda: peer_rows(
+            cfg, peer_python, _value(res, "env.KiwiDrive-v0.reserve"), _value(res, "env.KiwiDriveObstacles-v0.reserve")
+        ),
         "shields": lambda: shield_rows(cfg),
         "qp": lambda: qp_rows(cfg, _value(res, "shield.reserve.1")),
         "simulator": lambda: sim_rows(cfg),
         "step breakdown": lambda: share_rows(cfg),
+        "cold start": lambda: cold_rows(cfg),
+        "training": lambda: training_rows(cfg),
     }
 
 

@@ -76,8 +76,32 @@ def single_us(
             f(a, b)
         return (time.perf_counter() - t0) / calls
 
+    fn(*pairs[0])  # a first call may load compiled code: not part of the per-call cost
     per = [loop(fn) for _ in range(reps)]
     empty = min(loop(lambda a, b: None) for _ in range(reps))
+    return (median(per) - empty) * 1e6
+
+
+def filter_us(
+    fn: Callable[[np.ndarray, np.ndarray, np.ndarray], object],
+    q: np.ndarray,
+    w: np.ndarray,
+    qc: np.ndarray,
+    calls: int,
+    reps: int,
+) -> float:
+    """Median µs per call of fn(q_k, w_k, qc_k), cycling through the triples (the loop's own cost taken off)."""
+    triples = [(q[i % len(q)], w[i % len(q)], qc[i % len(q)]) for i in range(calls)]
+
+    def loop(f: Callable[[np.ndarray, np.ndarray, np.ndarray], object]) -> float:
+        t0 = time.perf_counter()
+        for a, b, c in triples:
+            f(a, b, c)
+        return (time.perf_counter() - t0) / calls
+
+    fn(*triples[0])  # a first call may load compiled code: not part of the per-call cost
+    per = [loop(fn) for _ in range(reps)]
+    empty = min(loop(lambda a, b, c: None) for _ in range(reps))
     return (median(per) - empty) * 1e6
 
 
@@ -88,9 +112,9 @@ class Stopwatch:
         self.fn = fn
         self.total = 0.0
 
-    def __call__(self, *args: Any) -> Any:
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
         t0 = time.perf_counter()
         try:
-            return self.fn(*args)
+            return self.fn(*args, **kwargs)
         finally:
             self.total += time.perf_counter() - t0

@@ -25,6 +25,9 @@ TINY = PerfConfig(
     sim_steps=5,
     share_steps=20,
     timing_repeats=1,
+    cold_repeats=1,
+    cold_compile=False,
+    ppo_steps=64,
 )
 PEER = Path(__file__).resolve().parents[2] / ".venv-peer" / "bin" / "python"
 
@@ -37,13 +40,20 @@ def tiny_result():
 def test_every_measurement_is_a_row(tiny_result):
     keys = [r.key for r in tiny_result.rows]
     assert len(keys) == len(set(keys))
-    expected = [f"env.KiwiDrive-v0.{s}" for s in perf.SHIELDS] + [
+    expected = [f"env.KiwiDrive-v0.{s}" for s in perf.SHIELDS]
+    expected += [f"ratio.KiwiDrive-v0.{s}_vs_reserve" for s in perf.SHIELDS[1:]]
+    expected += [
         "env.KiwiDriveObstacles-v0.reserve",
         "env.CartPole-v1",
         "peer.PushT-v0",
         "ratio.env_vs_peer",
+        "ratio.obstacles_vs_peer",
         "shield.acceleration_reserve.1",
         "shield.reserve.1",
+        "shield.reserve.1.random",
+        "shield.none.1",
+        "shield.constant-safe.1",
+        "shield.constant-datasheet.1",
         "shield.acceleration_reserve.10",
         "shield.reserve.10",
         "qp.1",
@@ -53,6 +63,10 @@ def test_every_measurement_is_a_row(tiny_result):
         "share.shield",
         "share.sim",
         "share.rest",
+        "cold.compiled",
+        "cold.reference",
+        "train.ppo_learn",
+        "train.env_share",
     ]
     assert keys == expected
 
@@ -61,12 +75,39 @@ def test_table_prints_every_row_and_values_are_finite(tiny_result):
     table = format_table(tiny_result)
     for row in tiny_result.rows:
         assert row.what in table
-        if row.key.startswith("peer.") or row.key == "ratio.env_vs_peer":
+        if row.key.startswith("peer.") or row.key.endswith("_vs_peer"):
             continue
         assert row.value is not None and math.isfinite(row.value) and row.value > 0, row
     assert 0 < tiny_result.get("ratio.qp_vs_reserve").value < math.inf
-    shares = [tiny_result.get(k).value for k in ("share.shield", "share.sim")]
+    shares = [tiny_result.get(k).value for k in ("share.shield", "share.sim", "train.env_share")]
     assert all(0 < s < 100 for s in shares)
+
+
+def test_goals_stand_beside_the_figures(tiny_result):
+    """Each goal of the performance work has its row, and the table says met or missed from the figure."""
+    goals = {
+        "env.KiwiDrive-v0.reserve": "≥ 25,000",
+        "ratio.env_vs_peer": "≥ 6",
+        "ratio.obstacles_vs_peer": "≥ 4",
+        "ratio.KiwiDrive-v0.none_vs_reserve": "≥ 0.9",
+        "shield.reserve.1": "≤ 5",
+        "ratio.qp_vs_reserve": "≥ 50",
+    }
+    for key, target in goals.items():
+        assert tiny_result.get(key).target == target, key
+    row = tiny_result.get("shield.reserve.1")
+    assert row.met is (row.value <= 5.0)
+    assert tiny_result.get("ratio.KiwiDrive-v0.qp_vs_reserve").target == ""  # the QP peer is slower by design
+    lines = format_table(tiny_result).splitlines()
+    line = next(x for x in lines if "| ReserveShield.filter, 1 robot |" in x)
+    assert ("| met |" if row.met else "| missed |") in line
+    assert "issue" not in format_table(tiny_result).lower()
+
+
+def test_cold_start_runs_fresh_interpreters(tiny_result):
+    for key in ("cold.compiled", "cold.reference"):
+        row = tiny_result.get(key)
+        assert row.value > 0 and "import" in row.note and "first step" in row.note, row
 
 
 def test_missing_peer_is_said_plainly(tiny_result):
