@@ -68,12 +68,11 @@ from shields.sigma_numba import (
 
 __all__ = ["reserve_batch", "reserve_one"]
 
-_jit = jit
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
 
 
 # ---------------------------------------------------------------- the end of the period
-@_jit
+@jit
 def _end_values(
     tab: np.ndarray,
     model: np.ndarray,
@@ -99,7 +98,7 @@ def _end_values(
     return violated
 
 
-@_jit
+@jit
 def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
     """The largest value of c0 + c1 s + c2 s² over s in [0, s_hi] (shields.reserve_fast's)."""
     top = c0 + s_hi * (c1 + s_hi * c2)
@@ -113,7 +112,7 @@ def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
     return top
 
 
-@_jit
+@jit
 def _live_rows(
     tab: np.ndarray,
     model: np.ndarray,
@@ -176,7 +175,7 @@ def _live_rows(
     return count
 
 
-@_jit
+@jit
 def _end_violated(
     tab: np.ndarray,
     model: np.ndarray,
@@ -223,7 +222,7 @@ def _end_violated(
     return -1
 
 
-@_jit
+@jit
 def _end_scale(
     tab: np.ndarray,
     model: np.ndarray,
@@ -266,7 +265,7 @@ def _end_scale(
     return lo, end_row
 
 
-@_jit
+@jit
 def _brake(
     tab: np.ndarray,
     model: np.ndarray,
@@ -301,7 +300,7 @@ def _brake(
     return q0 + dt * (c0 + f * t0), q1 + dt * (c1 + f * t1), q2 + dt * (c2 + f * t2)
 
 
-@_jit
+@jit
 def _pull_in(
     tab: np.ndarray,
     model: np.ndarray,
@@ -334,7 +333,7 @@ def _pull_in(
 
 
 # ---------------------------------------------------------------- the reserve shield step
-@_jit
+@jit
 def _reserve_row(
     tab: np.ndarray,
     model: np.ndarray,
@@ -376,7 +375,7 @@ def _reserve_row(
     return lam, sigma, correction, binding, wheel, infeasible, intervened
 
 
-@_jit
+@jit
 def _reserve_one_kernel(
     tab: np.ndarray,
     model: np.ndarray,
@@ -393,7 +392,7 @@ def _reserve_one_kernel(
     return _reserve_row(tab, model, q, w, qc, dt, hold, brake, bufs, live, out)
 
 
-@_jit
+@jit
 def _reserve_batch_kernel(
     tab: np.ndarray,
     model: np.ndarray,

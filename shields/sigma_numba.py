@@ -33,7 +33,6 @@ __all__ = ["Packed", "jit", "lam_one", "pack", "sigma_many", "sigma_one"]
 
 #: The compiler settings of every shield kernel: cached, no GIL, numpy's float division, no fastmath.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-_jit = jit
 
 _DBL_MAX = float(np.finfo(np.float64).max)
 _INF = math.inf
@@ -89,7 +88,7 @@ def pack(spec: RobotSpec, margins: Margins | None = None) -> Packed:
 
 
 # ---------------------------------------------------------------- numpy's rules, one value at a time
-@_jit
+@jit
 def _np_max(a: float, b: float) -> float:
     """np.maximum(a, b): NaN if either is, the second on a tie."""
     if a != a:
@@ -99,7 +98,7 @@ def _np_max(a: float, b: float) -> float:
     return a if a > b else b
 
 
-@_jit
+@jit
 def _np_min(a: float, b: float) -> float:
     """np.minimum(a, b): NaN if either is, the second on a tie."""
     if a != a:
@@ -109,7 +108,7 @@ def _np_min(a: float, b: float) -> float:
     return a if a < b else b
 
 
-@_jit
+@jit
 def _np_min_acc(acc: float, v: float) -> float:
     """One step of np.min's reduction: NaN once any value is NaN."""
     if acc != acc:
@@ -119,7 +118,7 @@ def _np_min_acc(acc: float, v: float) -> float:
     return v if v < acc else acc
 
 
-@_jit
+@jit
 def _ratio(g0: float, g1: float) -> float:
     """One entry of shields.constraints._ratios: max(−g0/g1, 0) where g1 > 0, else +inf."""
     if g1 > 0:
@@ -127,7 +126,7 @@ def _ratio(g0: float, g1: float) -> float:
     return _INF
 
 
-@_jit
+@jit
 def _argmax(g: np.ndarray, m: int) -> int:
     """np.argmax over g[:m]: the first NaN, else the first maximum."""
     best = g[0]
@@ -144,7 +143,7 @@ def _argmax(g: np.ndarray, m: int) -> int:
 
 
 # ---------------------------------------------------------------- the model's pieces
-@_jit
+@jit
 def _speeds(model: np.ndarray, q0: float, q1: float, q2: float, out: np.ndarray) -> None:
     """mechanics.wheel_speeds: ω_i = J_i q / r."""
     n, r = int(model[_N]), model[_R]
@@ -153,7 +152,7 @@ def _speeds(model: np.ndarray, q0: float, q1: float, q2: float, out: np.ndarray)
         out[i] = (q0 * model[j] + q1 * model[j + 1] + q2 * model[j + 2]) / r
 
 
-@_jit
+@jit
 def _lam_of(model: np.ndarray, w: np.ndarray) -> float:
     """velocity_reserve from wheel speeds: Ω_max / max|ω_i| (+inf at rest, 0 if not finite)."""
     peak = abs(w[0])
@@ -164,7 +163,7 @@ def _lam_of(model: np.ndarray, w: np.ndarray) -> float:
     return model[_WMAX] / peak if peak > 0 else _INF
 
 
-@_jit
+@jit
 def _envelope(model: np.ndarray, wi: float) -> tuple[float, float]:
     """mechanics.torque_bounds' terms of one wheel in the rows: (−τ_hi, τ_lo) at wheel speed wi."""
     tau_p, kt = model[_TAU_P], model[_KTAU]
@@ -174,7 +173,7 @@ def _envelope(model: np.ndarray, wi: float) -> tuple[float, float]:
     return -(tau_p * kt), -line * kt
 
 
-@_jit
+@jit
 def _g0(tab: np.ndarray, model: np.ndarray, q0: float, q1: float, q2: float, w: np.ndarray, out: np.ndarray) -> None:
     """constraint_values' g0 (velocity and envelope part) of every row at twist q and wheel speeds w."""
     n = int(model[_N])
@@ -190,13 +189,13 @@ def _g0(tab: np.ndarray, model: np.ndarray, q0: float, q1: float, q2: float, w: 
         out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + lo
 
 
-@_jit
+@jit
 def _g1(tab: np.ndarray, k: int, x0: float, x1: float, x2: float) -> float:
     """constraint_values' g1 (the acceleration part) of row k for ξ = x."""
     return x0 * tab[_G1X, k] + x1 * tab[_G1Y, k] + x2 * tab[_G1Z, k]
 
 
-@_jit
+@jit
 def _detail(
     tab: np.ndarray,
     model: np.ndarray,
@@ -245,7 +244,7 @@ def _detail(
 
 
 # ---------------------------------------------------------------- inputs, as sanitize_state has them
-@_jit
+@jit
 def _sanitize(
     model: np.ndarray, q: np.ndarray, w_in: np.ndarray, qc: np.ndarray, w: np.ndarray
 ) -> tuple[float, float, float, float, float, float, bool]:
@@ -276,7 +275,7 @@ def _sanitize(
     return q0, q1, q2, c0, c1, c2, bad
 
 
-@_jit
+@jit
 def _finish(
     model: np.ndarray,
     c: tuple[float, float, float],
@@ -340,7 +339,7 @@ def _report_arrays(count: int) -> tuple[np.ndarray, ...]:
 
 
 # ---------------------------------------------------------------- σ alone
-@_jit
+@jit
 def _sigma_many_kernel(
     tab: np.ndarray, model: np.ndarray, q: np.ndarray, xi: np.ndarray, w: np.ndarray, out: np.ndarray
 ) -> None:
@@ -356,7 +355,7 @@ def _sigma_many_kernel(
         out[i] = _detail(tab, model, q[i, 0], q[i, 1], q[i, 2], xi[i, 0], xi[i, 1], xi[i, 2], ws, bufs[0], bufs[1])[0]
 
 
-@_jit
+@jit
 def _sigma_one_kernel(
     tab: np.ndarray, model: np.ndarray, q0: float, q1: float, q2: float, x0: float, x1: float, x2: float
 ) -> float:
@@ -384,7 +383,7 @@ def sigma_many(p: Packed, q: np.ndarray, xi: np.ndarray, wheel_speeds: np.ndarra
     return out.reshape(lead)
 
 
-@_jit
+@jit
 def _lam_one_kernel(model: np.ndarray, q0: float, q1: float, q2: float) -> float:
     w = np.empty(int(model[_N]))
     _speeds(model, q0, q1, q2, w)
