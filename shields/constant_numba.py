@@ -4,7 +4,7 @@ The specification is :class:`shields.constant.NoShield` and
 :class:`shields.constant.ConstantLimitShield` (numpy, batched); the kernels
 here run their floats in their order, robot by robot, including the λ and σ
 their reports carry (the exact model boundary, as there), so the results
-agree bit for bit (``tests/shields/test_kernels.py``). ``np.clip`` is
+agree bit for bit (``tests/shields/test_shield_kernels.py``). ``np.clip`` is
 ``minimum(maximum(x, lo), hi)`` with numpy's NaN rule; the shared pieces are
 in :mod:`shields.sigma_numba`.
 """

@@ -9,7 +9,7 @@ loop (the same variable and the same choices):
 * unset or ``auto``: the compiled kernels when numba imports, else the
   references with one warning per process.
 
-Both give the same floats (``tests/shields/test_kernels.py``). numba is
+Both give the same floats (``tests/shields/test_shield_kernels.py``). numba is
 imported on first use, never by ``import shields``: importing it costs more
 than the whole shields layer, and a real robot's controller may not have it
 (the core needs only numpy and PyYAML).

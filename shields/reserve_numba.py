@@ -5,7 +5,7 @@ step :meth:`shields.reserve.ReserveShield._filter_batch` and its one-robot
 twin in :mod:`shields.reserve_fast`. The kernels here run the same
 floating-point operations in the same order, robot by robot (numpy's rules
 and the shared pieces are in :mod:`shields.sigma_numba`), so the result is
-the same bit for bit, report included; ``tests/shields/test_kernels.py``
+the same bit for bit, report included; ``tests/shields/test_shield_kernels.py``
 checks it on the presets, on generated robots and on the unusual branches
 (infeasible states and the recovery, the pull back inside the speed limit,
 NaN and huge inputs).

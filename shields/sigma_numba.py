@@ -7,7 +7,7 @@ batched). Every kernel here runs the same floating-point operations in the
 same order, with numpy's rules where they matter (``np.maximum`` and
 ``np.minimum`` propagate NaN and return the second operand on a tie,
 ``argmax`` names the first NaN, ``nan_to_num`` maps ±inf to ±DBL_MAX), so the
-two agree bit for bit; ``tests/shields/test_kernels.py`` checks it.
+two agree bit for bit; ``tests/shields/test_shield_kernels.py`` checks it.
 
 No fastmath, so no reassociation and no fused multiply-adds; the division
 model is numpy's (a float division by zero gives inf or NaN, as the

@@ -6,7 +6,7 @@ the same floats as :func:`shields.acceleration_reserve`), 1/σ, and the two
 running sums in numpy's order (``cumsum`` adds left to right); ``u_k`` as
 ``np.linspace`` gives it; ``|v|`` is ``math.hypot``,
 which numba takes from the C library as ``np.hypot`` does. The test ties it
-to the reference bit for bit (``tests/shields/test_kernels.py``).
+to the reference bit for bit (``tests/shields/test_shield_kernels.py``).
 """
 
 from __future__ import annotations
