@@ -1,4 +1,4 @@
-"""The figure of ``kiwi stress`` (matplotlib, Agg, imported when drawing): sliding and speed per robot."""
+"""The figure of ``kiwi stress`` (matplotlib, Agg, imported when drawing): sliding, crashes, tipovers, speed."""
 
 from __future__ import annotations
 
@@ -25,9 +25,10 @@ _LEGEND_TITLES = ("shield", "action switched every", "sensing")
 
 
 def plot_stress(result: StressResult, path: Path, per_row: int = 12) -> Path:
-    """Sliding share (symlog) and mean speed per robot: a colour per shield, a marker per switch, hollow when noisy.
+    """Sliding share, collisions, tipovers (symlog) and mean speed per robot.
 
-    More than ``per_row`` robots wrap onto further pairs of panels, on the same scales.
+    A colour per shield, a marker per switch period, hollow when the sensing is noisy. More
+    than ``per_row`` robots wrap onto further groups of panels, on the same scales.
     """
     import matplotlib
 
@@ -39,18 +40,16 @@ def plot_stress(result: StressResult, path: Path, per_row: int = 12) -> Path:
     chunks = [result.robots[k : k + per_row] for k in range(0, len(result.robots), per_row)]
     slots = len(cfg.shields) * len(cfg.switch_every) * len(cfg.sensing)
     width = min(len(result.robots), per_row) * max(0.45, 0.075 * slots) + 4.0
-    fig = plt.figure(figsize=(max(8.0, width), 6.5 * len(chunks)), layout="constrained")
+    fig = plt.figure(figsize=(max(8.0, width), 10.0 * len(chunks)), layout="constrained")
     subfigs = fig.subfigures(len(chunks), 1, squeeze=False)[:, 0]
     top_speed = max((r.mean_speed for r in result.rows), default=0.0)
     for c, robots in enumerate(chunks):
-        ax_s, ax_v = subfigs[c].subplots(2, 1, sharex=True)
-        _plot_chunk(ax_s, ax_v, result, robots)
+        ax_s, ax_c, ax_t, ax_v = subfigs[c].subplots(4, 1, sharex=True, height_ratios=(1.0, 0.7, 0.7, 1.0))
+        _plot_chunk((ax_s, ax_c, ax_t, ax_v), result, robots)
         ax_v.set_ylim(0, max(0.1, 1.08 * top_speed))
         ax_v.set_xlim(-0.5, (per_row if len(chunks) > 1 else len(robots)) - 0.5)  # one x scale for every row
-        if c == 0:
-            head = f"kiwi stress: random corner actions in {cfg.env}"
-            ax_s.set_title(f"{head}, {cfg.steps} steps per rollout, seed {cfg.seed}")
-    legend = fig.legend(handles=_legend_handles(cfg, Line2D), loc="outside right upper", frameon=False)
+    fig.suptitle(f"kiwi stress: random corner actions in {cfg.env}, {cfg.steps} steps per rollout, seed {cfg.seed}")
+    legend = fig.legend(handles=_legend_handles(cfg, Line2D), loc="outside right center", frameon=False)
     for text in legend.get_texts():
         if text.get_text() in _LEGEND_TITLES:
             text.set_fontweight("bold")
@@ -59,8 +58,14 @@ def plot_stress(result: StressResult, path: Path, per_row: int = 12) -> Path:
     return path
 
 
-def _plot_chunk(ax_s: Any, ax_v: Any, result: StressResult, robots: Sequence[RobotSpec]) -> None:
-    """One pair of panels (sliding above, speed below) for ``robots``."""
+def _per_10k(count: int, steps: int) -> float:
+    """``count`` events over ``steps`` control steps, per 10,000 steps."""
+    return 1e4 * count / steps if steps else 0.0
+
+
+def _plot_chunk(axes: tuple[Any, Any, Any, Any], result: StressResult, robots: Sequence[RobotSpec]) -> None:
+    """One group of panels (sliding, collisions, tipovers, speed, top to bottom) for ``robots``."""
+    ax_s, ax_c, ax_t, ax_v = axes
     cfg = result.config
     x_of = {r.name: k for k, r in enumerate(robots)}
     modes = [(k, s) for k in cfg.switch_every for s in cfg.sensing]
@@ -80,13 +85,20 @@ def _plot_chunk(ax_s: Any, ax_v: Any, result: StressResult, robots: Sequence[Rob
             "linestyle": "none",
         }
         ax_s.plot([x], [row.sliding_pct], **style)
+        ax_c.plot([x], [_per_10k(row.collisions, row.steps)], **style)
+        ax_t.plot([x], [_per_10k(row.tipovers, row.steps)], **style)
         ax_v.plot([x], [row.mean_speed], **style)
     ax_s.set_yscale("symlog", linthresh=0.1, linscale=0.5)
     ax_s.set_yticks([0, 0.1, 1, 10, 100], ["0", "0.1", "1", "10", "100"])
     ax_s.set_ylim(-0.02, 150)
     ax_s.set_ylabel("steps with a sliding wheel [%]\n(symlog)")
+    for ax, what in ((ax_c, "collisions"), (ax_t, "tipovers without\na collision")):
+        ax.set_yscale("symlog", linthresh=1.0, linscale=0.5)
+        ax.set_yticks([0, 1, 10, 100, 1000, 10000], ["0", "1", "10", "100", "1000", "10000"])
+        ax.set_ylim(-0.2, 15000)
+        ax.set_ylabel(f"{what}\nper 10,000 steps")
     ax_v.set_ylabel("mean speed [m/s]")
-    for ax in (ax_s, ax_v):
+    for ax in axes:
         ax.grid(axis="y", alpha=0.3)
         for k in range(1, len(robots)):
             ax.axvline(k - 0.5, color="#cccccc", linewidth=0.8, zorder=0)
