@@ -116,7 +116,7 @@ def velocity_reserve(spec: RobotSpec, q: np.ndarray) -> np.ndarray | float:
     """The velocity reserve multiplier λ(q) = min_i Ω_max / |ω_i| (+inf at q = 0, 0 if not finite)."""
     w = np.abs(mechanics.wheel_speeds(spec, q))
     peak = np.max(w, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a subnormal peak: λ = inf, rightly
         lam = np.where(peak > 0, spec.motor.max_speed / np.where(peak > 0, peak, 1.0), np.inf)
     lam = np.where(np.isfinite(peak), lam, 0.0)
     return lam.item() if lam.ndim == 0 else lam

@@ -89,6 +89,17 @@ def test_edge_values(kiwi):
     assert acceleration_reserve(kiwi, np.array([0.0, 0.0, 10.0]), np.zeros(3)) == 0.0
 
 
+@pytest.mark.filterwarnings("error")
+def test_subnormal_and_tiny_inputs_warn_nothing(kiwi_tall):
+    """A simulator's near-zero twist (subnormal floats) gives λ = inf, σ finite, and no numpy warning."""
+    for tiny in (5e-324, 1e-310, 1e-300):
+        q = np.array([tiny, -tiny, tiny])
+        lam = velocity_reserve(kiwi_tall, q)
+        assert lam > 1e299 and velocity_reserve(kiwi_tall, q[None, :])[0] == lam
+        assert tiny > 1e-308 or lam == math.inf  # Ω_max over a subnormal peak overflows to inf
+        assert acceleration_reserve(kiwi_tall, q, np.array([tiny, 1.0, -tiny])) > 0
+
+
 def test_margins_shrink_sigma(kiwi_tall):
     xi = np.array([1.0, 0.0, 0.0])
     full = acceleration_reserve(kiwi_tall, np.zeros(3), xi)
