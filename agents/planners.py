@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.heading import DirectionLimits, best_turn, direction_limits
 from kiwi_env.layout import OccupancyGrid
 from kiwi_model.spec import RobotSpec
 from shields import ConstantLimitShield, LimitBox, ReserveShield, datasheet_box
@@ -51,6 +52,10 @@ class GotoPlanner:
         n_wheels: observation layout (wheel count).
         brake_margin: fraction of the available deceleration planned with.
         final_gain: proportional gain on the last centimetres [1/s].
+        heading_gain: proportional gain of the heading hold [1/s].
+        turn: turn the body on the way so the move crosses the floor in its
+            fastest body direction (:mod:`agents.heading`); ``False`` holds the
+            start heading.
     """
 
     def __init__(
@@ -62,6 +67,7 @@ class GotoPlanner:
         brake_margin: float = 0.85,
         final_gain: float = 6.0,
         heading_gain: float = 3.0,
+        turn: bool = True,
     ) -> None:
         self.spec = spec
         self.shield = shield
@@ -70,6 +76,7 @@ class GotoPlanner:
         self.brake_margin = brake_margin
         self.final_gain = final_gain
         self.heading_gain = heading_gain
+        self.turn = turn
         self.axis_max = axis_maxima(spec)
         self.box: LimitBox | None = None
         shield = getattr(shield, "core", shield)  # the shield core behind its state estimator
@@ -78,7 +85,8 @@ class GotoPlanner:
         elif not isinstance(shield, ReserveShield):
             # A raw base (or an unknown shield): plan with what a data sheet says.
             self.box = datasheet_box(spec)
-        self._heading0: float | None = None
+        self._heading0: float | None = None  # the heading to hold [rad]
+        self._directions: DirectionLimits | None = None
         # λ and σ of one robot, with the margins the shield enforces: asked every step.
         self._lam, self._sigma = reserve_functions(spec, getattr(self.shield, "margins", None))
 
@@ -89,7 +97,7 @@ class GotoPlanner:
         return cls(e.robot, e.shield, math.hypot(*e.cfg.arena_size), e.cfg.control_dt, **kwargs)
 
     def reset(self) -> None:
-        """Forget the episode (the heading to hold is taken from the next observation)."""
+        """Forget the episode (the heading to hold is chosen at the next observation)."""
         self._heading0 = None
 
     # --------------------------------------------------------------- limits
@@ -100,6 +108,19 @@ class GotoPlanner:
         if self.box is not None:
             lam = min(lam, _box_along(self.box.max_velocity, (u0, u1, 0.0)))
         return lam
+
+    def accel(self, q: np.ndarray, u: np.ndarray) -> float:
+        """Acceleration available along ``u`` at twist ``q`` [m/s^2]."""
+        u0, u1 = float(u[0]), float(u[1])
+        if self.box is not None:
+            return _box_along(self.box.max_accel, (u0, u1, 0.0))
+        return self._sigma(q, np.array([u0, u1, 0.0]))
+
+    def direction_limits(self) -> DirectionLimits:
+        """:meth:`top_speed`, :meth:`accel` and :meth:`decel` sampled around the robot (built once)."""
+        if self._directions is None:
+            self._directions = direction_limits(self.top_speed, self.accel, self.decel)
+        return self._directions
 
     def decel(self, q: np.ndarray, u: np.ndarray) -> float:
         """Deceleration available against motion along ``u`` at twist ``q`` [m/s^2]."""
@@ -123,6 +144,12 @@ class GotoPlanner:
         v = min(self.top_speed(u), math.sqrt(2.0 * a * max(remaining, 0.0)), self.final_gain * remaining)
         return max(v, 0.0)
 
+    def _start(self, goal: np.ndarray, heading: float) -> None:
+        """Choose the heading to hold for this move: the start's, turned to the fastest body direction."""
+        d = float(np.hypot(*goal))
+        turn = best_turn(self.direction_limits(), math.atan2(goal[1], goal[0]), d) if self.turn and d > 0 else 0.0
+        self._heading0 = heading + turn
+
     def _action(self, v_body: np.ndarray, heading: float) -> np.ndarray:
         if self._heading0 is None:
             self._heading0 = heading
@@ -133,6 +160,8 @@ class GotoPlanner:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The action for this observation."""
         goal, heading, twist = self._decode(obs)
+        if self._heading0 is None:
+            self._start(goal, heading)
         d = float(np.hypot(*goal))
         if d < 1e-9:
             return self._action(np.zeros(2), heading)
@@ -154,6 +183,8 @@ class PathPlanner(GotoPlanner):
 
     def __init__(self, env: Any, lookahead: float = 0.35, inflate_margin: float = 0.08, **kwargs: Any) -> None:
         e = env.unwrapped
+        # The path turns on its own: hold the start heading along it.
+        kwargs.setdefault("turn", False)
         super().__init__(e.robot, e.shield, math.hypot(*e.cfg.arena_size), e.cfg.control_dt, **kwargs)
         self.env = e
         self.lookahead = lookahead
