@@ -30,15 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TURN_COST", "TURN_GRID", "DirectionLimits", "best_turn", "direction_limits", "rest_to_rest_time"]
+__all__ = ["MAX_TURN", "TURN_COST", "DirectionLimits", "best_turn", "direction_limits", "rest_to_rest_time"]
 
-#: Body directions sampled around the robot.
+#: Body directions sampled around the robot (every 5°).
 N_DIRECTIONS = 72
 #: Speeds sampled along each direction, from rest to the fastest top speed.
 N_SPEEDS = 24
-#: Candidate turns over a move [rad]: every 5° up to ±90° (any wheel layout repeats within that
-#: or is symmetric enough; a kiwi repeats every 120°, so ±60° reaches every direction).
-TURN_GRID = np.radians(np.arange(-90.0, 90.1, 5.0))
+#: The largest turn over a move [rad]; the candidates are the direction grid's steps up to it
+#: (a kiwi repeats every 120°, so ±60° already reaches every direction).
+MAX_TURN = math.pi / 2
 #: Estimated cost of turning [s/rad]: the rotation takes wheel speed and traction the estimate
 #: leaves out, so a turn must gain more than this to be made.
 TURN_COST = 0.02
@@ -100,22 +100,23 @@ def rest_to_rest_time(speeds: np.ndarray, accel: np.ndarray, decel: np.ndarray, 
     """Time of a straight rest-to-rest move of ``dist`` metres: speed up, cruise at ``top``, brake.
 
     ``accel`` and ``decel`` sample the reserve at ``speeds``; each speed step
-    is taken at the reserve of its faster end (the reserve falls with speed),
-    so the estimate errs slow.
+    is taken at the reserve of its faster end (the reserve falls with speed,
+    so the estimate errs slow) and at its mean speed.
     """
     v = np.append(speeds[speeds < top], top)
     inv_a = 1.0 / np.maximum(np.interp(v[1:], speeds, accel), _FLOOR)
     inv_b = 1.0 / np.maximum(np.interp(v[1:], speeds, decel), _FLOOR)
     dv = np.diff(v)
     t = np.concatenate([[0.0], np.cumsum(dv * (inv_a + inv_b))])  # up to v and back down
-    s = np.concatenate([[0.0], np.cumsum(v[1:] * dv * (inv_a + inv_b))])
+    mid = 0.5 * (v[1:] + v[:-1])  # a step's mean speed: exact for a constant reserve
+    s = np.concatenate([[0.0], np.cumsum(mid * dv * (inv_a + inv_b))])
     if s[-1] <= dist:
         return float(t[-1] + (dist - s[-1]) / max(top, _FLOOR))
     return float(np.interp(dist, s, t))
 
 
 def best_turn(limits: DirectionLimits, direction: float, dist: float) -> float:
-    """The turn Δ [rad] (a candidate of :data:`TURN_GRID`) that makes the move fastest by the estimate.
+    """The turn Δ [rad], a multiple of the grid step up to :data:`MAX_TURN`, that makes the move fastest.
 
     Args:
         limits: the shield's limits around the robot.
@@ -127,9 +128,11 @@ def best_turn(limits: DirectionLimits, direction: float, dist: float) -> float:
     n = len(limits.angles)
     start = limits.index(direction)
     step = 2.0 * math.pi / n
+    reach = math.floor(MAX_TURN / step + 1e-9)
     best, best_cost = 0.0, math.inf
-    for turn in TURN_GRID:
-        end = start - round(turn / step)
+    for j in range(-reach, reach + 1):
+        turn = j * step
+        end = start - j
         swept = np.arange(min(start, end), max(start, end) + 1) % n
         accel = np.min(limits.accel[swept], axis=0)
         k = end % n

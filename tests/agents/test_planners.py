@@ -83,3 +83,51 @@ def test_make_planner_names():
     assert isinstance(make_planner("goto", env), GotoPlanner)
     with pytest.raises(ValueError, match="choose one of: goto, path"):
         make_planner("dwa", env)
+
+
+def _move(env, planner, deg, dist):
+    a = math.radians(deg)
+    opts = {
+        "start": (-dist / 2 * math.cos(a), -dist / 2 * math.sin(a), 0.0),
+        "goal": (dist / 2 * math.cos(a), dist / 2 * math.sin(a)),
+    }
+    info, _ = _drive(env, planner, opts)
+    return info, float(env.sim.pose[2])
+
+
+def test_goto_turns_to_its_fastest_direction_and_gains_time():
+    # At 30° from wheel 0 the tall kiwi's top speed and braking are at their weakest;
+    # turning the body by -30° crosses the floor at 60°, where braking toward a wheel is strongest.
+    env = KiwiDriveEnv(robot="kiwi_tall", shield="reserve")
+    turned, heading = _move(env, GotoPlanner.from_env(env), 30.0, 3.0)
+    held, held_heading = _move(env, GotoPlanner.from_env(env, turn=False), 30.0, 3.0)
+    assert turned["is_success"] and held["is_success"]
+    assert not turned["tipped"] and not turned["slipping"].any()
+    assert heading == pytest.approx(math.radians(-30.0), abs=math.radians(3.0))
+    assert held_heading == pytest.approx(0.0, abs=math.radians(1.0))
+    assert turned["time"] < 0.95 * held["time"]
+
+
+def test_goto_keeps_the_heading_where_it_is_already_best():
+    env = KiwiDriveEnv(robot="kiwi_tall", shield="reserve")
+    planner = GotoPlanner.from_env(env)
+    _, heading = _move(env, planner, 60.0, 3.0)
+    assert heading == pytest.approx(0.0, abs=math.radians(1.0))
+
+
+def test_path_planner_holds_its_heading():
+    env = KiwiDriveObstaclesEnv(robot="kiwi_tall", shield="reserve")
+    assert PathPlanner.from_env(env).turn is False
+
+
+def test_box_planner_reads_the_box_around_the_robot():
+    # A constant box's limits along a direction are the box's, whatever the speed.
+    env = KiwiDriveEnv(robot="kiwi_tall", shield="constant-safe")
+    planner = GotoPlanner.from_env(env)
+    lim = planner.direction_limits()
+    box = planner.box
+    k = lim.index(math.radians(30.0))
+    u = (math.cos(lim.angles[k]), math.sin(lim.angles[k]))
+    along = min(box.max_decel[0] / abs(u[0]), box.max_decel[1] / abs(u[1]))
+    assert np.allclose(lim.decel[k], along)
+    assert lim.top_speed[k] == pytest.approx(min(box.max_velocity[0] / abs(u[0]), box.max_velocity[1] / abs(u[1])))
