@@ -1,12 +1,19 @@
 """Scripted planners: policies over the env's action space that use the shield's own limits.
 
-* :class:`GotoPlanner` drives straight at the goal at a fixed heading and
-  brakes in time. Its braking deceleration comes from the shield it runs
-  under: with the reserve shield it asks the acceleration reserve σ
-  (:func:`shields.reserve.reserve_functions`: the compiled kernel of
-  :func:`shields.acceleration_reserve`, the same floats) for the deceleration
-  available in the current direction at the current speed (direction-aware);
-  with a constant box it uses the box's ``max_decel`` along that direction.
+* :class:`GotoPlanner` drives straight at the goal and brakes in time. Its
+  limits come from the shield it runs under: with the reserve shield it asks
+  the velocity and acceleration reserves λ and σ with the shield's margins
+  (:func:`shields.reserve.reserve_functions`: the compiled kernels of
+  :func:`shields.velocity_reserve` and :func:`shields.acceleration_reserve`,
+  the same floats) for the top speed and the deceleration available in the
+  current direction at the current speed (direction-aware); with a constant
+  box it uses the box's ``max_velocity`` and ``max_decel`` along that
+  direction (and λ as the wheel-speed cap); with no shield, the data-sheet
+  box. At the start of a move it turns the body to the heading from which
+  the move is fastest under those same limits (:mod:`agents.heading`), and
+  holds it. One rule for every shield, each from its own limits: the
+  benchmark's rows stay comparable (docs/optimal.md, "Where the benchmark's
+  time goes").
 * :class:`PathPlanner` is its obstacle-aware variant for
   ``KiwiDriveObstacles-v0``: grid A* over the same inflated occupancy grid
   the env uses to guarantee a path exists (:mod:`kiwi_env.layout`), then pure
@@ -42,7 +49,7 @@ def _box_along(limits: tuple[float, float, float], u: tuple[float, float, float]
 
 
 class GotoPlanner:
-    """Straight at the goal, fastest feasible cruise, brake in time (see module doc).
+    """Straight at the goal in the fastest body direction, fastest feasible cruise, brake in time (module doc).
 
     Args:
         spec: the robot.
