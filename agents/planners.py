@@ -1,12 +1,19 @@
 """Scripted planners: policies over the env's action space that use the shield's own limits.
 
-* :class:`GotoPlanner` drives straight at the goal at a fixed heading and
-  brakes in time. Its braking deceleration comes from the shield it runs
-  under: with the reserve shield it asks the acceleration reserve σ
-  (:func:`shields.reserve.reserve_functions`: the compiled kernel of
-  :func:`shields.acceleration_reserve`, the same floats) for the deceleration
-  available in the current direction at the current speed (direction-aware);
-  with a constant box it uses the box's ``max_decel`` along that direction.
+* :class:`GotoPlanner` drives straight at the goal and brakes in time. Its
+  limits come from the shield it runs under: with the reserve shield it asks
+  the velocity and acceleration reserves λ and σ with the shield's margins
+  (:func:`shields.reserve.reserve_functions`: the compiled kernels of
+  :func:`shields.velocity_reserve` and :func:`shields.acceleration_reserve`,
+  the same floats) for the top speed and the deceleration available in the
+  current direction at the current speed (direction-aware); with a constant
+  box it uses the box's ``max_velocity`` and ``max_decel`` along that
+  direction (and λ as the wheel-speed cap); with no shield, the data-sheet
+  box. At the start of a move it turns the body to the heading from which
+  the move is fastest under those same limits (:mod:`agents.heading`), and
+  holds it. One rule for every shield, each from its own limits: the
+  benchmark's rows stay comparable (docs/optimal.md, "Where the benchmark's
+  time goes").
 * :class:`PathPlanner` is its obstacle-aware variant for
   ``KiwiDriveObstacles-v0``: grid A* over the same inflated occupancy grid
   the env uses to guarantee a path exists (:mod:`kiwi_env.layout`), then pure
@@ -26,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.heading import DirectionLimits, best_turn, direction_limits
 from kiwi_env.layout import OccupancyGrid
 from kiwi_model.spec import RobotSpec
 from shields import ConstantLimitShield, LimitBox, ReserveShield, datasheet_box
@@ -41,7 +49,7 @@ def _box_along(limits: tuple[float, float, float], u: tuple[float, float, float]
 
 
 class GotoPlanner:
-    """Straight at the goal, fastest feasible cruise, brake in time (see module doc).
+    """Straight at the goal in the fastest body direction, fastest feasible cruise, brake in time (module doc).
 
     Args:
         spec: the robot.
@@ -51,6 +59,10 @@ class GotoPlanner:
         n_wheels: observation layout (wheel count).
         brake_margin: fraction of the available deceleration planned with.
         final_gain: proportional gain on the last centimetres [1/s].
+        heading_gain: proportional gain of the heading hold [1/s].
+        turn: turn the body on the way so the move crosses the floor in its
+            fastest body direction (:mod:`agents.heading`); ``False`` holds the
+            start heading.
     """
 
     def __init__(
@@ -62,6 +74,7 @@ class GotoPlanner:
         brake_margin: float = 0.85,
         final_gain: float = 6.0,
         heading_gain: float = 3.0,
+        turn: bool = True,
     ) -> None:
         self.spec = spec
         self.shield = shield
@@ -70,6 +83,7 @@ class GotoPlanner:
         self.brake_margin = brake_margin
         self.final_gain = final_gain
         self.heading_gain = heading_gain
+        self.turn = turn
         self.axis_max = axis_maxima(spec)
         self.box: LimitBox | None = None
         shield = getattr(shield, "core", shield)  # the shield core behind its state estimator
@@ -78,7 +92,8 @@ class GotoPlanner:
         elif not isinstance(shield, ReserveShield):
             # A raw base (or an unknown shield): plan with what a data sheet says.
             self.box = datasheet_box(spec)
-        self._heading0: float | None = None
+        self._heading0: float | None = None  # the heading to hold [rad]
+        self._directions: DirectionLimits | None = None
         # λ and σ of one robot, with the margins the shield enforces: asked every step.
         self._lam, self._sigma = reserve_functions(spec, getattr(self.shield, "margins", None))
 
@@ -89,7 +104,7 @@ class GotoPlanner:
         return cls(e.robot, e.shield, math.hypot(*e.cfg.arena_size), e.cfg.control_dt, **kwargs)
 
     def reset(self) -> None:
-        """Forget the episode (the heading to hold is taken from the next observation)."""
+        """Forget the episode (the heading to hold is chosen at the next observation)."""
         self._heading0 = None
 
     # --------------------------------------------------------------- limits
@@ -100,6 +115,19 @@ class GotoPlanner:
         if self.box is not None:
             lam = min(lam, _box_along(self.box.max_velocity, (u0, u1, 0.0)))
         return lam
+
+    def accel(self, q: np.ndarray, u: np.ndarray) -> float:
+        """Acceleration available along ``u`` at twist ``q`` [m/s^2]."""
+        u0, u1 = float(u[0]), float(u[1])
+        if self.box is not None:
+            return _box_along(self.box.max_accel, (u0, u1, 0.0))
+        return self._sigma(q, np.array([u0, u1, 0.0]))
+
+    def direction_limits(self) -> DirectionLimits:
+        """:meth:`top_speed`, :meth:`accel` and :meth:`decel` sampled around the robot (built once)."""
+        if self._directions is None:
+            self._directions = direction_limits(self.top_speed, self.accel, self.decel)
+        return self._directions
 
     def decel(self, q: np.ndarray, u: np.ndarray) -> float:
         """Deceleration available against motion along ``u`` at twist ``q`` [m/s^2]."""
@@ -123,6 +151,12 @@ class GotoPlanner:
         v = min(self.top_speed(u), math.sqrt(2.0 * a * max(remaining, 0.0)), self.final_gain * remaining)
         return max(v, 0.0)
 
+    def _start(self, goal: np.ndarray, heading: float) -> None:
+        """Choose the heading to hold for this move: the start's, turned to the fastest body direction."""
+        d = float(np.hypot(*goal))
+        turn = best_turn(self.direction_limits(), math.atan2(goal[1], goal[0]), d) if self.turn and d > 0 else 0.0
+        self._heading0 = heading + turn
+
     def _action(self, v_body: np.ndarray, heading: float) -> np.ndarray:
         if self._heading0 is None:
             self._heading0 = heading
@@ -133,6 +167,8 @@ class GotoPlanner:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The action for this observation."""
         goal, heading, twist = self._decode(obs)
+        if self._heading0 is None:
+            self._start(goal, heading)
         d = float(np.hypot(*goal))
         if d < 1e-9:
             return self._action(np.zeros(2), heading)
@@ -154,6 +190,8 @@ class PathPlanner(GotoPlanner):
 
     def __init__(self, env: Any, lookahead: float = 0.35, inflate_margin: float = 0.08, **kwargs: Any) -> None:
         e = env.unwrapped
+        # The path turns on its own: hold the start heading along it.
+        kwargs.setdefault("turn", False)
         super().__init__(e.robot, e.shield, math.hypot(*e.cfg.arena_size), e.cfg.control_dt, **kwargs)
         self.env = e
         self.lookahead = lookahead
