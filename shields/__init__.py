@@ -1,10 +1,13 @@
 """Shields: every command passes through one before it reaches the wheels.
 
 ``make_shield(name, spec, **params)`` builds one by name; the names are
-:data:`SHIELD_NAMES`. A name with ``+stop`` (``reserve+stop``) puts the stop
-guard (:class:`StopGuard`) in front: it slows the command so the robot can
-stop before what its range sensor sees; ``+stop-const`` is the same guard
-with one deceleration for every direction (Nav2's model).
+:data:`SHIELD_NAMES`, and ``nav2:PATH``: the constant box of a Nav2 params
+file's ``velocity_smoother`` limits (:mod:`shields.nav2`). A name with
+``+stop`` (``reserve+stop``, ``nav2:PATH+stop``) puts the stop guard
+(:class:`StopGuard`) in front: it slows the command so the robot can stop
+before what its range sensor sees; ``+stop-const`` is the same guard with one
+deceleration for every direction (Nav2's model). :func:`shield_name_problem`
+checks a name (and reads a ``nav2:`` file) without building the shield.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from kiwi_model.spec import RobotSpec, load_robot
 from shields.base import BINDING_NAMES, Shield, ShieldReport, ShieldResult
 from shields.constant import ConstantLimitShield, LimitBox, NoShield, datasheet_box, safe_box
 from shields.estimator import FEEDBACK_MODES, EstimatorConfig, StateEstimator
+from shields.nav2 import NAV2_PREFIX, Nav2Limits, nav2_block, nav2_label, read_nav2
 from shields.pipeline import EstimatedShield
 from shields.reserve import (
     Margins,
@@ -34,12 +38,14 @@ __all__ = [
     "BINDING_NAMES",
     "FEEDBACK_MODES",
     "GUARD_MODELS",
+    "NAV2_PREFIX",
     "SHIELD_NAMES",
     "ConstantLimitShield",
     "EstimatedShield",
     "EstimatorConfig",
     "LimitBox",
     "Margins",
+    "Nav2Limits",
     "NoShield",
     "ReserveShield",
     "Shield",
@@ -52,10 +58,15 @@ __all__ = [
     "acceleration_reserve_detail",
     "coasting_accel",
     "datasheet_box",
+    "is_shield_name",
     "make_pipeline",
     "make_shield",
+    "nav2_block",
+    "read_nav2",
     "safe_box",
+    "shield_label",
     "shield_margins",
+    "shield_name_problem",
     "stopping_distance",
     "velocity_reserve",
 ]
@@ -97,6 +108,15 @@ def _constant(preset: str) -> Callable[..., Shield]:
     return factory
 
 
+def _nav2(path: str, spec: RobotSpec, **params: Any) -> Shield:
+    if params:
+        raise ConfigError(
+            f"make_shield('{NAV2_PREFIX}{path}')", next(iter(params)), "takes no parameters: set them in the file"
+        )
+    limits = read_nav2(path)
+    return ConstantLimitShield(spec, limits.box, limits.scale_velocities, name=nav2_label(path))
+
+
 def _none(spec: RobotSpec, **params: Any) -> Shield:
     if params:
         raise ConfigError("make_shield('none')", next(iter(params)), "takes no parameters")
@@ -123,6 +143,59 @@ _GUARD_SUFFIXES = {"+stop": "reserve", "+stop-const": "constant"}
 #: (any shield takes ``+stop`` or ``+stop-const``).
 SHIELD_NAMES: tuple[str, ...] = (*_FACTORIES, "reserve+stop", "reserve+stop-const")
 
+_NAMES_TEXT = f"{', '.join(SHIELD_NAMES)}, {NAV2_PREFIX}PATH (a Nav2 params file)"
+
+
+def _known_base(name: str) -> bool:
+    return name in _FACTORIES or (name.startswith(NAV2_PREFIX) and len(name) > len(NAV2_PREFIX))
+
+
+def _unknown(name: object) -> ConfigError:
+    if isinstance(name, str) and name == NAV2_PREFIX:
+        return ConfigError("shield", "", f"{NAV2_PREFIX!r} needs the path of a Nav2 params file: {NAV2_PREFIX}PATH")
+    return ConfigError("shield", "", f"unknown shield {name!r}; choose one of: {_NAMES_TEXT}")
+
+
+def _base_name(name: str) -> str:
+    """The name without its stop-guard suffix."""
+    for suffix in _GUARD_SUFFIXES:
+        if name.endswith(suffix) and _known_base(name[: -len(suffix)]):
+            return name[: -len(suffix)]
+    return name
+
+
+def shield_name_problem(name: object) -> str | None:
+    """What is wrong with a shield name, or None if :func:`make_shield` takes it.
+
+    A ``nav2:PATH`` name is read (the file must exist and hold valid limits),
+    so a config can refuse it before any episode runs.
+    """
+    if not isinstance(name, str):
+        return f"expected a shield name, got {name!r}"
+    base = _base_name(name)
+    if not _known_base(base):
+        return _unknown(name).problem
+    if base.startswith(NAV2_PREFIX):
+        try:
+            read_nav2(base[len(NAV2_PREFIX) :])
+        except ConfigError as exc:
+            return f"shield {name!r}: {exc}"
+    return None
+
+
+def is_shield_name(name: object) -> bool:
+    """Whether :func:`make_shield` takes ``name`` (see :func:`shield_name_problem` for why not)."""
+    return shield_name_problem(name) is None
+
+
+def shield_label(name: str) -> str:
+    """How results name a shield: the name itself; ``nav2:<file stem>`` for ``nav2:PATH`` (suffix kept)."""
+    base = _base_name(name)
+    if not base.startswith(NAV2_PREFIX):
+        return name
+    return nav2_label(base[len(NAV2_PREFIX) :]) + name[len(base) :]
+
+
 #: The stop guard's parameters and :class:`StopGuard`'s arguments.
 _GUARD_KEYS = {
     "stop_clearance": "clearance",
@@ -137,7 +210,7 @@ def _split_guard(name: str, params: dict[str, Any]) -> tuple[str, dict[str, Any]
     """(base shield name, StopGuard keyword arguments or None), taking the guard's keys out of ``params``."""
     model: Any = params.pop("stop_guard", None)
     for suffix, guard_model in _GUARD_SUFFIXES.items():
-        if name.endswith(suffix) and name[: -len(suffix)] in _FACTORIES:
+        if name.endswith(suffix) and _known_base(name[: -len(suffix)]):
             name, model = name[: -len(suffix)], guard_model if model in (None, True) else model
     if model is True:
         model = "reserve"
@@ -159,7 +232,9 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
     """Build a shield by name for a robot.
 
     Args:
-        name: one of :data:`SHIELD_NAMES`.
+        name: one of :data:`SHIELD_NAMES`, or ``nav2:PATH`` (a Nav2 params file's
+            ``velocity_smoother`` limits as a :class:`ConstantLimitShield`, see :mod:`shields.nav2`),
+            each with an optional ``+stop`` or ``+stop-const``.
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
         **params: shield parameters (``k_mu``, ``k_n``, ``k_tau`` or ``margins`` for
             ``reserve``, each defaulting to :func:`shield_margins` of the spec;
@@ -174,8 +249,8 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
     """
     params = dict(params)
     base, guard = _split_guard(name, params) if isinstance(name, str) else (name, None)
-    if base not in _FACTORIES:
-        raise ConfigError("shield", "", f"unknown shield {name!r}; choose one of: {', '.join(SHIELD_NAMES)}")
+    if not isinstance(base, str) or not _known_base(base):
+        raise _unknown(name)
     for key in _ESTIMATOR_KEYS:
         if key in params:
             raise ConfigError(
@@ -183,7 +258,10 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
                 key,
                 "a state-estimator option: give it to make_pipeline or the env's shield_params",
             )
-    core = _FACTORIES[base](load_robot(spec), **params)
+    if base.startswith(NAV2_PREFIX):
+        core = _nav2(base[len(NAV2_PREFIX) :], load_robot(spec), **params)
+    else:
+        core = _FACTORIES[base](load_robot(spec), **params)
     return core if guard is None else StopGuard(core, **guard)
 
 
@@ -191,7 +269,7 @@ def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> E
     """A shield behind its state estimator: what runs on a robot every control period (and in the env).
 
     Args:
-        name: one of :data:`SHIELD_NAMES`, or a shield object to put behind the estimator.
+        name: a :func:`make_shield` name, or a shield object to put behind the estimator.
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
         **params: the shield's own parameters (see :func:`make_shield`) and the
             estimator's (:class:`EstimatorConfig`): ``feedback`` (default
@@ -222,8 +300,8 @@ def make_pipeline(name: str | Shield, spec: RobotSpec | str, **params: Any) -> E
     guard = None
     if isinstance(name, str):
         name, guard = _split_guard(name, params)
-        if name not in _FACTORIES:
-            raise ConfigError("shield", "", f"unknown shield {label!r}; choose one of: {', '.join(SHIELD_NAMES)}")
+        if not _known_base(name):
+            raise _unknown(label)
     core = make_shield(name, spec, **params) if isinstance(name, str) else name
     if isinstance(core, EstimatedShield):
         core = core.core

@@ -32,9 +32,11 @@ for the reference (:mod:`shields.numba_dispatch`).
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from numbers import Real
 
 import numpy as np
 
@@ -51,33 +53,80 @@ _BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_spee
 _AXES = np.eye(3)
 
 
+_Vec3 = tuple[float, float, float]
+
+
 @dataclass(frozen=True)
 class LimitBox:
-    """Per-axis constant limits, Nav2 style, as positive magnitudes.
+    """Per-axis constant limits, as Nav2's velocity smoother takes them.
+
+    Velocities are signed bounds, ``min_velocity[k] <= v_k <= max_velocity[k]``
+    (Nav2's convention: ``min_velocity`` is at most 0, so a robot may be
+    allowed slower backwards); the accelerations are magnitudes.
+    ``max_decel`` may be given with either sign, every axis the same: Nav2
+    writes it negative, a magnitude is positive; the box keeps the magnitude.
 
     Attributes:
-        max_velocity: (v_x, v_y, ω) [m/s, m/s, rad/s].
-        max_accel: speeding up (v̇_x, v̇_y, α) [m/s^2, m/s^2, rad/s^2].
-        max_decel: slowing down, same units.
+        max_velocity: upper bounds (v_x, v_y, ω), each >= 0 [m/s, m/s, rad/s].
+        max_accel: speeding up (v̇_x, v̇_y, α), each > 0 [m/s^2, m/s^2, rad/s^2].
+        max_decel: slowing down (|v| shrinking, or crossing zero), same units, kept as magnitudes.
+        min_velocity: lower bounds, each <= 0, same units as ``max_velocity``;
+            None (the default) mirrors ``max_velocity``.
+        deadband_velocity: an axis whose smoothed velocity is below this in
+            magnitude is sent as 0 (Nav2's deadband), each >= 0; default none.
     """
 
-    max_velocity: tuple[float, float, float]
-    max_accel: tuple[float, float, float]
-    max_decel: tuple[float, float, float]
+    max_velocity: _Vec3
+    max_accel: _Vec3
+    max_decel: _Vec3
+    min_velocity: _Vec3 | None = None
+    deadband_velocity: _Vec3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("max_velocity", "max_accel", "max_decel"):
+        for name in ("max_velocity", "min_velocity", "max_accel", "max_decel", "deadband_velocity"):
             vals = getattr(self, name)
-            require(len(vals) == 3, name, f"needs 3 values [x, y, theta], got {len(vals)}")
-            require(all(v > 0 for v in vals), name, f"every value must be > 0, got {list(vals)}")
+            if vals is not None:
+                require(len(vals) == 3, name, f"needs 3 values [x, y, theta], got {len(vals)}")
+                finite = all(isinstance(v, Real) and not isinstance(v, bool) and math.isfinite(v) for v in vals)
+                require(finite, name, f"every value must be a finite number, got {list(vals)}")
+        _signs("max_velocity", self.max_velocity, lambda v: v >= 0, ">= 0")
+        _signs("max_accel", self.max_accel, lambda v: v > 0, "> 0")
+        dec = self.max_decel
+        if all(v < 0 for v in dec):  # Nav2's sign: keep the magnitude
+            object.__setattr__(self, "max_decel", tuple(-v for v in dec))
+        _signs("max_decel", self.max_decel, lambda v: v > 0, "negative (as Nav2 writes it) or every value > 0, none 0")
+        if self.min_velocity is None:
+            object.__setattr__(self, "min_velocity", tuple(-v for v in self.max_velocity))
+        _signs("min_velocity", self.lower_velocity, lambda v: v <= 0, "<= 0 (a lower bound)")
+        _signs("deadband_velocity", self.deadband_velocity, lambda v: v >= 0, ">= 0")
+
+    @property
+    def lower_velocity(self) -> _Vec3:
+        """``min_velocity``, never None (the mirror of ``max_velocity`` unless given)."""
+        if self.min_velocity is None:
+            return (-self.max_velocity[0], -self.max_velocity[1], -self.max_velocity[2])
+        return self.min_velocity
+
+    @property
+    def symmetric(self) -> bool:
+        """Each lower bound is minus its upper bound, each upper bound > 0, no deadband: what the kernels run."""
+        mirrored = all(lo == -hi and hi > 0 for lo, hi in zip(self.lower_velocity, self.max_velocity, strict=True))
+        return mirrored and not any(self.deadband_velocity)
 
     def scaled(self, s: float) -> LimitBox:
-        """The same box with every limit times ``s``."""
+        """The same box with every velocity and acceleration limit times ``s`` (the deadband kept)."""
         return LimitBox(
             tuple(s * v for v in self.max_velocity),  # type: ignore[arg-type]
             tuple(s * v for v in self.max_accel),  # type: ignore[arg-type]
             tuple(s * v for v in self.max_decel),  # type: ignore[arg-type]
+            tuple(s * v for v in self.lower_velocity),  # type: ignore[arg-type]
+            self.deadband_velocity,
         )
+
+
+def _signs(name: str, vals: _Vec3, ok: Callable[[float], bool], rule: str) -> None:
+    """Refuse ``vals`` unless ``ok`` holds for every value (``rule`` says it in words)."""
+    require(all(ok(v) for v in vals), name, f"every value must be {rule}, got {list(vals)}")
 
 
 def axis_maxima(spec: RobotSpec) -> np.ndarray:
@@ -195,8 +244,10 @@ class ConstantLimitShield:
         self.scale_velocities = scale_velocities
         self.name = name
         self._vmax = np.asarray(box.max_velocity)
+        self._vmin = np.asarray(box.lower_velocity)
         self._amax = np.asarray(box.max_accel)
         self._dmax = np.asarray(box.max_decel)
+        self._deadband = np.asarray(box.deadband_velocity) if any(box.deadband_velocity) else None
 
     def __repr__(self) -> str:
         return f"ConstantLimitShield({self.name}, {self.box}, scale_velocities={self.scale_velocities})"
@@ -212,7 +263,8 @@ class ConstantLimitShield:
         return _dispatch(self, twist, command)(twist, wheel_speeds, command, dt)
 
     def _choose_paths(self) -> tuple[_Step, _Step]:
-        if compiled_kernels():
+        # The kernels know mirrored bounds only: a one-sided box or a deadband runs the numpy steps.
+        if compiled_kernels() and self.box.symmetric:
             from shields import constant_numba, sigma_numba
 
             packed = sigma_numba.pack(self.spec)  # the report's λ and σ: the exact boundary
@@ -226,6 +278,15 @@ class ConstantLimitShield:
         self.__dict__["_paths"] = paths
         return paths
 
+    def _target(self, qc: np.ndarray) -> np.ndarray:
+        """The command inside the velocity bounds: clipped per axis, or scaled as a whole (``scale_velocities``)."""
+        if not self.scale_velocities:
+            return np.clip(qc, self._vmin, self._vmax)
+        bound = np.where(qc >= 0, self._vmax, -self._vmin)
+        with np.errstate(divide="ignore", invalid="ignore"):  # a zero bound: only 0 fits that way
+            over = np.max(np.where(qc == 0, 0.0, np.abs(qc) / bound), axis=-1, keepdims=True)
+        return qc / np.maximum(1.0, over)
+
     def _filter_numpy(
         self, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
     ) -> ShieldResult:
@@ -233,11 +294,7 @@ class ConstantLimitShield:
         spec = self.spec
         q, w, qc, bad = sanitize_state(spec, twist, wheel_speeds, command)
         lam, sigma = _report_reserves(spec, q, w, qc, dt)
-        if self.scale_velocities:
-            over = np.max(np.abs(qc) / self._vmax, axis=-1, keepdims=True)
-            target = qc / np.maximum(1.0, over)
-        else:
-            target = np.clip(qc, -self._vmax, self._vmax)
+        target = self._target(qc)
         dv = target - q
         speeding_up = (q * target >= 0) & (np.abs(target) >= np.abs(q))
         allowed = np.where(speeding_up, self._amax, self._dmax) * dt
@@ -247,10 +304,14 @@ class ConstantLimitShield:
             dv = dv * eta
         else:
             dv = np.clip(dv, -allowed, allowed)
-        q_next, clipped = _clip_wheels(spec, q + dv)
+        smoothed = q + dv
+        sent = smoothed if self._deadband is None else np.where(np.abs(smoothed) < self._deadband, 0.0, smoothed)
+        q_next, clipped = _clip_wheels(spec, sent)
         boxed = np.any(np.abs(target - qc) > 1e-12, axis=-1) | np.any(np.abs(dv - (target - q)) > 1e-12, axis=-1)
+        if self._deadband is not None:
+            boxed = boxed | np.any(sent != smoothed, axis=-1)
         binding = np.where(clipped, _WHEEL_SPEED, np.where(boxed, _BOX, 0))
-        wheel = np.where(clipped, np.argmax(np.abs(mechanics.wheel_speeds(spec, q + dv)), axis=-1), -1)
+        wheel = np.where(clipped, np.argmax(np.abs(mechanics.wheel_speeds(spec, sent)), axis=-1), -1)
         infeasible = np.zeros(q.shape[:-1], dtype=bool)
         return finish(spec, qc, q_next, bad, lam, sigma, binding, wheel, infeasible)
 
