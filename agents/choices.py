@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from kiwi_model.config import ConfigError
 from kiwi_model.spec import load_robot
-from shields import SHIELD_NAMES
+from shields import shield_name_problem
 
 __all__ = ["ENV_IDS", "check_choices", "require_cli"]
 
@@ -34,7 +34,7 @@ def check_choices(shield: str, env_id: str, robot: str, source: str) -> None:
     """Refuse an unknown shield, env id or robot preset, listing the valid ones.
 
     Args:
-        shield: a name in :data:`shields.SHIELD_NAMES` (``--shield``).
+        shield: a :func:`shields.make_shield` name (``--shield``).
         env_id: one of :data:`ENV_IDS` (``--env``).
         robot: a robot preset name or YAML path (``--robot``).
         source: the command, as the error's prefix (``kiwi train``).
@@ -43,7 +43,7 @@ def check_choices(shield: str, env_id: str, robot: str, source: str) -> None:
         ConfigError: naming the flag (for the robot, :func:`kiwi_model.spec.load_robot`'s
             message, which names the presets).
     """
-    shields = ", ".join(SHIELD_NAMES)
-    require_cli(shield in SHIELD_NAMES, "--shield", f"unknown shield {shield!r}; choose one of: {shields}", source)
+    problem = shield_name_problem(shield)
+    require_cli(problem is None, "--shield", str(problem), source)
     require_cli(env_id in ENV_IDS, "--env", f"unknown env {env_id!r}; choose one of: {', '.join(ENV_IDS)}", source)
     load_robot(robot)  # raises ConfigError naming the presets

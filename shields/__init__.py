@@ -179,7 +179,7 @@ def shield_name_problem(name: object) -> str | None:
         try:
             read_nav2(base[len(NAV2_PREFIX) :])
         except ConfigError as exc:
-            return f"shield {name!r}: {exc}"
+            return str(exc)
     return None
 
 

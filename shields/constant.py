@@ -245,6 +245,7 @@ class ConstantLimitShield:
         self.name = name
         self._vmax = np.asarray(box.max_velocity)
         self._vmin = np.asarray(box.lower_velocity)
+        self._vback = np.abs(self._vmin)  # |min|, not -min: a 0 bound must stay +0 (x / -0 is -inf)
         self._amax = np.asarray(box.max_accel)
         self._dmax = np.asarray(box.max_decel)
         self._deadband = np.asarray(box.deadband_velocity) if any(box.deadband_velocity) else None
@@ -282,7 +283,7 @@ class ConstantLimitShield:
         """The command inside the velocity bounds: clipped per axis, or scaled as a whole (``scale_velocities``)."""
         if not self.scale_velocities:
             return np.clip(qc, self._vmin, self._vmax)
-        bound = np.where(qc >= 0, self._vmax, -self._vmin)
+        bound = np.where(qc >= 0, self._vmax, self._vback)
         with np.errstate(divide="ignore", invalid="ignore"):  # a zero bound: only 0 fits that way
             over = np.max(np.where(qc == 0, 0.0, np.abs(qc) / bound), axis=-1, keepdims=True)
         return qc / np.maximum(1.0, over)

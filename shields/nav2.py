@@ -15,8 +15,8 @@ A Nav2 params file holds the smoother's limits as Nav2 writes them::
 ``velocity_smoother`` node being read and the other nodes left alone; or the
 ``ros__parameters`` mapping; or the bare parameters) and refuses what Nav2
 refuses: a positive ``max_decel``, a negative ``max_accel`` or
-``max_velocity``, a positive ``min_velocity``, a minimum above its maximum,
-lists that are not 3 long (Nav2's 6-value form is for bases that move in 3-D).
+``max_velocity``, a positive ``min_velocity`` (so no minimum is above its
+maximum), lists that are not 3 long (Nav2's 6-value form is for bases that move in 3-D).
 The four limits are required (Nav2's defaults are a differential drive's).
 
 Honoured: ``max_velocity``, ``min_velocity``, ``max_accel``, ``max_decel``,
@@ -156,11 +156,10 @@ def parse_nav2(data: Any, source: str) -> Nav2Limits:
             raise ConfigError(source, f"{prefix}{key}", f"{rule}; got {list(values[key])}")
     dead = block.get("deadband_velocity", [0.0, 0.0, 0.0])
     deadband = _triple(dead, f"{prefix}deadband_velocity", source)
-    low, high = values["min_velocity"], values["max_velocity"]
-    if any(lo > hi for lo, hi in zip(low, high, strict=True)):
-        raise ConfigError(source, f"{prefix}min_velocity", f"above max_velocity {list(high)}: got {list(low)}")
     try:
-        box = LimitBox(high, values["max_accel"], values["max_decel"], low, deadband)
+        box = LimitBox(
+            values["max_velocity"], values["max_accel"], values["max_decel"], values["min_velocity"], deadband
+        )
     except FieldError as exc:
         raise ConfigError(source, f"{prefix}{exc.field}", exc.problem) from None
     return Nav2Limits(box, scale)

@@ -556,7 +556,7 @@ def test_train_config(tmp_path: Path, text: str | None, words: str) -> None:
 BENCH_ROWS = [
     pytest.param("robots: [kiwi]\ndirectons: 4\n", "directons: unknown key; valid keys are: ", id="bench-unknown-key"),
     pytest.param(
-        "shields: [resrve]\n", "shields: unknown shield 'resrve'; choose from: reserve", id="bench-shield-unknown"
+        "shields: [resrve]\n", "shields: unknown shield 'resrve'; choose one of: reserve", id="bench-shield-unknown"
     ),
     pytest.param(
         "agents: [random]\n", "agents: unknown agent 'random'; use goto or ppo:PATH", id="bench-agent-unknown"

@@ -25,6 +25,7 @@ from agents.train.episodes import make_env
 from agents.train.features import sb3_policy_kwargs
 from agents.train.run import TrainingRun, checkpoints, make_callbacks, save_model
 from kiwi_model.config import ConfigError
+from shields import shield_label
 
 __all__ = ["EVAL_SEED_OFFSET", "MIN_CHECKPOINTS", "TRAIN_SHIELDS", "checkpoint_interval", "train"]
 
@@ -166,7 +167,8 @@ def train(
     check_choices(shield, env_id, robot, "kiwi train")
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
     require_cli(total > 0, "--timesteps", f"must be > 0, got {total}", "kiwi train")
-    out = Path(out) if out is not None else Path("runs") / f"{Path(robot).stem}-{shield}-s{seed}"
+    folder = f"{Path(robot).stem}-{shield_label(shield).replace(':', '-')}-s{seed}"  # nav2:PATH: its stem
+    out = Path(out) if out is not None else Path("runs") / folder
     logdir = Path(logdir) if logdir is not None else out / "logs"
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from kiwi_model.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
-from shields import SHIELD_NAMES
+from shields import shield_label, shield_name_problem
 
 __all__ = ["BenchmarkConfig"]
 
@@ -18,7 +18,7 @@ class BenchmarkConfig:
 
     Attributes:
         robots: robot presets or YAML paths.
-        shields: shield names (see :data:`shields.SHIELD_NAMES`).
+        shields: shield names (see :func:`shields.make_shield`; ``nav2:PATH`` reads a Nav2 params file).
         agents: ``goto`` (the scripted planner; the path-following variant on
             obstacle layouts) and/or ``ppo:PATH`` (a trained policy zip; it runs
             with the robot and shield it was trained with, on the open arena only).
@@ -77,7 +77,10 @@ class BenchmarkConfig:
                 raise FieldError(exc.field, exc.problem) from None
         require(len(self.robots) > 0, "robots", "need at least one robot")
         for s in self.shields:
-            require(s in SHIELD_NAMES, "shields", f"unknown shield {s!r}; choose from: {', '.join(SHIELD_NAMES)}")
+            problem = shield_name_problem(s)
+            require(problem is None, "shields", str(problem))
+        labels = [shield_label(s) for s in self.shields]
+        require(len(set(labels)) == len(labels), "shields", f"two shields share a results label: {labels}")
         for a in self.agents:
             require(a == "goto" or a.startswith("ppo:"), "agents", f"unknown agent {a!r}; use goto or ppo:PATH")
         require(self.directions >= 0, "directions", f"must be >= 0, got {self.directions}")

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from kiwi_tools.benchmark.tasks import Task, ppo_path
+from shields import shield_label
 
 __all__ = ["run_episode"]
 
@@ -106,7 +107,7 @@ def run_episode(task: Task) -> dict[str, Any]:
             break
     record: dict[str, Any] = {
         "robot": Path(task.robot).stem,
-        "shield": task.shield,
+        "shield": shield_label(task.shield),
         "margins": task.margins,
         "fault": task.fault,
         "agent": task.agent,

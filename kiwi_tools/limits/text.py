@@ -1,4 +1,5 @@
-"""The plain-text table ``kiwi limits`` prints, from the dict :func:`limits_table` returns."""
+"""What ``kiwi limits`` prints: the plain-text table (from the dict :func:`limits_table` returns), and the
+constant boxes as Nav2 ``velocity_smoother`` blocks."""
 
 from __future__ import annotations
 
@@ -6,6 +7,10 @@ import math
 from typing import Any
 
 import numpy as np
+
+from kiwi_model.spec import RobotSpec
+from shields.constant import datasheet_box, safe_box
+from shields.nav2 import nav2_block
 
 
 def twist_text(q: np.ndarray) -> str:
@@ -65,3 +70,17 @@ def format_table(table: dict[str, Any]) -> str:
     ]
     lines += _aligned(["preset", "max_velocity", "max_accel", "max_decel"], body, right=set())
     return "\n".join(lines)
+
+
+def nav2_blocks(spec: RobotSpec) -> dict[str, str]:
+    """The ``constant-safe`` and ``constant-datasheet`` boxes as Nav2 ``velocity_smoother`` blocks, by box name.
+
+    Each block is a YAML document to paste into a Nav2 params file (or to give
+    the benchmark as ``--shield nav2:FILE``); it reads back into the same box.
+    """
+    robot = spec.name or "robot"
+    boxes = {"constant-safe": safe_box(spec), "constant-datasheet": datasheet_box(spec)}
+    return {
+        name: nav2_block(box, f"{robot}: the {name} box of `kiwi limits` (x, y, theta; m/s, rad/s, m/s², rad/s²)")
+        for name, box in boxes.items()
+    }

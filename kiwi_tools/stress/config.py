@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from kiwi_model.config import require
-from shields import SHIELD_NAMES
+from shields import shield_name_problem
 
 __all__ = ["DEFAULT_SHIELDS", "ENVS", "PRESETS", "REFERENCE_SHIELD", "SENSING_FAULTS", "StressConfig"]
 
@@ -35,7 +35,7 @@ class StressConfig:
     Attributes:
         robots: robot presets (or YAML paths), run before the generated ones.
         generated: how many random robots (``random_robots(seed, generated)``).
-        shields: shield names (:data:`shields.SHIELD_NAMES`).
+        shields: shield names (:func:`shields.make_shield`).
         switch_every: periods of the random action, in control steps (each >= 1).
         sensing: sensing modes, keys of :data:`SENSING_FAULTS`.
         steps: control steps per rollout.
@@ -73,7 +73,8 @@ class StressConfig:
         require(len(set(self.robots)) == len(self.robots), "robots", f"a robot is listed twice: {list(self.robots)}")
         require(bool(self.shields), "shields", "give at least one shield")
         for s in self.shields:
-            require(s in SHIELD_NAMES, "shields", f"unknown shield {s!r}; choose one of: {', '.join(SHIELD_NAMES)}")
+            problem = shield_name_problem(s)
+            require(problem is None, "shields", str(problem))
         require(len(set(self.shields)) == len(self.shields), "shields", f"a shield is listed twice: {self.shields}")
         require(bool(self.switch_every), "switch_every", "give at least one period")
         for k in self.switch_every:
