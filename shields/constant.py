@@ -1,9 +1,13 @@
 """Constant per-axis limits (what Nav2, DWB and MPPI "Omni" users configure) and the raw base.
 
 :class:`ConstantLimitShield` follows Nav2's velocity smoother: each body axis
-has its own ``max_velocity``, ``max_accel`` and ``max_decel`` and is clipped on
-its own (or, with ``scale_velocities``, all axes are scaled together so the
-direction is kept). Two presets are derived from any spec:
+has its own bounds ``min_velocity`` <= v <= ``max_velocity`` (a robot may be
+allowed slower backwards), ``max_accel`` while its speed grows and
+``max_decel`` while it shrinks or crosses zero, and is clipped on its own (or,
+with ``scale_velocities``, all axes are scaled together so the direction is
+kept); an axis slower than its ``deadband_velocity`` is sent as 0. Nav2's
+params files are read and written by :mod:`shields.nav2`. Two presets are
+derived from any spec:
 
 * :func:`safe_box`: the largest box, one scale s on both the velocity shape
   (the per-axis top speeds) and the acceleration shape (the per-axis
@@ -26,7 +30,9 @@ clipped to ±Ω_max on its own.
 The numpy steps here are the specification; one robot and batches run their
 compiled kernels (:mod:`shields.constant_numba`, the same floats, the λ and σ
 of the report included) when numba is there and ``KIWI_KERNELS`` does not ask
-for the reference (:mod:`shields.numba_dispatch`).
+for the reference (:mod:`shields.numba_dispatch`). The kernels know mirrored
+boxes only (:attr:`LimitBox.symmetric`, both presets): a one-sided box or a
+deadband runs the numpy steps.
 """
 
 from __future__ import annotations
