@@ -20,9 +20,10 @@ def test_nav2_prints_one_block_per_box_in_nav2_signs(capsys):
     docs = out.split("---\n")
     assert len(docs) == 2 and "Top speed" not in out  # the blocks alone: nothing else to cut away
     spec = load_robot("kiwi_tall")
-    for doc, (name, box) in zip(docs, (("constant-safe", safe_box(spec)), ("constant-datasheet", datasheet_box(spec)))):
+    boxes = (("constant-safe", safe_box(spec)), ("constant-datasheet", datasheet_box(spec)))
+    for doc, (name, box) in zip(docs, boxes, strict=True):
         assert doc.splitlines()[0].startswith(f"# kiwi_tall: the {name} box")
-        params = yaml.safe_load(doc)["velocity_smoother"]["ros__parameters"]  # what ROS's own YAML reader sees
+        params = yaml.safe_load(doc)["velocity_smoother"]["ros__parameters"]  # a YAML 1.1 reader agrees
         assert all(v < 0 for v in params["max_decel"]) and all(v < 0 for v in params["min_velocity"])
         assert parse_nav2(parse_yaml(doc, name), name).box == box  # exact floats
 
@@ -61,3 +62,21 @@ def test_benchmark_names_a_bad_nav2_file(tmp_path, capsys):
     assert main(["benchmark", "--robot", "kiwi", "--shield", f"nav2:{bad}", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "max_velocity: missing" in err and "Traceback" not in err
+
+
+def test_benchmark_and_stress_configs_take_nav2_names(tmp_path):
+    from kiwi_model.config import ConfigError
+    from kiwi_tools.benchmark import BenchmarkConfig
+    from kiwi_tools.stress.config import StressConfig
+
+    main(["limits", "--robot", "kiwi", "--nav2-out", str(tmp_path / "a")])
+    main(["limits", "--robot", "kiwi", "--nav2-out", str(tmp_path / "b")])
+    safe_a, safe_b = tmp_path / "a" / "kiwi-constant-safe.yaml", tmp_path / "b" / "kiwi-constant-safe.yaml"
+    cfg_file = tmp_path / "bench.yaml"
+    cfg_file.write_text(f"robots: [kiwi]\nshields: [reserve, 'nav2:{safe_a}+stop']\n")
+    assert BenchmarkConfig.load(cfg_file).shields == ("reserve", f"nav2:{safe_a}+stop")
+    with pytest.raises(ConfigError, match="two shields share a results label"):
+        BenchmarkConfig.load(cfg_file, shields=[f"nav2:{safe_a}", f"nav2:{safe_b}"])
+    assert StressConfig(shields=(f"nav2:{safe_a}",)).shields == (f"nav2:{safe_a}",)
+    with pytest.raises(ConfigError, match=r"nope.yaml: file not found"):
+        BenchmarkConfig.load(cfg_file, shields=[f"nav2:{tmp_path}/nope.yaml"])
