@@ -25,13 +25,22 @@ Outputs in ``--out`` (default ``out/benchmark``):
     vs rear-wheel-driven effect); the same goal's path under each shield; λ
     and σ over one episode.
 
-Episodes run in ``--workers`` processes; records come back in suite order,
-so ``results.json`` does not depend on the worker count.
+``episodes.jsonl``
+    each episode's record as it finishes (one JSON line, on disk at once),
+    after a header with the config's SHA-256: an interrupted run keeps what
+    finished, and the same command with ``--resume`` runs only the rest.
+
+Episodes run in ``--workers`` processes (``--backend local``) or as Ray
+tasks (``--backend ray``, on a local Ray or the cluster at ``--address``);
+records are put back in suite order, so ``results.json`` does not depend on
+the worker count, the backend or the interruptions. One run at a time writes
+to an ``--out`` (``.lock``); Ctrl-C stops it, says what is saved, exit 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -41,7 +50,9 @@ from kiwi_model.config import ConfigError
 from kiwi_tools.benchmark.config import BenchmarkConfig
 from kiwi_tools.benchmark.outputs import write_outputs
 from kiwi_tools.benchmark.results import format_table
-from kiwi_tools.benchmark.runner import run_benchmark
+from kiwi_tools.benchmark.runner import STREAM, open_folder, run_benchmark
+from kiwi_tools.executor import WorkerLost, check_backend
+from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, resume_hint
 from shields import SHIELD_NAMES
 
 __all__ = ["add_parser"]
@@ -68,6 +79,7 @@ def add_parser(sub: Any) -> None:
         action="store_true",
         help="the fault suite (configs/benchmark/faults.yaml unless --config): faults x reserve margins",
     )
+    add_run_arguments(p, STREAM)
     p.set_defaults(func=_main)
 
 
@@ -85,10 +97,32 @@ def _main(args: argparse.Namespace) -> int:
         over.update(directions=8, obstacle_layouts=2)
     config = args.config or ("faults" if args.faults else None)
     cfg = BenchmarkConfig.load(config, **over)
+    check_backend(args.backend, args.address, "kiwi benchmark")
     out = check_writable(Path(args.out), "--out", "kiwi benchmark")  # before any episode runs
     t0 = time.perf_counter()
-    records, rows = run_benchmark(cfg, workers=args.workers)
-    write_outputs(out, cfg, records, rows)
+    with open_folder(cfg, out, args.resume) as folder:
+        total = len(folder.keys)
+        try:
+            records, rows = run_benchmark(
+                cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
+            )
+            with deferred_sigint():  # results, summary and figures are written as one set
+                write_outputs(out, cfg, records, rows)
+                folder.finish()
+        except KeyboardInterrupt:
+            print(
+                f"kiwi benchmark: interrupted; {len(folder.done)} of {total} episodes are saved in {folder.path}; "
+                f"continue with: {resume_hint()}",
+                file=sys.stderr,
+            )
+            return 130
+        except WorkerLost as exc:
+            print(
+                f"kiwi benchmark: error: {exc}; {len(folder.done)} of {total} episodes are saved in {folder.path}; "
+                f"continue with: {resume_hint()}",
+                file=sys.stderr,
+            )
+            return 1
     print(format_table(rows))
     print(f"\n{len(records)} episodes in {time.perf_counter() - t0:.1f} s; results in {out}/")
     return 0

@@ -18,7 +18,15 @@ import numpy as np
 from agents.jsonio import write_json, write_text
 from kiwi_tools.benchmark.config import BenchmarkConfig
 
-__all__ = ["RECORD_FIELDS", "agent_label", "format_table", "summarize", "traces_of", "write_results"]
+__all__ = [
+    "RECORD_FIELDS",
+    "agent_label",
+    "format_table",
+    "record_from_stream",
+    "summarize",
+    "traces_of",
+    "write_results",
+]
 
 #: keys of every episode record in results.json
 RECORD_FIELDS: tuple[str, ...] = (
@@ -45,6 +53,15 @@ RECORD_FIELDS: tuple[str, ...] = (
     "reference_time",
     "ratio_to_reference",
 )
+
+
+def record_from_stream(line: dict[str, Any]) -> dict[str, Any]:
+    """A record as :func:`~kiwi_tools.benchmark.episode.run_episode` returned it, from its JSON in the stream.
+
+    JSON has no NaN (:func:`agents.jsonio.json_safe` writes null); every value of a record
+    outside its trace is a number or a flag, so a null there was NaN. A trace keeps its nulls.
+    """
+    return {k: (math.nan if v is None and k != "trace" else v) for k, v in line.items()}
 
 
 def _mean(xs: Iterable[float]) -> float:
