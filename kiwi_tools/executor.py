@@ -13,7 +13,7 @@ Backends (:data:`BACKENDS`):
     :class:`concurrent.futures.ProcessPoolExecutor`. A worker process that dies
     (killed, out of memory) breaks the pool; the tasks that had not finished run
     again in a new pool, up to ``max_retries`` times, then
-    :class:`WorkerLost` says how many finished.
+    :class:`WorkerLostError` says how many finished.
 ``ray``
     Ray core tasks (``pip install 'kiwi-reserve[cluster]'``). Without
     ``address`` a local Ray with ``workers`` CPUs is started (and shut down at
@@ -40,7 +40,7 @@ from typing import Any, TypeVar
 
 from kiwi_model.config import ConfigError
 
-__all__ = ["BACKENDS", "CLUSTER_EXTRA", "WorkerLost", "check_backend", "run_tasks"]
+__all__ = ["BACKENDS", "CLUSTER_EXTRA", "WorkerLostError", "check_backend", "run_tasks"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -51,7 +51,7 @@ BACKENDS: tuple[str, ...] = ("local", "ray")
 CLUSTER_EXTRA = "pip install 'kiwi-reserve[cluster]'"
 
 
-class WorkerLost(RuntimeError):
+class WorkerLostError(RuntimeError):
     """Worker processes kept dying: ``done`` of ``total`` tasks finished (and went to ``on_result``)."""
 
     def __init__(self, done: int, total: int, why: str) -> None:
@@ -87,7 +87,7 @@ def run_tasks(
 
     Raises:
         ConfigError: an unknown backend, ``address`` without Ray, Ray not installed or not reachable.
-        WorkerLost: worker processes died more than ``max_retries`` times.
+        WorkerLostError: worker processes died more than ``max_retries`` times.
     """
     check_backend(backend, address, source)
     results: dict[int, R] = {}
@@ -151,7 +151,7 @@ def _run_pool(
             return
         if attempt == max_retries:
             break
-    raise WorkerLost(len(tasks) - len(todo), len(tasks), f"a worker process died {max_retries + 1} times")
+    raise WorkerLostError(len(tasks) - len(todo), len(tasks), f"a worker process died {max_retries + 1} times")
 
 
 def _drain(
@@ -256,7 +256,7 @@ def _run_ray(
 
 
 def _ray_result(ray: Any, ref: Any, total: int, done: int) -> Any:
-    """The task's result; its own exception as raised; :class:`WorkerLost` when Ray gave up on its workers."""
+    """The task's result; its own exception as raised; :class:`WorkerLostError` when Ray gave up on its workers."""
     from ray.exceptions import RayTaskError, WorkerCrashedError
 
     try:
@@ -267,4 +267,4 @@ def _ray_result(ray: Any, ref: Any, total: int, done: int) -> Any:
             raise cause from None
         raise
     except WorkerCrashedError:
-        raise WorkerLost(done, total, "a task's worker process died on every retry") from None
+        raise WorkerLostError(done, total, "a task's worker process died on every retry") from None

@@ -64,12 +64,21 @@ class RunFolder:
         keys: each task's identity, in task order.
         source: the command named in errors (``kiwi benchmark``).
         resume: keep the records of an earlier run of the same config.
+        what: what a task is called in messages (``episodes``).
     """
 
     def __init__(
-        self, out: Path, stream: str, config: Any, keys: list[str], source: str, resume: bool = False
+        self,
+        out: Path,
+        stream: str,
+        config: Any,
+        keys: list[str],
+        source: str,
+        resume: bool = False,
+        what: str = "tasks",
     ) -> None:
         self.out = Path(out)
+        self.what = what
         self.path = self.out / stream
         self.source = source
         self.keys = keys
@@ -140,7 +149,7 @@ class RunFolder:
                 raise ConfigError(
                     self.source,
                     "--out",
-                    f"{self.path} holds {len(lines) - 1} finished task(s) of a run that did not end; "
+                    f"{self.path} holds {len(lines) - 1} finished {self.what} of a run that did not end; "
                     "add --resume to continue it, or delete the file to start over",
                 )
             write_text(self.path, json.dumps(self._header()) + "\n")  # a fresh stream replaces the old one whole

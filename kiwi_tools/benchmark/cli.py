@@ -51,7 +51,7 @@ from kiwi_tools.benchmark.config import BenchmarkConfig
 from kiwi_tools.benchmark.outputs import write_outputs
 from kiwi_tools.benchmark.results import format_table
 from kiwi_tools.benchmark.runner import STREAM, open_folder, run_benchmark
-from kiwi_tools.executor import WorkerLost, check_backend
+from kiwi_tools.executor import WorkerLostError, check_backend
 from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, resume_hint
 from shields import SHIELD_NAMES
 
@@ -109,20 +109,14 @@ def _main(args: argparse.Namespace) -> int:
             with deferred_sigint():  # results, summary and figures are written as one set
                 write_outputs(out, cfg, records, rows)
                 folder.finish()
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, WorkerLostError) as exc:
+            why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
             print(
-                f"kiwi benchmark: interrupted; {len(folder.done)} of {total} episodes are saved in {folder.path}; "
+                f"kiwi benchmark: {why}; {len(folder.done)} of {total} episodes are saved in {folder.path}; "
                 f"continue with: {resume_hint()}",
                 file=sys.stderr,
             )
-            return 130
-        except WorkerLost as exc:
-            print(
-                f"kiwi benchmark: error: {exc}; {len(folder.done)} of {total} episodes are saved in {folder.path}; "
-                f"continue with: {resume_hint()}",
-                file=sys.stderr,
-            )
-            return 1
+            return 130 if isinstance(exc, KeyboardInterrupt) else 1
     print(format_table(rows))
     print(f"\n{len(records)} episodes in {time.perf_counter() - t0:.1f} s; results in {out}/")
     return 0

@@ -58,7 +58,7 @@ def task_key(task: Task) -> str:
 def open_folder(cfg: BenchmarkConfig, out: Path, resume: bool = False) -> RunFolder:
     """Lock ``out`` and open its episode stream for ``cfg`` (checked first: nothing is written for a bad config)."""
     keys = [task_key(t) for t in check_benchmark(cfg)]
-    return RunFolder(out, STREAM, asdict(cfg), keys, _SOURCE, resume)
+    return RunFolder(out, STREAM, asdict(cfg), keys, _SOURCE, resume, what="episodes")
 
 
 def run_benchmark(

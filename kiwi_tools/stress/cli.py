@@ -21,13 +21,17 @@ without and with a collision, collisions, the mean speed and its ratio to
 ``constant-safe`` on the same commands; a worst case per shield follows.
 ``DIR/results.json`` holds the config, every robot (generated ones as
 mappings :meth:`RobotSpec.from_mapping` reads back) and the rows;
-``DIR/stress.png`` plots sliding and speed per robot. Results are identical
-for any ``--workers``.
+``DIR/stress.png`` plots sliding and speed per robot; ``DIR/rollouts.jsonl``
+holds each rollout's row as it finished (``--resume`` runs only the rest of
+an interrupted run). Results are identical for any ``--workers`` and
+``--backend`` (``local`` process pool, or ``ray`` at ``--address``); one run
+at a time writes to a ``--out``; Ctrl-C says what is saved, exit 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -35,10 +39,12 @@ from typing import Any
 
 from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError, FieldError, build, parse_yaml
+from kiwi_tools.executor import WorkerLostError, check_backend
+from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, resume_hint
 from kiwi_tools.stress.config import DEFAULT_SHIELDS, ENVS, PRESETS, SENSING_FAULTS, StressConfig
 from kiwi_tools.stress.outputs import write_outputs
 from kiwi_tools.stress.results import format_table
-from kiwi_tools.stress.runner import run_stress
+from kiwi_tools.stress.runner import STREAM, open_folder, run_stress
 from shields import SHIELD_NAMES
 
 __all__ = ["add_parser", "config_from_args"]
@@ -100,6 +106,7 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--out", default="out/stress", help="output folder (default out/stress)")
     p.add_argument("--quick", action="store_true", help="a small run: 2 generated robots, 300 steps")
+    add_run_arguments(p, STREAM)
     p.set_defaults(func=_main)
 
 
@@ -162,10 +169,24 @@ def config_from_args(args: argparse.Namespace) -> StressConfig:
 
 def _main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
+    check_backend(args.backend, args.address, "kiwi stress")
     out = check_writable(Path(args.out), "--out", "kiwi stress")  # before any rollout runs
     t0 = time.perf_counter()
-    result = run_stress(cfg)
-    paths = write_outputs(out, result)
+    with open_folder(cfg, out, args.resume) as folder:
+        total = len(folder.keys)
+        try:
+            result = run_stress(cfg, backend=args.backend, address=args.address, folder=folder)
+            with deferred_sigint():  # results and figure are written as one set
+                paths = write_outputs(out, result)
+                folder.finish()
+        except (KeyboardInterrupt, WorkerLostError) as exc:
+            why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
+            print(
+                f"kiwi stress: {why}; {len(folder.done)} of {total} rollouts are saved in {folder.path}; "
+                f"continue with: {resume_hint()}",
+                file=sys.stderr,
+            )
+            return 130 if isinstance(exc, KeyboardInterrupt) else 1
     print(format_table(result))
     print(f"\n{len(result.rows)} rollouts in {time.perf_counter() - t0:.1f} s; wrote {', '.join(map(str, paths))}")
     return 0

@@ -136,7 +136,8 @@ def _judge(v: RobotVerdict) -> None:
     v.status = "fail" if v.reasons else ("outside" if v.outside else "pass")
 
 
-def _validate_one(spec: RobotSpec, kwargs: dict) -> RobotVerdict:
+def _validate_one(job: tuple[RobotSpec, dict]) -> RobotVerdict:
+    spec, kwargs = job
     return validate_robot(spec, **kwargs)
 
 
@@ -157,7 +158,6 @@ def validate_generated(
     specs = random_robots(seed, count)
     if jobs <= 1:
         return [validate_robot(s, progress=progress, **kwargs) for s in specs]  # type: ignore[arg-type]
-    from concurrent.futures import ProcessPoolExecutor
+    from kiwi_tools.executor import run_tasks  # a pool whose dead workers' robots run again
 
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        return list(pool.map(_validate_one, specs, [kwargs] * len(specs)))
+    return run_tasks(_validate_one, [(s, kwargs) for s in specs], workers=jobs, source="kiwi validate")
