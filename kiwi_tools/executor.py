@@ -31,16 +31,17 @@ cancelled (``ray.cancel(force=True)``).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from kiwi_model.config import ConfigError
 
-__all__ = ["BACKENDS", "CLUSTER_EXTRA", "WorkerLostError", "check_backend", "run_tasks"]
+__all__ = ["BACKENDS", "CLUSTER_EXTRA", "WorkerLostError", "backend_session", "check_backend", "run_tasks"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -123,6 +124,28 @@ def check_backend(backend: str, address: str | None, source: str) -> None:
         _import_ray(source)
 
 
+@contextlib.contextmanager
+def backend_session(backend: str, address: str | None, workers: int, source: str) -> Iterator[None]:
+    """Start or join Ray for the block (``ray`` only), so a bad ``address`` fails before anything is written.
+
+    :func:`run_tasks` inside the block uses that Ray; it is shut down at the end if this started it.
+
+    Raises:
+        ConfigError: as :func:`check_backend`, and when the cluster cannot be reached.
+    """
+    check_backend(backend, address, source)
+    if backend != "ray":
+        yield
+        return
+    ray = _import_ray(source)
+    started = _start_ray(ray, workers, address, source)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def _worker_init(initializer: Callable[[], None] | None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     if initializer is not None:
@@ -151,7 +174,8 @@ def _run_pool(
             return
         if attempt == max_retries:
             break
-    raise WorkerLostError(len(tasks) - len(todo), len(tasks), f"a worker process died {max_retries + 1} times")
+    why = f"a worker process died in each of {max_retries + 1} pool(s) started"
+    raise WorkerLostError(len(tasks) - len(todo), len(tasks), why)
 
 
 def _drain(

@@ -42,7 +42,7 @@ from typing import Any
 from agents.jsonio import json_safe, write_text
 from kiwi_model.config import ConfigError
 
-__all__ = ["LOCK_NAME", "RunFolder", "add_run_arguments", "config_hash", "deferred_sigint", "resume_hint"]
+__all__ = ["LOCK_NAME", "RunFolder", "add_run_arguments", "config_hash", "deferred_sigint", "resume_hint", "stopped"]
 
 #: The lock file's name in the output folder.
 LOCK_NAME = ".lock"
@@ -256,3 +256,17 @@ def resume_hint() -> str:
     """The command line that continues this run: this one, with ``--resume``."""
     argv = sys.argv[1:]
     return "kiwi " + shlex.join(argv + ([] if "--resume" in argv else ["--resume"]))
+
+
+def stopped(folder: RunFolder, exc: BaseException) -> int:
+    """Say on one line (stderr) why the run stopped, what is saved and how to go on; returns the exit code.
+
+    130 for Ctrl-C (:class:`KeyboardInterrupt`), 1 otherwise (worker processes kept dying).
+    """
+    why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
+    print(
+        f"{folder.source}: {why}; {len(folder.done)} of {len(folder.keys)} {folder.what} are saved in {folder.path}; "
+        f"continue with: {resume_hint()}",
+        file=sys.stderr,
+    )
+    return 130 if isinstance(exc, KeyboardInterrupt) else 1

@@ -51,8 +51,8 @@ from kiwi_tools.benchmark.config import BenchmarkConfig
 from kiwi_tools.benchmark.outputs import write_outputs
 from kiwi_tools.benchmark.results import format_table
 from kiwi_tools.benchmark.runner import STREAM, open_folder, run_benchmark
-from kiwi_tools.executor import WorkerLostError, check_backend
-from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, resume_hint
+from kiwi_tools.executor import WorkerLostError, backend_session, check_backend
+from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, stopped
 from shields import SHIELD_NAMES
 
 __all__ = ["add_parser"]
@@ -100,23 +100,21 @@ def _main(args: argparse.Namespace) -> int:
     check_backend(args.backend, args.address, "kiwi benchmark")
     out = check_writable(Path(args.out), "--out", "kiwi benchmark")  # before any episode runs
     t0 = time.perf_counter()
-    with open_folder(cfg, out, args.resume) as folder:
-        total = len(folder.keys)
-        try:
-            records, rows = run_benchmark(
-                cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
-            )
-            with deferred_sigint():  # results, summary and figures are written as one set
-                write_outputs(out, cfg, records, rows)
-                folder.finish()
-        except (KeyboardInterrupt, WorkerLostError) as exc:
-            why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
-            print(
-                f"kiwi benchmark: {why}; {len(folder.done)} of {total} episodes are saved in {folder.path}; "
-                f"continue with: {resume_hint()}",
-                file=sys.stderr,
-            )
-            return 130 if isinstance(exc, KeyboardInterrupt) else 1
+    session = backend_session(args.backend, args.address, args.workers, "kiwi benchmark")
+    try:
+        with session, open_folder(cfg, out, args.resume) as folder:  # Ray first: a bad --address writes nothing
+            try:
+                records, rows = run_benchmark(
+                    cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
+                )
+                with deferred_sigint():  # results, summary and figures are written as one set
+                    write_outputs(out, cfg, records, rows)
+                    folder.finish()
+            except (KeyboardInterrupt, WorkerLostError) as exc:
+                return stopped(folder, exc)
+    except KeyboardInterrupt:  # while Ray started or the config was checked
+        print("kiwi benchmark: interrupted before any episode ran", file=sys.stderr)
+        return 130
     print(format_table(rows))
     print(f"\n{len(records)} episodes in {time.perf_counter() - t0:.1f} s; results in {out}/")
     return 0

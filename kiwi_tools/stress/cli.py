@@ -39,8 +39,8 @@ from typing import Any
 
 from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError, FieldError, build, parse_yaml
-from kiwi_tools.executor import WorkerLostError, check_backend
-from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, resume_hint
+from kiwi_tools.executor import WorkerLostError, backend_session, check_backend
+from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, stopped
 from kiwi_tools.stress.config import DEFAULT_SHIELDS, ENVS, PRESETS, SENSING_FAULTS, StressConfig
 from kiwi_tools.stress.outputs import write_outputs
 from kiwi_tools.stress.results import format_table
@@ -172,21 +172,19 @@ def _main(args: argparse.Namespace) -> int:
     check_backend(args.backend, args.address, "kiwi stress")
     out = check_writable(Path(args.out), "--out", "kiwi stress")  # before any rollout runs
     t0 = time.perf_counter()
-    with open_folder(cfg, out, args.resume) as folder:
-        total = len(folder.keys)
-        try:
-            result = run_stress(cfg, backend=args.backend, address=args.address, folder=folder)
-            with deferred_sigint():  # results and figure are written as one set
-                paths = write_outputs(out, result)
-                folder.finish()
-        except (KeyboardInterrupt, WorkerLostError) as exc:
-            why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
-            print(
-                f"kiwi stress: {why}; {len(folder.done)} of {total} rollouts are saved in {folder.path}; "
-                f"continue with: {resume_hint()}",
-                file=sys.stderr,
-            )
-            return 130 if isinstance(exc, KeyboardInterrupt) else 1
+    session = backend_session(args.backend, args.address, cfg.workers, "kiwi stress")
+    try:
+        with session, open_folder(cfg, out, args.resume) as folder:  # Ray first: a bad --address writes nothing
+            try:
+                result = run_stress(cfg, backend=args.backend, address=args.address, folder=folder)
+                with deferred_sigint():  # results and figure are written as one set
+                    paths = write_outputs(out, result)
+                    folder.finish()
+            except (KeyboardInterrupt, WorkerLostError) as exc:
+                return stopped(folder, exc)
+    except KeyboardInterrupt:  # while Ray started or the config was checked
+        print("kiwi stress: interrupted before any rollout ran", file=sys.stderr)
+        return 130
     print(format_table(result))
     print(f"\n{len(result.rows)} rollouts in {time.perf_counter() - t0:.1f} s; wrote {', '.join(map(str, paths))}")
     return 0

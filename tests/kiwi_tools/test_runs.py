@@ -18,7 +18,7 @@ import pytest
 
 from kiwi_model import ConfigError, load_robot
 from kiwi_tools.cli import main
-from kiwi_tools.executor import run_tasks
+from kiwi_tools.executor import WorkerLostError, run_tasks
 from kiwi_tools.runfolder import LOCK_NAME, RunFolder
 from kiwi_tools.stress import RolloutTask, run_rollout
 
@@ -186,6 +186,21 @@ def test_a_killed_local_worker_loses_no_rollout(tmp_path):
 
     rows = run_tasks(run_rollout, tasks, workers=2, on_result=kill_a_busy_worker)
     assert killed and rows == [run_rollout(t) for t in tasks]
+
+
+def test_workers_that_keep_dying_stop_the_run_saying_what_finished():
+    import multiprocessing as mp
+
+    got: list[int] = []
+
+    def kill_every_worker(i: int, row: object) -> None:
+        got.append(i)
+        for child in mp.active_children():
+            os.kill(child.pid, signal.SIGKILL)
+
+    with pytest.raises(WorkerLostError, match=r"died in each of 1 pool\(s\) started; \d of 4 tasks finished") as exc:
+        run_tasks(run_rollout, _rollouts(300)[:4], workers=2, on_result=kill_every_worker, max_retries=0)
+    assert exc.value.done == len(got) < 4
 
 
 # --- Ray ----------------------------------------------------------------------------------------------------------
