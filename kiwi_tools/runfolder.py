@@ -17,10 +17,11 @@ A :class:`RunFolder` is opened before the first task runs:
   same config (same hash) and its records to the same tasks (same key at the
   same index), or the run is refused with one line. A torn last line (the
   crash hit mid-write) is cut off and its task runs again.
-* **Without resume**, a stream whose run finished (it has its footer) is
-  replaced by a fresh one; a stream of an unfinished run is refused with one
-  line (``--resume`` continues it; delete the file to start over), so an
-  interrupted run's work is never thrown away by rerunning the same command.
+* **Without resume**, a stream is replaced by a fresh one (written whole,
+  then renamed over it), except the stream of an unfinished run of the same
+  config: that is refused with one line (``--resume`` continues it; delete
+  the file to start over), so rerunning the command that was interrupted
+  never throws its work away.
 """
 
 from __future__ import annotations
@@ -145,7 +146,7 @@ class RunFolder:
             if keep != self.path.stat().st_size:  # a torn last line or the footer: cut so appends start clean
                 os.truncate(self.path, keep)
         else:
-            if len(lines) > 1 and not _is_finished(lines):
+            if len(lines) > 1 and not _is_finished(lines) and lines[0][0].get("config_sha256") == self.hash:
                 raise ConfigError(
                     self.source,
                     "--out",

@@ -19,7 +19,7 @@ import pytest
 from kiwi_model import ConfigError, load_robot
 from kiwi_tools.cli import main
 from kiwi_tools.executor import WorkerLostError, run_tasks
-from kiwi_tools.runfolder import LOCK_NAME, RunFolder
+from kiwi_tools.runfolder import LOCK_NAME, RunFolder, deferred_sigint
 from kiwi_tools.stress import RolloutTask, run_rollout
 
 #: A benchmark of a few episodes (no reference times: those are the benchmark tests' business).
@@ -146,6 +146,27 @@ def test_resume_refuses_a_stream_of_another_config(tmp_path, capsys):
     # a finished run's stream is replaced by a fresh one when the same folder is reused without --resume
     assert main(_bench(other, out)) == 0
     assert len(_records(out)) == 5
+
+
+def test_an_unfinished_stream_is_kept_unless_the_config_changed(tmp_path):
+    with RunFolder(tmp_path, "s.jsonl", {"steps": 10}, ["a", "b"], "kiwi stress", what="rollouts") as folder:
+        folder.append(1, {"x": 2})
+    with pytest.raises(ConfigError, match="holds 1 finished rollouts of a run that did not end; add --resume"):
+        RunFolder(tmp_path, "s.jsonl", {"steps": 10}, ["a", "b"], "kiwi stress", what="rollouts")
+    with RunFolder(tmp_path, "s.jsonl", {"steps": 10}, ["a", "b"], "kiwi stress", resume=True) as folder:
+        assert folder.done == {1: {"x": 2}} and folder.todo == [0]
+    with RunFolder(tmp_path, "s.jsonl", {"steps": 20}, ["a", "b"], "kiwi stress") as folder:  # another config
+        assert folder.done == {}
+    assert len((tmp_path / "s.jsonl").read_text().splitlines()) == 1  # a fresh header, nothing appended
+
+
+def test_ctrl_c_while_the_outputs_are_written_waits_for_them():
+    written = []
+    with pytest.raises(KeyboardInterrupt), deferred_sigint():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # the signal is delivered here, and held
+        written.append("results.json")
+    assert written == ["results.json"]
 
 
 def test_unknown_backend_and_missing_ray_are_one_line_exit_2(tmp_path, capsys, monkeypatch):
