@@ -162,7 +162,7 @@ def _run_pool(
 ) -> None:
     todo = list(range(len(tasks)))
     ctx = mp.get_context("spawn" if mp.get_start_method(allow_none=True) == "spawn" else "fork")
-    for attempt in range(max_retries + 1):
+    for _ in range(max_retries + 1):
         pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(initializer,))
         try:
             todo = _drain(pool, fn, tasks, todo, keep)
@@ -172,8 +172,6 @@ def _run_pool(
         pool.shutdown()
         if not todo:
             return
-        if attempt == max_retries:
-            break
     why = f"a worker process died in each of {max_retries + 1} pool(s) started"
     raise WorkerLostError(len(tasks) - len(todo), len(tasks), why)
 
@@ -182,9 +180,14 @@ def _drain(
     pool: ProcessPoolExecutor, fn: Callable[[T], R], tasks: Sequence[T], todo: list[int], keep: Callable[[int, R], None]
 ) -> list[int]:
     """Run ``todo`` in ``pool``; returns the positions left unfinished when a worker died (empty when all ran)."""
-    futures: dict[Future[R], int] = {pool.submit(fn, tasks[i]): i for i in todo}
-    pending = set(futures)
+    futures: dict[Future[R], int] = {}
     lost: list[int] = []
+    for i in todo:
+        try:
+            futures[pool.submit(fn, tasks[i])] = i
+        except BrokenProcessPool:  # a worker died while the tasks were handed out
+            lost.append(i)
+    pending = set(futures)
     while pending:
         finished, pending = wait(pending, return_when=FIRST_COMPLETED)
         for f in sorted(finished, key=futures.__getitem__):
