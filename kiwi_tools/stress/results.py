@@ -129,11 +129,11 @@ class StressResult:
     summary: tuple[ShieldSummary, ...]
 
     def to_json(self) -> dict[str, Any]:
-        """The ``results.json`` document."""
+        """The ``results.json`` document: the config without ``workers``, so it is the same for any worker count."""
         generated = {r.name for r in self.robots[len(self.config.robots) :]}
         return {
             "schema": 1,
-            "config": asdict(self.config),
+            "config": {k: v for k, v in asdict(self.config).items() if k != "workers"},
             "sensing_faults": SENSING_FAULTS,
             "robots": [
                 {

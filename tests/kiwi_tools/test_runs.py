@@ -132,6 +132,19 @@ def test_a_torn_last_line_is_run_again_and_the_results_match(tmp_path):
     assert sorted(r["index"] for r in records) == [0, 1, 2, 3]  # every line parses: the torn one was cut
 
 
+def test_stress_resumed_from_part_of_its_stream_writes_the_same_results(tmp_path, capsys):
+    argv = ["stress", "--robots", "kiwi", "--generated", "1", "--shields", "reserve,constant-safe"]
+    argv += ["--switch", "1", "--sensing", "clean", "--steps", "80"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert main([*argv, "--out", str(whole)]) == 0
+    lines = (whole / "rollouts.jsonl").read_text().splitlines(keepends=True)
+    assert len(lines) == 1 + 4 + 1
+    part.mkdir()
+    (part / "rollouts.jsonl").write_text("".join(lines[:3]))  # as a run stopped after two rollouts leaves it
+    assert main([*argv, "--out", str(part), "--resume", "--workers", "2"]) == 0
+    assert (part / "results.json").read_bytes() == (whole / "results.json").read_bytes()
+
+
 def test_resume_refuses_a_stream_of_another_config(tmp_path, capsys):
     cfg = _config(tmp_path, TINY)
     out = tmp_path / "out"

@@ -55,6 +55,7 @@ def test_rows_cover_every_robot_shield_and_mode_in_task_order(result):
 def test_results_identical_for_one_and_two_workers(result):
     again = run_stress(tiny(workers=2), progress=False)
     assert again.rows == result.rows and again.robots == result.robots
+    assert again.to_json() == result.to_json()  # results.json does not say how many workers ran it
 
 
 def test_outputs_hold_config_robots_and_rows(result, tmp_path):
