@@ -6,7 +6,7 @@ The modules, each importing only those listed below it:
 * :mod:`~kiwi_tools.benchmark.cli`: the ``kiwi benchmark`` command;
 * :mod:`~kiwi_tools.benchmark.outputs`: everything written to ``--out`` (results, then figures);
 * :mod:`~kiwi_tools.benchmark.plots`: the figures, drawn from the records, and the shields' colours;
-* :mod:`~kiwi_tools.benchmark.runner`: every episode in suite order, in one process or a pool,
+* :mod:`~kiwi_tools.benchmark.runner`: every episode through the executor seam (streamed, resumable),
   then the time-optimal reference times;
 * :mod:`~kiwi_tools.benchmark.episode`: one episode and its record;
 * :mod:`~kiwi_tools.benchmark.results`: the record schema, the summary rows and table,

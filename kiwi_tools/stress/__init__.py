@@ -6,7 +6,7 @@ The modules, each importing only those listed below it:
 * :mod:`~kiwi_tools.stress.cli`: the ``kiwi stress`` command and :func:`config_from_args`;
 * :mod:`~kiwi_tools.stress.outputs`: everything written to ``--out`` (``results.json``, then the figure);
 * :mod:`~kiwi_tools.stress.plots`: the figure, drawn from the results;
-* :mod:`~kiwi_tools.stress.runner`: the robots and every rollout in task order, in one process or a pool;
+* :mod:`~kiwi_tools.stress.runner`: the robots and every rollout through the executor seam (streamed, resumable);
 * :mod:`~kiwi_tools.stress.rollout`: one rollout and its counts;
 * :mod:`~kiwi_tools.stress.results`: the rows, the worst case per shield, the JSON document and the tables;
 * :mod:`~kiwi_tools.stress.config`: :class:`StressConfig`, the presets and the sensing modes.
