@@ -57,6 +57,7 @@ class WorkerLostError(RuntimeError):
 
     def __init__(self, done: int, total: int, why: str) -> None:
         super().__init__(f"{why}; {done} of {total} tasks finished")
+        self.why = why
         self.done = done
         self.total = total
 

@@ -264,7 +264,7 @@ def stopped(folder: RunFolder, exc: BaseException) -> int:
 
     130 for Ctrl-C (:class:`KeyboardInterrupt`), 1 otherwise (worker processes kept dying).
     """
-    why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
+    why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {getattr(exc, 'why', exc)}"
     print(
         f"{folder.source}: {why}; {len(folder.done)} of {len(folder.keys)} {folder.what} are saved in {folder.path}; "
         f"continue with: {resume_hint()}",

@@ -19,7 +19,7 @@ import pytest
 from kiwi_model import ConfigError, load_robot
 from kiwi_tools.cli import main
 from kiwi_tools.executor import WorkerLostError, run_tasks
-from kiwi_tools.runfolder import LOCK_NAME, RunFolder, deferred_sigint
+from kiwi_tools.runfolder import LOCK_NAME, RunFolder, deferred_sigint, stopped
 from kiwi_tools.stress import RolloutTask, run_rollout
 
 #: A benchmark of a few episodes (no reference times: those are the benchmark tests' business).
@@ -235,6 +235,18 @@ def test_workers_that_keep_dying_stop_the_run_saying_what_finished():
     with pytest.raises(WorkerLostError, match=r"died in each of 1 pool\(s\) started; \d of 4 tasks finished") as exc:
         run_tasks(run_rollout, _rollouts(300)[:4], workers=2, on_result=kill_every_worker, max_retries=0)
     assert exc.value.done == len(got) < 4
+
+
+def test_a_stopped_run_says_in_one_line_what_is_saved(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["kiwi", "benchmark", "--workers", "2"])
+    with RunFolder(tmp_path, "episodes.jsonl", {}, ["a", "b", "c"], "kiwi benchmark", what="episodes") as folder:
+        folder.append(2, {"x": 1})
+        assert stopped(folder, WorkerLostError(1, 3, "a worker process died in each of 4 pool(s) started")) == 1
+        assert stopped(folder, KeyboardInterrupt()) == 130
+    lost, interrupted = capsys.readouterr().err.strip().splitlines()
+    saved = f"1 of 3 episodes are saved in {tmp_path / 'episodes.jsonl'}; continue with: kiwi benchmark --workers 2"
+    assert lost == f"kiwi benchmark: error: a worker process died in each of 4 pool(s) started; {saved} --resume"
+    assert interrupted == f"kiwi benchmark: interrupted; {saved} --resume"
 
 
 # --- Ray ----------------------------------------------------------------------------------------------------------
