@@ -14,7 +14,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q "torch==2.13.0"
-	$(BIN)/pip install -q -e ".[all,dev,zoo]"
+	$(BIN)/pip install -q -e ".[all,dev,zoo,cluster]"
 	touch $(STAMP)
 
 bench: $(STAMP)  ## the time-to-goal benchmark on its default config (results identical for any --workers)
