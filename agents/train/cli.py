@@ -55,7 +55,7 @@ def add_parser(sub: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--shield", required=True, help=f"one of: {', '.join(SHIELD_NAMES)}")
+    p.add_argument("--shield", required=True, help=f"one of: {', '.join(SHIELD_NAMES)}, or nav2:PATH")
     p.add_argument("--robot", default="kiwi_tall", help="robot preset or YAML path (default kiwi_tall)")
     p.add_argument("--env", default="KiwiDrive-v0", help="environment id (default KiwiDrive-v0)")
     p.add_argument("--timesteps", type=int, default=None, help="env steps (default: the config's n_timesteps)")

@@ -68,7 +68,11 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--config", default=None, help="preset name or YAML path (default: configs/benchmark/default.yaml)")
     p.add_argument("--robot", action="append", help="robot preset or YAML path (repeatable; replaces the config's)")
-    p.add_argument("--shield", action="append", help=f"shield (repeatable): {', '.join(SHIELD_NAMES)}")
+    p.add_argument(
+        "--shield",
+        action="append",
+        help=f"shield (repeatable): {', '.join(SHIELD_NAMES)}, or nav2:PATH (a Nav2 velocity_smoother file)",
+    )
     p.add_argument("--agent", action="append", help="goto or ppo:PATH (repeatable)")
     p.add_argument("--workers", type=int, default=1, help="processes running episodes (default 1)")
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")

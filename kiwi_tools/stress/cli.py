@@ -21,7 +21,7 @@ without and with a collision, collisions, the mean speed and its ratio to
 ``constant-safe`` on the same commands; a worst case per shield follows.
 ``DIR/results.json`` holds the config, every robot (generated ones as
 mappings :meth:`RobotSpec.from_mapping` reads back) and the rows;
-``DIR/stress.png`` plots sliding and speed per robot; ``DIR/rollouts.jsonl``
+``DIR/stress.png`` plots sliding, collisions, tipovers and speed per robot; ``DIR/rollouts.jsonl``
 holds each rollout's row as it finished (``--resume`` runs only the rest of
 an interrupted run). Results are identical for any ``--workers`` and
 ``--backend`` (``local`` process pool, or ``ray`` at ``--address``); one run
@@ -82,7 +82,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--shields",
         action="append",
-        help=f"comma list or repeated (default {','.join(DEFAULT_SHIELDS)}; any of: {', '.join(SHIELD_NAMES)})",
+        help=f"comma list or repeated (default {','.join(DEFAULT_SHIELDS)}; any of: {', '.join(SHIELD_NAMES)}, "
+        "nav2:PATH)",
     )
     p.add_argument("--switch", action="append", help="action periods in steps, comma list (default 1,15)")
     p.add_argument("--sensing", action="append", help=f"comma list of: {', '.join(SENSING_FAULTS)} (default both)")
