@@ -116,11 +116,13 @@ def agent_label(agent: str) -> str:
 
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
-    """The summary as an aligned text table."""
+    """The summary as an aligned text table (robot and shield columns as wide as their longest name)."""
     extra = any(r["fault"] != "none" or r["margins"] != "default" for r in rows)
+    rw = max([10, *(len(r["robot"]) for r in rows)])
+    sw = max([19, *(len(r["shield"]) for r in rows)])
     head = (
         (f"{'fault':<11} {'margins':<11} " if extra else "")
-        + f"{'robot':<10} {'suite':<9} {'agent':<24} {'shield':<19} {'eps':>4} {'success':>8} {'med TTG':>8} "
+        + f"{'robot':<{rw}} {'suite':<9} {'agent':<24} {'shield':<{sw}} {'eps':>4} {'success':>8} {'med TTG':>8} "
         f"{'mean TTG':>9} {'/ optimum':>9} {'slip st':>8} {'slip ep':>8} {'tipped':>7} {'collided':>8} {'odo err':>8}"
     )
     lines = [head, "-" * len(head)]
@@ -131,7 +133,7 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     for r in rows:
         lines.append(
             (f"{r['fault'][:11]:<11} {r['margins'][:11]:<11} " if extra else "")
-            + f"{r['robot']:<10} {r['suite']:<9} {agent_label(r['agent'])[:24]:<24} {r['shield']:<19} "
+            + f"{r['robot']:<{rw}} {r['suite']:<9} {agent_label(r['agent'])[:24]:<24} {r['shield']:<{sw}} "
             f"{r['episodes']:>4} "
             f"{100 * r['success_rate']:>7.1f}% {num(r['median_ttg']):>8} {num(r['mean_ttg']):>9} "
             f"{num(r['mean_ratio'], '.3f'):>9} {r['slip_steps']:>8} {r['slip_episodes']:>8} {r['tipovers']:>7} "

@@ -139,3 +139,14 @@ def test_agent_labels_are_short():
     assert agent_label("goto") == "goto"
     assert agent_label("ppo:policies/kiwi_tall-reserve/model.zip") == "ppo:kiwi_tall-reserve"
     assert agent_label("ppo:/x/my_policy.zip") == "ppo:my_policy"
+
+
+def test_table_columns_fit_long_names():
+    row = dict(
+        fault="none", margins="default", robot="a_robot_with_a_long_name", suite="open", agent="goto",
+        shield="nav2:kiwi_tall-constant-datasheet", episodes=2, success_rate=1.0, median_ttg=1.0, mean_ttg=1.0,
+        mean_ratio=None, slip_steps=0, slip_episodes=0, tipovers=0, collisions=0, mean_odometry_error=0.0,
+    )  # fmt: skip
+    lines = format_table([row, dict(row, robot="kiwi", shield="reserve")]).splitlines()
+    assert len({len(line) for line in lines}) == 1  # every row as wide as the header: the columns line up
+    assert lines[2].index(" 2 ") == lines[3].index(" 2 ")
