@@ -15,6 +15,7 @@ from kiwi_env.sim import drive_gain_scale
 from kiwi_model.generate import spec_to_mapping
 from kiwi_model.spec import RobotSpec
 from kiwi_tools.stress.config import REFERENCE_SHIELD, SENSING_FAULTS, StressConfig
+from shields import shield_label
 
 __all__ = [
     "Condition",
@@ -222,7 +223,7 @@ def format_table(result: StressResult) -> str:
         [
             r.robot,
             str(r.wheels),
-            r.shield,
+            shield_label(r.shield),
             str(r.switch_every),
             r.sensing,
             str(r.episodes),
@@ -240,7 +241,7 @@ def format_table(result: StressResult) -> str:
     s_head = ["shield", "max slide %", "worst rollout", "tip w/o coll", "tip w/ coll", "coll", "min speed / safe"]
     s_body = [
         [
-            s.shield,
+            shield_label(s.shield),
             f"{s.max_sliding_pct:.1f}",
             s.worst_robot,
             str(s.tipovers),
