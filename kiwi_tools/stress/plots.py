@@ -10,6 +10,7 @@ from agents.jsonio import save_figure
 from kiwi_model.spec import RobotSpec
 from kiwi_tools.stress.config import StressConfig
 from kiwi_tools.stress.results import StressResult
+from shields import shield_label
 
 __all__ = ["plot_stress"]
 
@@ -115,7 +116,9 @@ def _legend_handles(cfg: StressConfig, line: Any) -> list[Any]:
 
     shield_t, switch_t, sensing_t = _LEGEND_TITLES
     handles = [title(shield_t)]
-    handles += [line([], [], color=_colour(s), marker="o", linestyle="none", label=s) for s in cfg.shields]
+    handles += [
+        line([], [], color=_colour(s), marker="o", linestyle="none", label=shield_label(s)) for s in cfg.shields
+    ]
     handles.append(title(switch_t))
     handles += [
         line(
