@@ -22,11 +22,14 @@ from typing import Any, ClassVar, TypeVar
 import yaml
 
 __all__ = [
+    "MAX_INT",
+    "MAX_YAML_DEPTH",
     "MAX_YAML_VALUES",
     "ConfigError",
     "FieldError",
     "build",
     "config_dir",
+    "file_label",
     "load_yaml",
     "parse_yaml",
     "replace",
@@ -81,6 +84,11 @@ def require(cond: bool, field: str, problem: str) -> None:
 #: The most values a YAML document may expand to through its aliases: far above any
 #: config, far below nine lines of nested aliases (the "billion laughs", 9**9 values).
 MAX_YAML_VALUES = 100_000
+#: The deepest nesting of lists and mappings a YAML document may have: configs nest four
+#: levels; PyYAML's composer recurses per level and would hit Python's recursion limit.
+MAX_YAML_DEPTH = 50
+#: The largest integer a config field takes (a signed 64-bit integer, what numpy and torch hold).
+MAX_INT = 2**63 - 1
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -94,6 +102,8 @@ class _StrictLoader(yaml.SafeLoader):
       :data:`MAX_YAML_VALUES` values, or an alias inside the value it names (a
       recursive structure), is refused while it is composed. Aliases themselves stay
       allowed: ``yaml.safe_dump`` writes one for every object it meets twice.
+    * Lists and mappings nest at most :data:`MAX_YAML_DEPTH` levels (deeper, PyYAML
+      would recurse past Python's limit and raise RecursionError).
     * A key given twice in one mapping is refused (PyYAML keeps the last one silently).
     """
 
@@ -103,9 +113,20 @@ class _StrictLoader(yaml.SafeLoader):
         super().__init__(stream)
         self._sizes: dict[int, int] = {}  # id(node) -> how many values it expands to
         self._aliased = False
+        self._depth = 0
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         """Compose as PyYAML does, counting every node with what its aliases expand to."""
+        self._depth += 1
+        try:
+            return self._compose_counted(parent, index)
+        finally:
+            self._depth -= 1
+
+    def _compose_counted(self, parent: Any, index: Any) -> Any:
+        if self._depth > MAX_YAML_DEPTH:
+            mark = self.peek_event().start_mark
+            raise _AliasRefused(f"lists and mappings nest deeper than {MAX_YAML_DEPTH} levels {_at(mark)}")
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
             target = self.anchors.get(event.anchor)
@@ -132,7 +153,7 @@ class _StrictLoader(yaml.SafeLoader):
 
 
 class _AliasRefused(yaml.YAMLError):
-    """Aliases that expand too far or recurse; :func:`parse_yaml` turns it into a ConfigError."""
+    """Aliases that expand too far or recurse, or nesting too deep; :func:`parse_yaml` turns it into a ConfigError."""
 
 
 def _at(mark: Any) -> str:
@@ -231,10 +252,14 @@ def parse_yaml(text: str, source: str) -> Any:
         source: where it came from (a file path), named in errors.
 
     Raises:
-        ConfigError: the text does not parse, its aliases expand too far or
-            recurse, a key is given twice or a number overflows a float.
+        ConfigError: the text does not parse (a control character such as NUL
+            included), its aliases expand too far or recurse, it nests too deep,
+            a key is given twice or a number overflows a float.
     """
-    loader = _StrictLoader(text)
+    try:
+        loader = _StrictLoader(text)  # PyYAML's reader refuses control characters here
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, "", f"YAML does not parse: {_yaml_problem(exc)}") from None
     try:
         node = loader.get_single_node()
         if node is None:
@@ -245,6 +270,8 @@ def parse_yaml(text: str, source: str) -> Any:
         raise ConfigError(source, "", f"YAML {exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(source, "", f"YAML does not parse: {_yaml_problem(exc)}") from None
+    except RecursionError:  # a structure the depth bound did not see (long chains of merge keys)
+        raise ConfigError(source, "", "YAML nests too deep to read; flatten it") from None
     finally:
         loader.dispose()
 
@@ -272,6 +299,9 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
 
 def _yaml_problem(exc: yaml.YAMLError) -> str:
     """PyYAML's error on one line (its own text spans several, with a caret drawing)."""
+    if isinstance(exc, yaml.reader.ReaderError):  # a control character (NUL, ...) or a bad byte
+        code = exc.character if isinstance(exc.character, int) else ord(exc.character)
+        return f"unacceptable character #x{code:04x} at character {exc.position + 1} ({exc.reason})"
     problem = getattr(exc, "problem", None)
     mark = getattr(exc, "problem_mark", None)
     if problem is None:
@@ -279,6 +309,12 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
     where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
     context = getattr(exc, "context", None)
     return f"{problem}{where}" + (f" ({context})" if context else "")
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut short when it is long (a 400-digit integer)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**40 else f"{str(value)[:20]}..."
+    return text if len(text) <= 60 else f"{text[:40]}... ({len(text)} characters)"
 
 
 def _type_name(tp: Any) -> str:
@@ -337,7 +373,9 @@ def _coerce(value: Any, tp: Any, source: str, field: str) -> Any:
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(source, field, f"expected an integer, got {value!r}")
+            raise ConfigError(source, field, f"expected an integer, got {_shown(value)}")
+        if abs(value) > MAX_INT:
+            raise ConfigError(source, field, f"expected an integer within ±{MAX_INT} (64 bits), got {_shown(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
@@ -392,6 +430,27 @@ def replace(obj: T, source: str = "override", **changes: Any) -> T:
     data = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}  # type: ignore[arg-type]
     data.update(changes)
     return build(type(obj), data, source)
+
+
+_NOT_IN_FILE_NAMES = re.compile(r"[^A-Za-z0-9._+-]+")
+
+
+def file_label(text: str, default: str = "unnamed") -> str:
+    """``text`` (a robot or shield name: a label, never a path) as one safe part of a file name.
+
+    Runs of characters other than ASCII letters, digits and ``._+-`` become ``_``
+    (so ``/``, ``..`` as a path step, NUL and spaces never reach the filesystem),
+    leading dots go (no hidden file, no ``..``), and the result is at most 80
+    characters; an empty result is ``default``.
+
+    Examples:
+        >>> file_label("/etc/cron.d")
+        '_etc_cron.d'
+        >>> file_label("..")
+        'unnamed'
+    """
+    label = _NOT_IN_FILE_NAMES.sub("_", text).lstrip(".")[:80]
+    return label or default
 
 
 def config_dir() -> Path:

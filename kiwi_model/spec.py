@@ -199,7 +199,8 @@ class RobotSpec:
         cog: CoG (c_x, c_y) in the body frame [m].
         cog_height: h, CoG height above the floor [m].
         gravity: g [m/s^2].
-        name: preset name or file stem, for reports.
+        name: preset name or file stem, for reports: a label, never a path (where it
+            names a file, :func:`kiwi_model.config.file_label` makes it safe).
     """
 
     mass: float
@@ -223,6 +224,18 @@ class RobotSpec:
         require(self.wheel_inertia >= 0, "wheel_inertia", f"must be >= 0 kg m^2, got {self.wheel_inertia}")
         require(len(self.wheels) >= 3, "wheels", f"need at least 3 wheels, got {len(self.wheels)}")
         require(len(self.wheels) <= MAX_WHEELS, "wheels", f"at most {MAX_WHEELS} wheels, got {len(self.wheels)}")
+        require(self.name.isprintable(), "name", f"must be printable text (a label), got {self.name!r}")
+        # Each value may be finite while the model's products are not (mass 1e308 weighs inf N).
+        require(
+            math.isfinite(self.weight),
+            "mass",
+            f"mass × gravity = {self.mass:g} kg × {self.gravity:g} m/s^2 overflows a float; give a realistic mass",
+        )
+        require(
+            math.isfinite(self.motor.peak_torque / self.wheel_radius),
+            "wheel_radius",
+            f"peak_torque / wheel_radius = {self.motor.peak_torque:g} N m / {self.wheel_radius:g} m overflows a float",
+        )
         rank = np.linalg.matrix_rank(self.jacobian, tol=1e-9)
         require(
             rank == 3,

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import yaml
 
 from agents.choices import ENV_IDS
-from kiwi_model.config import build, load_yaml, require, resolve_config
+from kiwi_model.config import build, file_label, load_yaml, require, resolve_config
 
 __all__ = [
     "ZOO_CONVERTED",
@@ -24,6 +24,7 @@ __all__ = [
     "ZOO_SAME_NAMES",
     "PolicyKwargs",
     "TrainConfig",
+    "default_out",
     "load_train_config",
     "rl_zoo3_flags",
     "rl_zoo3_hyperparams",
@@ -274,3 +275,12 @@ def rl_zoo3_yaml(cfg: TrainConfig) -> str:
     )
     body = yaml.safe_dump(rl_zoo3_hyperparams(cfg, ENV_IDS), sort_keys=False, width=1000)
     return header + body
+
+
+def default_out(robot: str | Path, shield: str, seed: int) -> Path:
+    """``kiwi train``'s folder when ``--out`` is not given: ``runs/ROBOT-SHIELD-sSEED``.
+
+    The robot's file stem and the shield's name are labels: :func:`kiwi_model.config.file_label`
+    keeps a ``/`` or ``..`` in them (a ``nav2:PATH`` shield) from choosing another folder.
+    """
+    return Path("runs") / f"{file_label(Path(robot).stem, 'robot')}-{file_label(shield, 'shield')}-s{seed}"

@@ -20,7 +20,7 @@ from agents.policy_files import (
     save_weights,
     write_policy_config,
 )
-from agents.train.config import TrainConfig
+from agents.train.config import TrainConfig, default_out
 from agents.train.episodes import make_env
 from agents.train.features import sb3_policy_kwargs
 from agents.train.run import TrainingRun, checkpoints, make_callbacks, save_model
@@ -166,7 +166,7 @@ def train(
     check_choices(shield, env_id, robot, "kiwi train")
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
     require_cli(total > 0, "--timesteps", f"must be > 0, got {total}", "kiwi train")
-    out = Path(out) if out is not None else Path("runs") / f"{Path(robot).stem}-{shield}-s{seed}"
+    out = Path(out) if out is not None else default_out(robot, shield, seed)
     logdir = Path(logdir) if logdir is not None else out / "logs"
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)

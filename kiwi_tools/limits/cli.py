@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from kiwi_model.config import ConfigError
+from kiwi_model.config import ConfigError, file_label
 from kiwi_model.spec import RobotSpec, load_robot
 from shields.reserve import velocity_reserve
 
@@ -40,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
     twist = _check_twist(spec, args.twist)
     print(format_table(limits_table(spec, twist)))
     if not args.no_plots:
-        out = Path(args.out) if args.out else Path("out") / "limits" / (spec.name or "robot")
+        # The robot's name is a label from its file: made safe before it names a folder.
+        out = Path(args.out) if args.out else Path("out") / "limits" / file_label(spec.name, "robot")
         paths = write_figures(spec, out, twist)
         print("\nFigures:")
         for p in paths:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from kiwi_model import mechanics
+from kiwi_model.config import file_label
 from kiwi_tools.validate.plots import plot_polar
 from kiwi_tools.validate.results import SUBSTEP_TOL, TRACK_TOL, CaseResult, RobotVerdict
 
@@ -86,7 +87,7 @@ def print_robot(v: RobotVerdict, realistic: bool, out: Path | None) -> None:
     print(format_verdict(v))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        path = out / f"validate_{spec.name}.png"
+        path = out / f"validate_{file_label(spec.name, 'robot')}.png"  # the name is a label, not a path
         plot_polar(v.results, path, spec.name)
         print(f"polar plot: {path}")
 
