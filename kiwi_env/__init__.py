@@ -12,6 +12,9 @@ __version__ = "0.1.0"
 
 import gymnasium as _gym
 
+# No fixed max_episode_steps: the env truncates at its own time_limit (a registered TimeLimit
+# of 1000 steps cut gym.make(..., time_limit=60) or control_dt=0.01 short), and its
+# env.spec.max_episode_steps reports time_limit / control_dt.
 for _id, _cls in (("KiwiDrive-v0", "KiwiDriveEnv"), ("KiwiDriveObstacles-v0", "KiwiDriveObstaclesEnv")):
     if _id not in _gym.registry:
-        _gym.register(id=_id, entry_point=f"kiwi_env.envs:{_cls}", max_episode_steps=1000)
+        _gym.register(id=_id, entry_point=f"kiwi_env.envs:{_cls}")

@@ -227,6 +227,10 @@ def _source_data(config: EnvConfig | Mapping[str, Any] | str | Path | None) -> t
         return "gym.make", _flat(config)
     if isinstance(config, Mapping):
         return "gym.make", dict(config)
+    if not isinstance(config, str | Path):
+        raise ConfigError(
+            "gym.make", "config", f"expected an EnvConfig, a mapping, a preset name or a YAML path, got {config!r}"
+        )
     path = resolve_config("envs", config)
     return str(path), load_yaml(path)
 

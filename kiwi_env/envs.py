@@ -9,6 +9,7 @@ know (odometry twist and wheel speeds).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -17,9 +18,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 
 from kiwi_env.env_config import EnvConfig, FaultConfig, RewardWeights
-from kiwi_env.env_inputs import Scenario, check_option_names, checked_action, clip01
+from kiwi_env.env_inputs import (
+    Scenario,
+    check_option_names,
+    check_reset,
+    check_shield_params,
+    check_room,
+    checked_action,
+    checked_point,
+    clip01,
+    draw_scenario,
+)
 from kiwi_env.layout import Obstacle, random_layout
 from kiwi_env.sim import Simulator, StepReport
 from kiwi_model.config import ConfigError
@@ -80,10 +92,11 @@ class KiwiDriveEnv(gym.Env):
     =============  =====================================================
 
     **Termination**: success (within ``goal_tolerance`` and slower than
-    ``stop_speed``), tipover, or collision. **Truncation**: ``time_limit``
-    (20 s = 1000 steps at the default 50 Hz; registered ``max_episode_steps``
-    is 1000, so pass ``max_episode_steps`` to ``gym.make`` with another
-    ``control_dt``).
+    ``stop_speed``), tipover, or collision. **Truncation**: ``time_limit``, by
+    the env itself (20 s = 1000 steps at the default 50 Hz); the ids are
+    registered without a fixed ``max_episode_steps``, and ``env.spec.max_episode_steps``
+    reports ``time_limit / control_dt`` (a ``max_episode_steps`` given to
+    ``gym.make`` adds Gymnasium's TimeLimit, which can only end episodes sooner).
 
     **info** every step: ``cost`` (1.0 on a step with a sliding wheel, a
     tipover or a collision, else 0.0), ``lambda``, ``sigma``,
@@ -94,7 +107,10 @@ class KiwiDriveEnv(gym.Env):
 
     ``reset(options=...)`` accepts ``start`` (x, y, θ), ``goal`` (x, y) and,
     for the obstacles variant, ``obstacles`` (a sequence of obstacles) to
-    place a scenario exactly.
+    place a scenario exactly; another key is refused, listing these. A
+    ``goal_distance`` whose minimum no start and goal inside the walls can have
+    is refused by ``gym.make``; a maximum beyond the arena's diagonal is drawn
+    up to it.
 
     Args:
         robot: preset name, YAML path or :class:`RobotSpec`.
@@ -124,6 +140,7 @@ class KiwiDriveEnv(gym.Env):
         **options: Any,
     ) -> None:
         check_option_names(options)
+        shield_params = check_shield_params(shield_params)
         shield = self.default_shield if shield is None else shield
         self.cfg = EnvConfig.load(config, **options)
         self.spec_robot: RobotSpec = load_robot(robot)
@@ -134,7 +151,7 @@ class KiwiDriveEnv(gym.Env):
                 "faults.weak_wheel",
                 f"must be a wheel index 0..{n - 1} or -1, got {self.cfg.faults.weak_wheel}",
             )
-        self.shield = self._make_shield(shield, shield_params or {})
+        self.shield = self._make_shield(shield, shield_params)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError("gym.make", "render_mode", f"got {render_mode!r}; choose one of: human, rgb_array")
         self.render_mode = render_mode
@@ -145,7 +162,7 @@ class KiwiDriveEnv(gym.Env):
         self._rays: np.ndarray | None = None  # the observation's range readings (obstacles variant)
         if self._guard is not None:
             self._guard.radius = self.sim.chassis_radius
-        self._check_room()
+        check_room(self.cfg, self._margin(), _WALL_CLEARANCE)
         self._axis_max = axis_maxima(self.spec_robot)
         self._axis_max_f = tuple(self._axis_max.tolist())
         self._diag = math.hypot(*self.cfg.sim.arena_size)
@@ -178,17 +195,6 @@ class KiwiDriveEnv(gym.Env):
             raise ConfigError("gym.make", "shield_params", "only for a shield given by name")
         return make_pipeline(shield, self.spec_robot, **params)
 
-    def _check_room(self) -> None:
-        """The arena must leave room for a start pose clear of the walls (it depends on the robot)."""
-        m = self._margin()
-        if min(self.cfg.sim.arena_size) <= 2 * m:
-            raise ConfigError(
-                "gym.make",
-                "arena_size",
-                f"each side must be > 2 × (chassis radius + {_WALL_CLEARANCE:g} m) = {2 * m:g} m for this robot "
-                f"(room for a start clear of the walls), got {self.cfg.sim.arena_size}",
-            )
-
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.spec_robot.n_wheels
         hi = np.concatenate([np.ones(4), np.full(3 + n, 2.0), np.ones(3)])
@@ -204,11 +210,30 @@ class KiwiDriveEnv(gym.Env):
         """The robot spec (``self.spec`` is Gymnasium's EnvSpec)."""
         return self.spec_robot
 
+    @property
+    def max_episode_steps(self) -> int:
+        """Control steps until the env truncates by itself: ``time_limit / control_dt``, rounded up."""
+        return math.ceil(self.cfg.time_limit / self.cfg.sim.control_dt - 1e-9)
+
+    # Gymnasium registers the ids without max_episode_steps (the env truncates at its own
+    # time_limit); gym.make then sets this spec, and it reports the env's own step count.
+    @property  # type: ignore[override]
+    def spec(self) -> EnvSpec | None:
+        """Gymnasium's EnvSpec of this env, with ``max_episode_steps`` the env's own (:attr:`max_episode_steps`)."""
+        spec = self.__dict__.get("_env_spec")
+        if spec is None or spec.max_episode_steps is not None:
+            return spec
+        return dataclasses.replace(spec, max_episode_steps=self.max_episode_steps)
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self.__dict__["_env_spec"] = value
+
     # ------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode: a new start, goal (and layout), the simulator rebuilt."""
+        options = check_reset(seed, options, ("start", "goal", "obstacles") if self._with_obstacles else ("start", "goal"))
         super().reset(seed=seed)
-        options = dict(options or {})
         start, goal = self._draw_scenario(options)
         self.goal = np.asarray(goal, dtype=float)
         self._goal_xy = (float(self.goal[0]), float(self.goal[1]))
@@ -388,45 +413,15 @@ class KiwiDriveEnv(gym.Env):
     def _margin(self) -> float:
         return self.sim.chassis_radius + _WALL_CLEARANCE
 
-    def _check_scenario_options(self, options: Mapping[str, Any]) -> None:
-        """``start`` and ``goal`` must be finite and inside the walls by the chassis radius."""
+    def _draw_scenario(self, options: Mapping[str, Any]) -> Scenario:
+        """The episode's start and goal: the options' (checked), else drawn from ``self.np_random``."""
         w, h = self.cfg.sim.arena_size
         reach = (w / 2 - self.sim.chassis_radius, h / 2 - self.sim.chassis_radius)
-        for key, size in (("start", 3), ("goal", 2)):
-            if key in options:
-                value = np.asarray(options[key], dtype=float)
-                if value.shape != (size,) or not np.isfinite(value).all():
-                    raise ValueError(f"reset option {key!r} must be {size} finite numbers, got {options[key]!r}")
-                # A start beyond a wall would leave the robot outside the arena; a goal there is unreachable.
-                if abs(value[0]) > reach[0] or abs(value[1]) > reach[1]:
-                    raise ValueError(
-                        f"reset option {key!r} must lie inside the arena: |x| <= {reach[0]:g} m and "
-                        f"|y| <= {reach[1]:g} m (walls minus the chassis radius), got {options[key]!r}"
-                    )
-
-    def _draw_scenario(self, options: Mapping[str, Any]) -> Scenario:
-        w, h = self.cfg.sim.arena_size
-        m = self._margin()
-        rng = self.np_random
-        self._check_scenario_options(options)
-        if "start" in options:
-            sx, sy, sth = (float(v) for v in options["start"])
-        else:
-            sx, sy = float(rng.uniform(-w / 2 + m, w / 2 - m)), float(rng.uniform(-h / 2 + m, h / 2 - m))
-            sth = float(rng.uniform(-math.pi, math.pi))
-        if "goal" in options:
-            gx, gy = (float(v) for v in options["goal"])
-            return Scenario((sx, sy, sth), (gx, gy))
-        lo, hi = self.cfg.goal_distance
-        for _ in range(1000):
-            d, a = float(rng.uniform(lo, hi)), float(rng.uniform(-math.pi, math.pi))
-            gx, gy = sx + d * math.cos(a), sy + d * math.sin(a)
-            if abs(gx) <= w / 2 - m and abs(gy) <= h / 2 - m:
-                return Scenario((sx, sy, sth), (gx, gy))
-        # A start in a corner with a long goal distance: aim at the centre instead.
-        d = min(hi, math.hypot(sx, sy))
-        a = math.atan2(-sy, -sx)
-        return Scenario((sx, sy, sth), (sx + d * math.cos(a), sy + d * math.sin(a)))
+        start = checked_point(options, "start", 3, reach) if "start" in options else None
+        goal = checked_point(options, "goal", 2, reach) if "goal" in options else None
+        return draw_scenario(
+            self.np_random, (start, goal), self.cfg.goal_distance, self.cfg.sim.arena_size, self._margin()
+        )
 
     def _draw_obstacles(self, start: tuple[float, float, float], goal: tuple[float, float]) -> tuple[Obstacle, ...]:
         return random_layout(

@@ -71,6 +71,10 @@ def _reserve(spec: RobotSpec, **params: Any) -> Shield:
         default = shield_margins(spec)
         base = {"k_mu": default.k_mu, "k_n": default.k_n, "k_tau": default.k_tau}
         margins = build(Margins, {**base, **(margins or {}), **params}, "make_shield('reserve')")
+    elif not isinstance(margins, Margins):  # it would fail only at the first step, as an AttributeError
+        raise ConfigError(
+            "make_shield('reserve')", "margins", f"expected a mapping of k_mu, k_n, k_tau or a Margins, got {margins!r}"
+        )
     elif params:
         raise ConfigError(
             "make_shield('reserve')", next(iter(params)), "give margins either as Margins or as k_mu/k_n/k_tau"
@@ -91,6 +95,10 @@ def _constant(preset: str) -> Callable[..., Shield]:
             raise ConfigError(
                 f"make_shield('constant-{preset}')", next(iter(params)), "unknown parameter; valid: scale_velocities"
             )
+        if not isinstance(scale_velocities, bool):  # 'no' would be truthy
+            raise ConfigError(
+                f"make_shield('constant-{preset}')", "scale_velocities", f"expected true or false, got {scale_velocities!r}"
+            )
         box = safe_box(spec) if preset == "safe" else datasheet_box(spec)
         return ConstantLimitShield(spec, box, scale_velocities, name=f"constant-{preset}")
 
@@ -104,8 +112,14 @@ def _none(spec: RobotSpec, **params: Any) -> Shield:
 
 
 def _qp(spec: RobotSpec, **params: Any) -> Shield:
+    import inspect
+
     from shields.qp import QPShield  # optional solver dependency, imported on demand
 
+    valid = [name for name in inspect.signature(QPShield).parameters if name != "spec"]
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        raise ConfigError("make_shield('qp')", unknown[0], f"unknown parameter; valid: {', '.join(valid)}")
     return QPShield(spec, **params)
 
 

@@ -392,7 +392,9 @@ ACTION_ERROR_ROWS = [
     pytest.param(0.5, "action must have shape (3,), got ()", id="action-scalar"),
     pytest.param(np.array(["a", "b", "c"]), "action must be real numbers of shape (3,)", id="action-text"),
     pytest.param(np.array([1 + 1j, 0, 0]), "action must be real numbers of shape (3,)", id="action-complex"),
-    pytest.param(np.array([None, 0, 0], dtype=object), "action must be finite", id="action-none-entry"),
+    pytest.param(
+        np.array([None, 0, 0], dtype=object), "action must be real numbers of shape (3,)", id="action-none-entry"
+    ),
 ]
 
 
