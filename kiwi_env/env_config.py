@@ -16,10 +16,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from kiwi_env.sim_types import GripPatch, SimConfig
 from kiwi_model.config import ConfigError, FieldError, build, load_yaml, require, resolve_config
+from kiwi_model.spec import RobotSpec
 
-__all__ = ["EnvConfig", "FaultConfig", "RewardWeights"]
+__all__ = ["EnvConfig", "FaultConfig", "RewardWeights", "chassis_radius"]
 
 #: The simulator's settings, given flat beside the env's own options.
 SIM_OPTIONS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(SimConfig))
@@ -262,3 +265,12 @@ def _build(data: Mapping[str, Any], source: str) -> EnvConfig:
     sim = build(SimConfig, {k: v for k, v in data.items() if k in SIM_OPTIONS}, source)
     own = {k: v for k, v in data.items() if k not in SIM_OPTIONS}
     return build(EnvConfig, {**own, "sim": sim}, source)
+
+
+def chassis_radius(spec: RobotSpec, sim: SimConfig) -> float:
+    """The collision circle's radius [m]: ``sim.chassis_radius``, or 0 = the largest wheel distance + 3 cm.
+
+    What :class:`~kiwi_env.sim.Simulator` builds (a test keeps the two equal), for
+    checks that need it without building a simulator (the benchmark's open moves).
+    """
+    return sim.chassis_radius or float(np.max(np.hypot(*spec.positions.T))) + 0.03

@@ -25,8 +25,8 @@ from kiwi_env.env_inputs import (
     Scenario,
     check_option_names,
     check_reset,
-    check_shield_params,
     check_room,
+    check_shield_params,
     checked_action,
     checked_point,
     clip01,
@@ -232,7 +232,9 @@ class KiwiDriveEnv(gym.Env):
     # ------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode: a new start, goal (and layout), the simulator rebuilt."""
-        options = check_reset(seed, options, ("start", "goal", "obstacles") if self._with_obstacles else ("start", "goal"))
+        options = check_reset(
+            seed, options, ("start", "goal", "obstacles") if self._with_obstacles else ("start", "goal")
+        )
         super().reset(seed=seed)
         start, goal = self._draw_scenario(options)
         self.goal = np.asarray(goal, dtype=float)

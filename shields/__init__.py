@@ -97,7 +97,9 @@ def _constant(preset: str) -> Callable[..., Shield]:
             )
         if not isinstance(scale_velocities, bool):  # 'no' would be truthy
             raise ConfigError(
-                f"make_shield('constant-{preset}')", "scale_velocities", f"expected true or false, got {scale_velocities!r}"
+                f"make_shield('constant-{preset}')",
+                "scale_velocities",
+                f"expected true or false, got {scale_velocities!r}",
             )
         box = safe_box(spec) if preset == "safe" else datasheet_box(spec)
         return ConstantLimitShield(spec, box, scale_velocities, name=f"constant-{preset}")

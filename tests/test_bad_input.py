@@ -563,7 +563,7 @@ BENCH_ROWS = [
     pytest.param(
         "agents: [random]\n", "agents: unknown agent 'random'; use goto or ppo:PATH", id="bench-agent-unknown"
     ),
-    pytest.param("directions: -1\n", "directions: must be >= 0", id="bench-directions-negative"),
+    pytest.param("directions: -1\n", "directions: must be 0..3600", id="bench-directions-negative"),
     pytest.param(
         "faults: {slick: {grip_patch: []}}\n", "faults.slick.grip_patch: unknown key", id="bench-fault-unknown-key"
     ),
@@ -669,7 +669,7 @@ CLI_ROWS = [
             "--out",
             str(t / "o"),
         ],
-        "goal_tolerance: must be > 0 m",
+        "env_options.goal_tolerance: must be > 0 m",
         id="cli-benchmark-bad-env-option-in-worker",
     ),
     pytest.param(
@@ -946,10 +946,12 @@ SINGLE_ROWS = {
 
 
 def test_every_doc_row_is_a_test() -> None:
-    """The bad-input table's row ids are exactly the ids tested in this file."""
+    """The bad-input table's row ids are exactly the ids tested in this file and in test_bad_settings.py."""
+    from test_bad_settings import SETTINGS_ROWS, SETTINGS_SINGLE_ROWS  # tests/ is on the path of its own tests
+
     table = DOC.read_text().split("<!-- bad-input-table -->")[1]
     documented = re.findall(r"^\| `([a-z0-9_.-]+)` \|", table, flags=re.MULTILINE)
-    tested = [p.id for p in ALL_ROWS] + list(SINGLE_ROWS)
+    tested = [p.id for p in [*ALL_ROWS, *SETTINGS_ROWS]] + list(SINGLE_ROWS) + list(SETTINGS_SINGLE_ROWS)
     assert len(set(tested)) == len(tested), "duplicate row id in the tests"
     assert len(set(documented)) == len(documented), "duplicate row id in the doc"
     assert sorted(documented) == sorted(tested)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from kiwi_model.config import ConfigError
 from kiwi_tools.benchmark.config import BenchmarkConfig
 
 __all__ = ["OpenScenario", "Task", "policy_exists", "ppo_path", "tasks_for"]
@@ -163,4 +164,11 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
                                     **common,
                                 )
                             )
+    if not tasks:  # ppo:PATH agents whose robot or shield the suite does not run, or only the obstacles suite
+        raise ConfigError(
+            "kiwi benchmark",
+            "agents",
+            "no episode to run: a ppo:PATH agent runs only on the open arena, with the robot and shield it was "
+            "trained with; add them to robots and shields, or add goto",
+        )
     return tasks
