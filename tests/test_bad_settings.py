@@ -380,12 +380,24 @@ CLI_SETTING_ROWS = [
         "agents: no episode to run: a ppo:PATH agent runs only on the open arena",
         id="cli-benchmark-nothing-to-run",
     ),
+    pytest.param(
+        lambda t: ["evaluate", str(ROOT / "policies" / "kiwi_tall-reserve"), "--episodes", "1", "--seed", "-1"],
+        "--seed: must be >= 0",
+        id="cli-evaluate-seed-negative",
+    ),
+    pytest.param(
+        lambda t: ["train", "--shield", "reserve", "--seed", "-1", "--timesteps", "64", "--out", str(t / "o")],
+        "--seed: must be 0..4294967295",
+        id="cli-train-seed-negative",
+    ),
 ]
 
 
 @pytest.mark.parametrize(("argv", "words"), CLI_SETTING_ROWS)
 def test_cli_setting_one_line_exit_2(tmp_path: Path, argv: Callable[[Path], list[str]], words: str) -> None:
     args = argv(tmp_path)
+    if args[0] in ("train", "evaluate"):
+        pytest.importorskip(f"agents.{args[0]}")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
         [sys.executable, "-m", "kiwi_tools.cli", *args],
@@ -399,7 +411,7 @@ def test_cli_setting_one_line_exit_2(tmp_path: Path, argv: Callable[[Path], list
     assert "Traceback" not in out.stderr
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, out.stderr
-    assert lines[0].startswith("kiwi benchmark: error: ")
+    assert lines[0].startswith(f"kiwi {args[0]}: error: ")
     assert words in lines[0]
     assert not (tmp_path / "o" / "results.json").exists()
 

@@ -35,6 +35,7 @@ def evaluate_model(
 
     path = policy_path(model, "kiwi evaluate", "MODEL")
     require_cli(episodes > 0, "--episodes", f"must be > 0, got {episodes}", "kiwi evaluate")
+    require_cli(seed >= 0, "--seed", f"must be >= 0 (episode i resets with seed + i), got {seed}", "kiwi evaluate")
     meta = trained_with(path)
     robot = robot or meta.get("robot", "kiwi_tall")
     # the shield's parameters (margins) belong to the shield it was trained with

@@ -166,6 +166,7 @@ def train(
     check_choices(shield, env_id, robot, "kiwi train")
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
     require_cli(total > 0, "--timesteps", f"must be > 0, got {total}", "kiwi train")
+    require_cli(0 <= seed < 2**32, "--seed", f"must be 0..{2**32 - 1} (numpy's seeds), got {seed}", "kiwi train")
     out = Path(out) if out is not None else default_out(robot, shield, seed)
     logdir = Path(logdir) if logdir is not None else out / "logs"
     out.mkdir(parents=True, exist_ok=True)
