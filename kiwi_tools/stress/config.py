@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from kiwi_model.config import require
@@ -72,12 +71,6 @@ class StressConfig:
         require(self.generated >= 0, "generated", f"must be >= 0, got {self.generated}")
         require(bool(self.robots) or self.generated > 0, "robots", "no robots: give presets or generated >= 1")
         require(len(set(self.robots)) == len(self.robots), "robots", f"a robot is listed twice: {list(self.robots)}")
-        stems = [Path(r).stem for r in self.robots]  # the results name a robot by it: two would merge
-        require(
-            len(set(stems)) == len(stems),
-            "robots",
-            f"two robots share a file stem, which names their results: {list(self.robots)}; rename one",
-        )
         require(bool(self.shields), "shields", "give at least one shield")
         for s in self.shields:
             require(s in SHIELD_NAMES, "shields", f"unknown shield {s!r}; choose one of: {', '.join(SHIELD_NAMES)}")
