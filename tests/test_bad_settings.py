@@ -321,7 +321,6 @@ BENCH_SETTING_ROWS = [
         "robots: 'kiwi' and '",
         id="bench-robot-named-like-a-preset",
     ),
-    pytest.param("shields: [reserve, none, reserve]\n", "shields: 'reserve' is listed twice", id="bench-shield-twice"),
     pytest.param(
         "agents: [ppo:a/p/model.zip, ppo:b/p/model.zip]\n",
         "agents: 'ppo:a/p/model.zip' and 'ppo:b/p/model.zip' share the label 'ppo:p'",

@@ -25,6 +25,7 @@ from agents.train.episodes import make_env
 from agents.train.features import sb3_policy_kwargs
 from agents.train.run import TrainingRun, checkpoints, make_callbacks, save_model
 from kiwi_model.config import ConfigError
+from shields import shield_label
 
 __all__ = ["EVAL_SEED_OFFSET", "MIN_CHECKPOINTS", "TRAIN_SHIELDS", "checkpoint_interval", "train"]
 
@@ -167,7 +168,8 @@ def train(
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
     require_cli(total > 0, "--timesteps", f"must be > 0, got {total}", "kiwi train")
     require_cli(0 <= seed < 2**32, "--seed", f"must be 0..{2**32 - 1} (numpy's seeds), got {seed}", "kiwi train")
-    out = Path(out) if out is not None else default_out(robot, shield, seed)
+    # nav2:PATH is labelled nav2:<its stem>; default_out makes the label a safe folder name
+    out = Path(out) if out is not None else default_out(robot, shield_label(shield).replace(":", "-"), seed)
     logdir = Path(logdir) if logdir is not None else out / "logs"
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
