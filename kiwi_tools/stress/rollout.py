@@ -65,7 +65,7 @@ def run_rollout(task: RolloutTask) -> StressRow:
         speed_kp=SimConfig.speed_kp * task.drive_gain,
         speed_ki=SimConfig.speed_ki * task.drive_gain,
         time_limit=1e9,  # no truncation by time: the rollout length is `steps`
-        max_episode_steps=task.steps + 1,  # TimeLimit never fires either (None keeps the registered 1000)
+        max_episode_steps=task.steps + 1,  # the TimeLimit wrapper never fires either
     )
     rng, reset_seed = _streams(task.seed, task.robot_index)
     env.reset(seed=reset_seed)
