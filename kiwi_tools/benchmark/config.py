@@ -17,7 +17,7 @@ __all__ = ["BENCHMARK_SETS", "BenchmarkConfig"]
 BENCHMARK_SETS: dict[str, str] = {
     "robot": "list robots under robots",
     "shield": "list shields under shields",
-    "shield_params": "give reserve margins under margins",
+    "shield_params": "give them per shield under the top-level shield_params (reserve margins under margins)",
     "time_limit": "give the top-level time_limit",
     "config": "give the options themselves under env_options",
     "render_mode": "the benchmark does not render",
@@ -57,6 +57,10 @@ class BenchmarkConfig:
             run of the suite; empty = no faults.
         margins: named reserve-shield margins (``k_mu``, ``k_n``, ``k_tau``), each
             a run of the ``reserve`` shield; empty = the exact boundary.
+        shield_params: parameters per shield name of ``shields`` (what
+            ``gym.make(..., shield_params=...)`` takes), e.g.
+            ``{reserve+stop-const: {stop_decel: 0.35}}``; checked against the first robot
+            when the config loads.
     """
 
     robots: tuple[str, ...] = ("kiwi", "kiwi_tall")
@@ -75,6 +79,7 @@ class BenchmarkConfig:
     env_options: dict[str, Any] = field(default_factory=dict)
     faults: dict[str, Any] = field(default_factory=dict)
     margins: dict[str, Any] = field(default_factory=dict)
+    shield_params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from kiwi_env.envs import FaultConfig
@@ -119,8 +124,34 @@ class BenchmarkConfig:
         require(self.time_limit > 0, "time_limit", f"must be > 0 s, got {self.time_limit}")
         require(self.obstacle_seed >= 0, "obstacle_seed", f"must be >= 0 (a reset seed), got {self.obstacle_seed}")
         self._check_something_runs()
+        self._check_shield_params()
         _check_env_options(self.env_options, bool(self.faults))
         _check_open_moves(self)
+
+    def _check_shield_params(self) -> None:
+        """Each entry names a listed shield and holds parameters that shield takes (tried on the first robot)."""
+        from kiwi_model import load_robot
+        from shields import make_pipeline
+
+        if not self.shield_params:
+            return
+        try:
+            spec = load_robot(self.robots[0])
+        except (ConfigError, OSError):
+            spec = None  # the robot's own error is reported where the episodes load it
+        for shield, params in self.shield_params.items():
+            where = f"shield_params.{shield}"
+            require(shield in self.shields, "shield_params", f"{shield!r} is not among shields {list(self.shields)}")
+            require(isinstance(params, dict), where, f"expected a mapping of parameters, got {params!r}")
+            if shield == "reserve" and self.margins:
+                require("margins" not in params, where, "give reserve margins under margins, not here as well")
+            if spec is not None:
+                try:
+                    make_pipeline(shield, spec, **params)
+                except ConfigError as exc:
+                    raise FieldError(where, exc.problem) from None
+                except (TypeError, ValueError) as exc:
+                    raise FieldError(where, str(exc)) from None
 
     def _check_something_runs(self) -> None:
         """Every list names each entry once, and the suite has at least one episode per robot."""

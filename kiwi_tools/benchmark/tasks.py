@@ -122,7 +122,7 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
                             "agent": agent,
                             "time_limit": cfg.time_limit,
                             "env_options": env_options,
-                            "shield_params": dict(params),
+                            "shield_params": {**cfg.shield_params.get(shield, {}), **params},
                         }
                         for name, deg, dist, start, goal in opens:
                             trace = (

@@ -15,6 +15,8 @@ import yaml
 from kiwi_model import ConfigError
 from kiwi_tools.benchmark import RECORD_FIELDS, BenchmarkConfig, format_table, run_benchmark, tasks_for, write_outputs
 
+ROOT = Path(__file__).resolve().parents[2]
+
 
 def small_config(**over):
     base = dict(
@@ -150,3 +152,27 @@ def test_table_columns_fit_long_names():
     lines = format_table([row, dict(row, robot="kiwi", shield="reserve")]).splitlines()
     assert len({len(line) for line in lines}) == 1  # every row as wide as the header: the columns line up
     assert lines[2].index(" 2 ") == lines[3].index(" 2 ")
+
+
+def test_shield_params_reach_their_shield_only():
+    cfg = small_config(
+        shields=["reserve+stop", "reserve+stop-const"], shield_params={"reserve+stop-const": {"stop_decel": 0.35}}
+    )
+    params = {t.shield: t.shield_params for t in tasks_for(cfg)}
+    assert params == {"reserve+stop": {}, "reserve+stop-const": {"stop_decel": 0.35}}
+    shipped = BenchmarkConfig.load(ROOT / "configs/benchmark/stop_guard_tuned.yaml")
+    assert shipped.shield_params == {"reserve+stop-const": {"stop_decel": 0.35}}
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"reserve+stop": {"stop_decel": 1.0}}, "shield_params.reserve+stop: only the constant model"),
+        ({"constant-safe": {}}, "'constant-safe' is not among shields"),
+        ({"reserve+stop-const": 3}, "expected a mapping of parameters"),
+        ({"reserve+stop-const": {"stop_rays": 0}}, "shield_params.reserve+stop-const"),
+    ],
+)
+def test_bad_shield_params_are_refused(params, message):
+    with pytest.raises(ConfigError, match=message.replace("+", r"\+").replace(".", r"\.")):
+        small_config(shields=["reserve+stop", "reserve+stop-const"], shield_params=params)
