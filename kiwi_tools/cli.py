@@ -1,4 +1,4 @@
-"""The ``kiwi`` command line: ``kiwi limits``, ``kiwi benchmark``, ``kiwi train``, ``kiwi stress``, ...
+"""The ``kiwi`` command line: ``kiwi limits``, ``kiwi benchmark``, ``kiwi train``, ``kiwi sweep``, ``kiwi stress``, ...
 
 Each subcommand lives in its own module, which provides ``add_parser(subparsers)``
 registering an ``argparse`` parser whose ``func`` default runs it. Errors in
@@ -20,6 +20,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "kiwi_tools.limits",
     "kiwi_tools.benchmark",
     "agents.train",
+    "kiwi_tools.sweep",
     "agents.evaluate",
     "kiwi_tools.perf",
     "kiwi_tools.stress",

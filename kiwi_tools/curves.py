@@ -26,7 +26,7 @@ import numpy as np
 
 from agents.jsonio import save_figure
 
-__all__ = ["DEFAULT_GLOBS", "load_curves", "main", "plot_curves"]
+__all__ = ["DEFAULT_GLOBS", "iqm", "iqm_band", "load_curves", "main", "plot_curves"]
 
 DEFAULT_GLOBS: tuple[str, ...] = ("policies/*/curves.json", "runs/curves/*/curves.json")
 SHIELD_ORDER: tuple[str, ...] = ("reserve", "constant-safe", "none")
@@ -59,8 +59,44 @@ def _series(run: dict[str, Any], key: str) -> tuple[np.ndarray, np.ndarray]:
     return t, y
 
 
-def plot_curves(runs: dict[str, list[dict[str, Any]]], out: str | Path, title: str | None = None) -> Path:
-    """Draw the three panels for every shield in ``runs`` into ``out`` (PNG)."""
+def iqm(x: np.ndarray) -> float:
+    """Interquartile mean of the finite values of ``x``: the mean of the middle half (NaN if none)."""
+    v = np.sort(x[np.isfinite(x)])
+    cut = int(0.25 * len(v))  # as scipy.stats.trim_mean(v, 0.25), which rliable's IQM is
+    return float(np.mean(v[cut : len(v) - cut])) if len(v) else math.nan
+
+
+def iqm_band(
+    ys: np.ndarray, ci: float = 0.95, n_boot: int = 2000, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per column of ``ys`` (runs x points): the IQM over runs and its percentile bootstrap interval.
+
+    The runs are resampled with replacement ``n_boot`` times (a seeded generator, so a
+    figure is drawn the same each time); NaNs (no successful episode yet) are left out.
+
+    Returns:
+        (IQM, lower, upper), each of one value per column.
+    """
+    rng = np.random.default_rng(seed)
+    mid, lo, hi = (np.full(ys.shape[1], math.nan) for _ in range(3))
+    for j in range(ys.shape[1]):
+        v = ys[:, j][np.isfinite(ys[:, j])]
+        if not len(v):
+            continue
+        mid[j] = iqm(v)
+        n, cut = len(v), int(0.25 * len(v))
+        resampled = np.sort(v[rng.integers(0, n, (n_boot, n))], axis=1)
+        lo[j], hi[j] = np.quantile(resampled[:, cut : n - cut].mean(axis=1), [(1 - ci) / 2, (1 + ci) / 2])
+    return mid, lo, hi
+
+
+def plot_curves(
+    runs: dict[str, list[dict[str, Any]]], out: str | Path, title: str | None = None, band: bool = False
+) -> Path:
+    """Draw the three panels for every shield in ``runs`` into ``out`` (PNG).
+
+    With ``band``, a shield of several seeds is drawn as its IQM with a 95 % bootstrap band.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,6 +119,10 @@ def plot_curves(runs: dict[str, list[dict[str, Any]]], out: str | Path, title: s
                     warnings.simplefilter("ignore", RuntimeWarning)
                     mean = np.nanmean(np.vstack(ys), axis=0) if len(ys) > 1 else ys[0]
                 label = f"{shield} ({len(ys)} seed{'s' if len(ys) > 1 else ''})"
+                if band and len(ys) > 1:
+                    mean, lo, hi = iqm_band(np.vstack(ys))
+                    ax.fill_between(grid, lo, hi, color=colour, alpha=0.2, lw=0)
+                    label = f"{shield} (IQM, 95% CI, {len(ys)} seeds)"
                 ax.plot(grid, mean, color=colour, lw=2.2, label=label)
     for ax, (key, label) in zip(axes, PANELS, strict=True):
         ax.set_xlabel("training timesteps")

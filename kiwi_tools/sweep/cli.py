@@ -1,0 +1,78 @@
+"""PPO training runs over a grid: ``kiwi sweep CONFIG``.
+
+CONFIG (a preset in ``configs/sweep/`` or a YAML path) gives the grid:
+shields × robots × seeds × any field of the training config
+(``configs/train/ppo.yaml``), on top of a ``base`` of settings shared by
+every trial. Each trial runs what ``kiwi train`` runs, one thread and one
+DummyVecEnv each, on ``--backend local`` (this process, or a pool of
+``--workers`` processes) or ``--backend ray`` (a local Ray, or the cluster at
+``--address``; on a cluster ``--out`` must be a filesystem every node sees).
+
+Outputs in ``--out`` (default ``out/sweep/CONFIG``):
+
+``trials/NAME/``
+    what ``kiwi train`` writes (policy.safetensors, model.zip, config.yaml,
+    safety_record.json, curves.json, logs/), its printed log (train.log) and,
+    written last, the done marker ``trial.json`` (the trial's settings and record).
+``sweep.jsonl``
+    one record per finished trial, appended as each finishes: its grid point,
+    the final evaluation's success rate and time-to-goal, the training's
+    tipovers, sliding-wheel steps and collisions, the weights' SHA-256, the wall time.
+``summary.csv``
+    the records as a table, in trial order (printed too, with the means over seeds).
+``curves.png`` (``curves-GROUP.png`` for each robot or other grid value)
+    learning curves over seeds per shield: each seed thin, the IQM thick, with
+    its 95 % bootstrap confidence band.
+
+Ctrl-C stops the sweep (exit 130); ``--resume`` continues it: finished
+trials are kept, the others run again from the start, and the records are
+those of an uninterrupted sweep (all but the wall times).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from kiwi_model.config import resolve_config
+
+__all__ = ["add_parser"]
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``kiwi sweep``."""
+    p = sub.add_parser(
+        "sweep",
+        help="PPO training runs over a grid of shields, robots, seeds and training settings",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("config", metavar="CONFIG", help="sweep preset (configs/sweep/: smoke, default) or YAML path")
+    p.add_argument("--backend", default="local", help="local (default: this process or a process pool) or ray")
+    p.add_argument("--address", default=None, help="a Ray cluster's address (--backend ray; none: a local Ray)")
+    p.add_argument("--workers", type=int, default=1, help="trials at once (local processes, or a local Ray's CPUs)")
+    p.add_argument("--out", default=None, help="output folder (default out/sweep/CONFIG)")
+    p.add_argument("--resume", action="store_true", help="continue a sweep in --out: skip its finished trials")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    from kiwi_tools.sweep.config import load_sweep
+    from kiwi_tools.sweep.outputs import format_tables, write_outputs
+    from kiwi_tools.sweep.runner import TRIALS_DIR, SweepInterrupted, run_sweep
+
+    sweep = load_sweep(args.config)
+    out = Path(args.out) if args.out else Path("out/sweep") / resolve_config("sweep", args.config).stem
+    try:
+        trials, records = run_sweep(
+            sweep, out, backend=args.backend, address=args.address, workers=args.workers, resume=args.resume
+        )
+    except SweepInterrupted as exc:
+        print(f"kiwi sweep: {exc}", file=sys.stderr)
+        return 130
+    print(format_tables(trials, records))
+    for path in write_outputs(out, trials, records, out / TRIALS_DIR):
+        print(f"wrote {path}")
+    return 0
