@@ -37,6 +37,10 @@ from pathlib import Path
 from typing import Any
 
 from kiwi_model.config import resolve_config
+from kiwi_tools.runfolder import add_run_arguments, resume_hint
+from kiwi_tools.sweep.config import load_sweep
+from kiwi_tools.sweep.outputs import format_tables
+from kiwi_tools.sweep.runner import RECORDS_FILE, SweepInterrupted, run_sweep
 
 __all__ = ["add_parser"]
 
@@ -50,29 +54,23 @@ def add_parser(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("config", metavar="CONFIG", help="sweep preset (configs/sweep/: smoke, default) or YAML path")
-    p.add_argument("--backend", default="local", help="local (default: this process or a process pool) or ray")
-    p.add_argument("--address", default=None, help="a Ray cluster's address (--backend ray; none: a local Ray)")
     p.add_argument("--workers", type=int, default=1, help="trials at once (local processes, or a local Ray's CPUs)")
     p.add_argument("--out", default=None, help="output folder (default out/sweep/CONFIG)")
-    p.add_argument("--resume", action="store_true", help="continue a sweep in --out: skip its finished trials")
+    add_run_arguments(p, RECORDS_FILE)
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
-    from kiwi_tools.sweep.config import load_sweep
-    from kiwi_tools.sweep.outputs import format_tables, write_outputs
-    from kiwi_tools.sweep.runner import TRIALS_DIR, SweepInterrupted, run_sweep
-
     sweep = load_sweep(args.config)
     out = Path(args.out) if args.out else Path("out/sweep") / resolve_config("sweep", args.config).stem
     try:
-        trials, records = run_sweep(
+        result = run_sweep(
             sweep, out, backend=args.backend, address=args.address, workers=args.workers, resume=args.resume
         )
     except SweepInterrupted as exc:
-        print(f"kiwi sweep: {exc}", file=sys.stderr)
+        print(f"kiwi sweep: interrupted; {exc.done} of {exc.total} trials finished; {resume_hint()}", file=sys.stderr)
         return 130
-    print(format_tables(trials, records))
-    for path in write_outputs(out, trials, records, out / TRIALS_DIR):
+    print(format_tables(result.trials, result.records))
+    for path in result.written:
         print(f"wrote {path}")
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,12 +37,21 @@ COLUMNS: tuple[str, ...] = (
 )
 
 
-def groups(trials: Sequence[Trial]) -> dict[tuple[tuple[str, Any], ...], list[Trial]]:
-    """Trials by their grid point without shield and seed (one figure each), in trial order."""
-    out: dict[tuple[tuple[str, Any], ...], list[Trial]] = {}
+def _varying(trials: Sequence[Trial]) -> set[str]:
+    """The grid keys whose value is not the same in every trial."""
+    values: dict[str, set[str]] = {}
     for t in trials:
-        key = tuple((k, v) for k, v in t.point if k not in ("shield", "seed"))
-        out.setdefault(key, []).append(t)
+        for k, v in t.point:
+            values.setdefault(k, set()).add(json.dumps(v, sort_keys=True))
+    return {k for k, vs in values.items() if len(vs) > 1}
+
+
+def groups(trials: Sequence[Trial], leave_out: tuple[str, ...] = ("shield", "seed")) -> dict[str, list[Trial]]:
+    """Trials by the grid values that vary, but for ``leave_out``, in trial order: ``{label: trials}``."""
+    varying = _varying(trials) - set(leave_out)
+    out: dict[str, list[Trial]] = {}
+    for t in trials:
+        out.setdefault(trial_name({k: v for k, v in t.point if k in varying}), []).append(t)
     return out
 
 
@@ -65,10 +75,7 @@ def format_tables(trials: Sequence[Trial], records: Sequence[dict[str, Any]]) ->
             f"{r['slip_steps']:10d}  {r['collisions']:10d}  {_num(r['wall_time_s'], '.1f'):>8s}"
         )
     by_name = {r["trial"]: r for r in records}
-    rows: dict[str, list[dict[str, Any]]] = {}
-    for t in trials:
-        label = trial_name({k: v for k, v in t.point if k != "seed"} | {"shield": t.shield})
-        rows.setdefault(label, []).append(by_name[t.name])
+    rows = {label: [by_name[t.name] for t in ts] for label, ts in groups(trials, ("seed",)).items()}
     w = max(len(k) for k in rows)
     head = f"{'over seeds':{w}s}  seeds  success mean  success IQM  time-to-goal mean [s]  violations mean"
     lines += ["", head, "-" * len(head)]
@@ -94,14 +101,12 @@ def _write_summary(out: Path, trials: Sequence[Trial], records: Sequence[dict[st
     return out / SUMMARY_FILE
 
 
-def _figure(out: Path, trials_dir: Path, key: tuple[tuple[str, Any], ...], members: Sequence[Trial], one: bool) -> Path:
+def _figure(out: Path, trials_dir: Path, label: str, members: Sequence[Trial], one: bool) -> Path:
     runs = load_curves([trials_dir / t.name for t in members])
     robots = ", ".join(sorted({Path(t.robot).stem for t in members}))
-    extra = ", ".join(f"{k}={v}" for k, v in key if k != "robot")
     seeds = len({t.seed for t in members})
-    title = f"PPO on {members[0].env} ({robots}{'; ' + extra if extra else ''}) through each shield, {seeds} seeds"
-    name = "curves.png" if one else f"curves-{trial_name(dict(key))}.png"
-    return plot_curves(runs, out / name, title=title, band=True)
+    title = f"PPO on {members[0].env} ({robots}) through each shield, {seeds} seeds{'' if one else ': ' + label}"
+    return plot_curves(runs, out / ("curves.png" if one else f"curves-{label}.png"), title=title, band=True)
 
 
 def write_outputs(
@@ -110,6 +115,6 @@ def write_outputs(
     """``summary.csv`` and one learning-curve figure per group of :func:`groups`; returns the paths written."""
     written = [_write_summary(out, trials, records)]
     grouped = groups(trials)
-    for key, members in grouped.items():
-        written.append(_figure(out, trials_dir, key, members, len(grouped) == 1))
+    for label, members in grouped.items():
+        written.append(_figure(out, trials_dir, label, members, len(grouped) == 1))
     return written

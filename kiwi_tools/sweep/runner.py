@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
-import json
-import os
+import shutil
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.jsonio import check_writable, write_text
+from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError
 from kiwi_tools.executor import BACKENDS, run_tasks
+from kiwi_tools.runfolder import LOCK_NAME, RunFolder, deferred_sigint
 from kiwi_tools.sweep.config import SweepConfig, Trial, expand
+from kiwi_tools.sweep.outputs import write_outputs
 from kiwi_tools.sweep.trials import TrialJob, finished_record, marker_settings, run_trial
 
-__all__ = ["RECORDS_FILE", "SweepInterrupted", "plan", "run_sweep"]
+__all__ = ["RECORDS_FILE", "TRIALS_DIR", "SweepInterrupted", "SweepResult", "plan", "run_sweep"]
 
 SOURCE = "kiwi sweep"
 #: one JSON line per finished trial, appended as each finishes.
@@ -42,63 +44,49 @@ def _differs(theirs: dict[str, Any], mine: dict[str, Any]) -> str:
     return "settings"
 
 
-def plan(trials: Sequence[Trial], out: Path, resume: bool) -> dict[str, dict[str, Any]]:
-    """The records of the trials already finished in ``out`` (by name); refuses what must not be overwritten.
+def plan(trials: Sequence[Trial], out: Path, resume: bool) -> None:
+    """Refuse what must not be overwritten: a sweep in ``out`` without ``resume``, a trial of other settings.
 
     Raises:
-        ConfigError: ``out`` holds a sweep and ``resume`` is off, or a finished trial of
-            the same name was trained with other settings.
+        ConfigError: ``out`` holds a sweep and ``resume`` is off (rerunning would redo every
+            trial), or a trial folder's done marker records other settings.
     """
     root = out / TRIALS_DIR
     if not resume and ((out / RECORDS_FILE).exists() or (root.is_dir() and any(root.iterdir()))):
         raise ConfigError(
             SOURCE, "--out", f"{out} already holds a sweep; --resume continues it, or choose another --out"
         )
-    done: dict[str, dict[str, Any]] = {}
     for trial in trials:
-        folder = root / trial.name
-        record = finished_record(trial, folder)
-        if record is not None:
-            done[trial.name] = record
-            continue
-        theirs = marker_settings(folder)
+        theirs = marker_settings(root / trial.name)
         if theirs is not None and theirs != trial.spec():
             raise ConfigError(
                 SOURCE,
                 "--resume",
-                f"{folder} was trained with another {_differs(theirs, trial.spec())}; resume with the sweep "
-                "file it was run with, or choose another --out",
+                f"{root / trial.name} was trained with another {_differs(theirs, trial.spec())}; resume with the "
+                "sweep file it was run with, or choose another --out",
             )
-    return done
 
 
-class RecordLog:
-    """``sweep.jsonl``: exactly the records of the finished trials, one line each, appended as trials finish."""
+def _recover(stream: RunFolder, trials: Sequence[Trial], root: Path) -> None:
+    """Check the stream's trials are still finished on disk; add those finished but not streamed yet.
 
-    def __init__(self, path: Path, trials: Sequence[Trial], done: dict[str, dict[str, Any]]) -> None:
-        self.path = path
-        order = {t.name: i for i, t in enumerate(trials)}
-        kept: list[str] = []
-        seen: set[str] = set()
-        if path.exists():  # lines of a previous run whose trial is still finished, in their order
-            for line in path.read_text().splitlines():
-                try:
-                    name = json.loads(line).get("trial")
-                except (ValueError, AttributeError):
-                    continue  # a line cut short when the driver was stopped mid-write
-                if name in done and name not in seen:
-                    kept.append(json.dumps(done[name]))
-                    seen.add(name)
-        kept += [json.dumps(done[n]) for n in sorted(set(done) - seen, key=order.__getitem__)]
-        if kept or path.exists():
-            write_text(path, "".join(f"{line}\n" for line in kept))
+    A trial can finish (its done marker written) after the driver stopped listening, when
+    Ctrl-C came while it was writing: its record goes into the stream instead of rerunning it.
 
-    def append(self, record: dict[str, Any]) -> None:
-        """Add one finished trial's record (flushed to disk before the next trial is reported)."""
-        with open(self.path, "a") as fh:
-            fh.write(json.dumps(record) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
+    Raises:
+        ConfigError: a trial the stream records as finished has lost its outputs.
+    """
+    for i, trial in enumerate(trials):
+        record = finished_record(trial, root / trial.name)
+        if i in stream.done and record is None:
+            raise ConfigError(
+                SOURCE,
+                "--resume",
+                f"{root / trial.name} is recorded as finished in {stream.path.name} but its outputs are gone or "
+                "changed; restore them, or start the sweep over in another --out",
+            )
+        if i not in stream.done and record is not None:
+            stream.append(i, record)
 
 
 def _line(record: dict[str, Any], k: int, n: int) -> str:
@@ -109,6 +97,15 @@ def _line(record: dict[str, Any], k: int, n: int) -> str:
     )
 
 
+@dataclass(frozen=True)
+class SweepResult:
+    """A finished sweep: its trials and their records in trial order, and the summary files written."""
+
+    trials: list[Trial]
+    records: list[dict[str, Any]]
+    written: list[Path]
+
+
 def run_sweep(
     sweep: SweepConfig,
     out: str | Path,
@@ -117,8 +114,8 @@ def run_sweep(
     address: str | None = None,
     workers: int = 1,
     resume: bool = False,
-) -> tuple[list[Trial], list[dict[str, Any]]]:
-    """Run every unfinished trial of ``sweep`` into ``out/trials``; returns the trials and their records, in order.
+) -> SweepResult:
+    """Run every unfinished trial of ``sweep`` into ``out/trials``, then write ``summary.csv`` and the figures.
 
     Raises:
         ConfigError: bad input (the sweep file, ``--backend``, ``--address``, ``--workers``, ``--out``),
@@ -132,21 +129,40 @@ def run_sweep(
     trials = expand(sweep)
     out = Path(out)
     created = not out.exists()
-    done = plan(trials, out, resume) if not created else {}
+    if not created:
+        plan(trials, out, resume)
     check_writable(out, "--out", SOURCE)
-    todo = [t for t in trials if t.name not in done]
+    specs, names = [t.spec() for t in trials], [t.name for t in trials]
+    try:
+        with RunFolder(out, RECORDS_FILE, specs, names, SOURCE, resume) as stream:
+            _run(stream, trials, out, backend, address, workers)
+            records = [stream.done[i] for i in range(len(trials))]
+            with deferred_sigint():  # the summary and the figures are written as one set
+                written = write_outputs(out, trials, records, out / TRIALS_DIR)
+                stream.finish()
+    except ConfigError:  # the backend refused (no Ray, no cluster there): leave no empty --out behind
+        if created and not any(p.name != LOCK_NAME for p in out.iterdir()):
+            shutil.rmtree(out)
+        raise
+    return SweepResult(trials, records, written)
+
+
+def _run(
+    stream: RunFolder, trials: Sequence[Trial], out: Path, backend: str, address: str | None, workers: int
+) -> None:
+    root = out / TRIALS_DIR
+    _recover(stream, trials, root)
+    todo = stream.todo
     print(
-        f"kiwi sweep: {len(trials)} trials, {len(done)} finished already, {len(todo)} to run "
+        f"kiwi sweep: {len(trials)} trials, {len(trials) - len(todo)} finished already, {len(todo)} to run "
         f"({backend}, {workers} worker{'s' if workers > 1 else ''}) into {out}",
         flush=True,
     )
-    log = RecordLog(out / RECORDS_FILE, trials, done)
-    jobs = [TrialJob(t, str(out / TRIALS_DIR / t.name)) for t in todo]
+    jobs = [TrialJob(trials[i], str(root / trials[i].name)) for i in todo]
 
-    def on_result(_: int, record: dict[str, Any]) -> None:
-        done[record["trial"]] = record
-        log.append(record)
-        print(_line(record, len(done), len(trials)), flush=True)
+    def on_result(k: int, record: dict[str, Any]) -> None:
+        stream.append(todo[k], record)
+        print(_line(record, len(stream.done), len(trials)), flush=True)
 
     try:
         run_tasks(
@@ -154,9 +170,4 @@ def run_sweep(
         )
     except KeyboardInterrupt:
         sys.stdout.flush()
-        raise SweepInterrupted(len(done), len(trials), out) from None
-    except ConfigError:  # the backend refused (no Ray, no cluster there): leave no empty --out behind
-        if created and not any(out.iterdir()):
-            out.rmdir()
-        raise
-    return trials, [done[t.name] for t in trials]
+        raise SweepInterrupted(len(stream.done), len(trials), out) from None
