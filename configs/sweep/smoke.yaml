@@ -7,7 +7,7 @@ base:                     # shared by every trial: kiwi train's settings or trai
   n_steps: 128
   batch_size: 64
   n_epochs: 1
-  eval_freq: 128          # [env steps]: a learning curve of two points
+  eval_freq: 0            # one evaluation, at the end (an untrained policy runs each to the 20 s limit)
   eval_episodes: 1
   checkpoint_freq: 0
 grid:                     # one trial per combination, the last key varying fastest
