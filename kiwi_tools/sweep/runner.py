@@ -11,7 +11,7 @@ from typing import Any
 
 from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError
-from kiwi_tools.executor import BACKENDS, run_tasks
+from kiwi_tools.executor import check_backend, run_tasks
 from kiwi_tools.runfolder import LOCK_NAME, RunFolder, deferred_sigint
 from kiwi_tools.sweep.config import SweepConfig, Trial, expand
 from kiwi_tools.sweep.outputs import write_outputs
@@ -122,8 +122,7 @@ def run_sweep(
             before any trial runs.
         SweepInterrupted: on Ctrl-C; the trials finished so far are kept.
     """
-    if backend not in BACKENDS:
-        raise ConfigError(SOURCE, "--backend", f"unknown backend {backend!r}; choose one of: {', '.join(BACKENDS)}")
+    check_backend(backend, address, SOURCE)
     if workers < 1:
         raise ConfigError(SOURCE, "--workers", f"must be >= 1, got {workers}")
     trials = expand(sweep)
