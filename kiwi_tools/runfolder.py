@@ -17,10 +17,11 @@ A :class:`RunFolder` is opened before the first task runs:
   same config (same hash) and its records to the same tasks (same key at the
   same index), or the run is refused with one line. A torn last line (the
   crash hit mid-write) is cut off and its task runs again.
-* **Without resume**, a stream whose run finished (it has its footer) is
-  replaced by a fresh one; a stream of an unfinished run is refused with one
-  line (``--resume`` continues it; delete the file to start over), so an
-  interrupted run's work is never thrown away by rerunning the same command.
+* **Without resume**, a stream is replaced by a fresh one (written whole,
+  then renamed over it), except the stream of an unfinished run of the same
+  config: that is refused with one line (``--resume`` continues it; delete
+  the file to start over), so rerunning the command that was interrupted
+  never throws its work away.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from typing import Any
 from agents.jsonio import json_safe, write_text
 from kiwi_model.config import ConfigError
 
-__all__ = ["LOCK_NAME", "RunFolder", "add_run_arguments", "config_hash", "deferred_sigint", "resume_hint"]
+__all__ = ["LOCK_NAME", "RunFolder", "add_run_arguments", "config_hash", "deferred_sigint", "resume_hint", "stopped"]
 
 #: The lock file's name in the output folder.
 LOCK_NAME = ".lock"
@@ -145,7 +146,7 @@ class RunFolder:
             if keep != self.path.stat().st_size:  # a torn last line or the footer: cut so appends start clean
                 os.truncate(self.path, keep)
         else:
-            if len(lines) > 1 and not _is_finished(lines):
+            if len(lines) > 1 and not _is_finished(lines) and lines[0][0].get("config_sha256") == self.hash:
                 raise ConfigError(
                     self.source,
                     "--out",
@@ -256,3 +257,17 @@ def resume_hint() -> str:
     """The command line that continues this run: this one, with ``--resume``."""
     argv = sys.argv[1:]
     return "kiwi " + shlex.join(argv + ([] if "--resume" in argv else ["--resume"]))
+
+
+def stopped(folder: RunFolder, exc: BaseException) -> int:
+    """Say on one line (stderr) why the run stopped, what is saved and how to go on; returns the exit code.
+
+    130 for Ctrl-C (:class:`KeyboardInterrupt`), 1 otherwise (worker processes kept dying).
+    """
+    why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
+    print(
+        f"{folder.source}: {why}; {len(folder.done)} of {len(folder.keys)} {folder.what} are saved in {folder.path}; "
+        f"continue with: {resume_hint()}",
+        file=sys.stderr,
+    )
+    return 130 if isinstance(exc, KeyboardInterrupt) else 1

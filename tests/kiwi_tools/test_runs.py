@@ -18,8 +18,8 @@ import pytest
 
 from kiwi_model import ConfigError, load_robot
 from kiwi_tools.cli import main
-from kiwi_tools.executor import run_tasks
-from kiwi_tools.runfolder import LOCK_NAME, RunFolder
+from kiwi_tools.executor import WorkerLostError, run_tasks
+from kiwi_tools.runfolder import LOCK_NAME, RunFolder, deferred_sigint
 from kiwi_tools.stress import RolloutTask, run_rollout
 
 #: A benchmark of a few episodes (no reference times: those are the benchmark tests' business).
@@ -132,6 +132,19 @@ def test_a_torn_last_line_is_run_again_and_the_results_match(tmp_path):
     assert sorted(r["index"] for r in records) == [0, 1, 2, 3]  # every line parses: the torn one was cut
 
 
+def test_stress_resumed_from_part_of_its_stream_writes_the_same_results(tmp_path, capsys):
+    argv = ["stress", "--robots", "kiwi", "--generated", "1", "--shields", "reserve,constant-safe"]
+    argv += ["--switch", "1", "--sensing", "clean", "--steps", "80"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert main([*argv, "--out", str(whole)]) == 0
+    lines = (whole / "rollouts.jsonl").read_text().splitlines(keepends=True)
+    assert len(lines) == 1 + 4 + 1
+    part.mkdir()
+    (part / "rollouts.jsonl").write_text("".join(lines[:3]))  # as a run stopped after two rollouts leaves it
+    assert main([*argv, "--out", str(part), "--resume", "--workers", "2"]) == 0
+    assert (part / "results.json").read_bytes() == (whole / "results.json").read_bytes()
+
+
 def test_resume_refuses_a_stream_of_another_config(tmp_path, capsys):
     cfg = _config(tmp_path, TINY)
     out = tmp_path / "out"
@@ -146,6 +159,27 @@ def test_resume_refuses_a_stream_of_another_config(tmp_path, capsys):
     # a finished run's stream is replaced by a fresh one when the same folder is reused without --resume
     assert main(_bench(other, out)) == 0
     assert len(_records(out)) == 5
+
+
+def test_an_unfinished_stream_is_kept_unless_the_config_changed(tmp_path):
+    with RunFolder(tmp_path, "s.jsonl", {"steps": 10}, ["a", "b"], "kiwi stress", what="rollouts") as folder:
+        folder.append(1, {"x": 2})
+    with pytest.raises(ConfigError, match="holds 1 finished rollouts of a run that did not end; add --resume"):
+        RunFolder(tmp_path, "s.jsonl", {"steps": 10}, ["a", "b"], "kiwi stress", what="rollouts")
+    with RunFolder(tmp_path, "s.jsonl", {"steps": 10}, ["a", "b"], "kiwi stress", resume=True) as folder:
+        assert folder.done == {1: {"x": 2}} and folder.todo == [0]
+    with RunFolder(tmp_path, "s.jsonl", {"steps": 20}, ["a", "b"], "kiwi stress") as folder:  # another config
+        assert folder.done == {}
+    assert len((tmp_path / "s.jsonl").read_text().splitlines()) == 1  # a fresh header, nothing appended
+
+
+def test_ctrl_c_while_the_outputs_are_written_waits_for_them():
+    written = []
+    with pytest.raises(KeyboardInterrupt), deferred_sigint():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # the signal is delivered here, and held
+        written.append("results.json")
+    assert written == ["results.json"]
 
 
 def test_unknown_backend_and_missing_ray_are_one_line_exit_2(tmp_path, capsys, monkeypatch):
@@ -186,6 +220,21 @@ def test_a_killed_local_worker_loses_no_rollout(tmp_path):
 
     rows = run_tasks(run_rollout, tasks, workers=2, on_result=kill_a_busy_worker)
     assert killed and rows == [run_rollout(t) for t in tasks]
+
+
+def test_workers_that_keep_dying_stop_the_run_saying_what_finished():
+    import multiprocessing as mp
+
+    got: list[int] = []
+
+    def kill_every_worker(i: int, row: object) -> None:
+        got.append(i)
+        for child in mp.active_children():
+            os.kill(child.pid, signal.SIGKILL)
+
+    with pytest.raises(WorkerLostError, match=r"died in each of 1 pool\(s\) started; \d of 4 tasks finished") as exc:
+        run_tasks(run_rollout, _rollouts(300)[:4], workers=2, on_result=kill_every_worker, max_retries=0)
+    assert exc.value.done == len(got) < 4
 
 
 # --- Ray ----------------------------------------------------------------------------------------------------------
