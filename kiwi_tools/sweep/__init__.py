@@ -15,13 +15,13 @@ from __future__ import annotations
 
 from kiwi_tools.sweep.cli import add_parser
 from kiwi_tools.sweep.config import SweepConfig, Trial, expand, load_sweep
-from kiwi_tools.sweep.runner import SweepInterrupted, run_sweep
+from kiwi_tools.sweep.runner import SweepStoppedError, run_sweep
 from kiwi_tools.sweep.trials import NONDETERMINISTIC, run_trial
 
 __all__ = [
     "NONDETERMINISTIC",
     "SweepConfig",
-    "SweepInterrupted",
+    "SweepStoppedError",
     "Trial",
     "add_parser",
     "expand",

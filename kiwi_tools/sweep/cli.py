@@ -32,15 +32,14 @@ those of an uninterrupted sweep (all but the wall times).
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 from kiwi_model.config import resolve_config
-from kiwi_tools.runfolder import add_run_arguments, resume_hint
+from kiwi_tools.runfolder import add_run_arguments, stopped
 from kiwi_tools.sweep.config import load_sweep
 from kiwi_tools.sweep.outputs import format_tables
-from kiwi_tools.sweep.runner import RECORDS_FILE, SweepInterrupted, run_sweep
+from kiwi_tools.sweep.runner import RECORDS_FILE, SweepStoppedError, run_sweep
 
 __all__ = ["add_parser"]
 
@@ -67,9 +66,8 @@ def _main(args: argparse.Namespace) -> int:
         result = run_sweep(
             sweep, out, backend=args.backend, address=args.address, workers=args.workers, resume=args.resume
         )
-    except SweepInterrupted as exc:
-        print(f"kiwi sweep: interrupted; {exc.done} of {exc.total} trials finished; {resume_hint()}", file=sys.stderr)
-        return 130
+    except SweepStoppedError as exc:
+        return stopped(exc.folder, exc.cause)
     print(format_tables(result.trials, result.records))
     for path in result.written:
         print(f"wrote {path}")

@@ -11,13 +11,13 @@ from typing import Any
 
 from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError
-from kiwi_tools.executor import check_backend, run_tasks
+from kiwi_tools.executor import WorkerLostError, backend_session, check_backend, run_tasks
 from kiwi_tools.runfolder import LOCK_NAME, RunFolder, deferred_sigint
 from kiwi_tools.sweep.config import SweepConfig, Trial, expand
 from kiwi_tools.sweep.outputs import write_outputs
 from kiwi_tools.sweep.trials import TrialJob, finished_record, marker_settings, run_trial
 
-__all__ = ["RECORDS_FILE", "TRIALS_DIR", "SweepInterrupted", "SweepResult", "plan", "run_sweep"]
+__all__ = ["RECORDS_FILE", "TRIALS_DIR", "SweepResult", "SweepStoppedError", "plan", "run_sweep"]
 
 SOURCE = "kiwi sweep"
 #: one JSON line per finished trial, appended as each finishes.
@@ -25,12 +25,15 @@ RECORDS_FILE = "sweep.jsonl"
 TRIALS_DIR = "trials"
 
 
-class SweepInterrupted(KeyboardInterrupt):
-    """Ctrl-C (SIGINT) during a sweep: ``done`` of ``total`` trials are finished in ``out``."""
+class SweepStoppedError(Exception):
+    """The sweep stopped before its end: Ctrl-C (``cause`` a KeyboardInterrupt) or workers that kept dying.
 
-    def __init__(self, done: int, total: int, out: Path) -> None:
-        super().__init__(f"interrupted; {done} of {total} trials finished in {out} (--resume continues)")
-        self.done, self.total, self.out = done, total, out
+    The trials finished so far are saved (``folder.done``); ``--resume`` continues.
+    """
+
+    def __init__(self, folder: RunFolder, cause: BaseException) -> None:
+        super().__init__(f"{len(folder.done)} of {len(folder.keys)} trials finished")
+        self.folder, self.cause = folder, cause
 
 
 def _differs(theirs: dict[str, Any], mine: dict[str, Any]) -> str:
@@ -120,7 +123,7 @@ def run_sweep(
     Raises:
         ConfigError: bad input (the sweep file, ``--backend``, ``--address``, ``--workers``, ``--out``),
             before any trial runs.
-        SweepInterrupted: on Ctrl-C; the trials finished so far are kept.
+        SweepStoppedError: on Ctrl-C, or when worker processes kept dying; the trials finished so far are kept.
     """
     check_backend(backend, address, SOURCE)
     if workers < 1:
@@ -132,14 +135,20 @@ def run_sweep(
         plan(trials, out, resume)
     check_writable(out, "--out", SOURCE)
     specs, names = [t.spec() for t in trials], [t.name for t in trials]
+    session = backend_session(backend, address, workers, SOURCE)
     try:
-        with RunFolder(out, RECORDS_FILE, specs, names, SOURCE, resume) as stream:
-            _run(stream, trials, out, backend, address, workers)
-            records = [stream.done[i] for i in range(len(trials))]
-            with deferred_sigint():  # the summary and the figures are written as one set
-                written = write_outputs(out, trials, records, out / TRIALS_DIR)
-                stream.finish()
-    except ConfigError:  # the backend refused (no Ray, no cluster there): leave no empty --out behind
+        # Ray first: an unreachable --address writes nothing
+        with session, RunFolder(out, RECORDS_FILE, specs, names, SOURCE, resume, what="trials") as stream:
+            try:
+                _run(stream, trials, out, backend, address, workers)
+                records = [stream.done[i] for i in range(len(trials))]
+                with deferred_sigint():  # the summary and the figures are written as one set
+                    written = write_outputs(out, trials, records, out / TRIALS_DIR)
+                    stream.finish()
+            except (KeyboardInterrupt, WorkerLostError) as exc:
+                sys.stdout.flush()
+                raise SweepStoppedError(stream, exc) from None
+    except ConfigError:  # refused before any trial ran (no Ray, no cluster there): leave no empty --out behind
         if created and not any(p.name != LOCK_NAME for p in out.iterdir()):
             shutil.rmtree(out)
         raise
@@ -163,10 +172,4 @@ def _run(
         stream.append(todo[k], record)
         print(_line(record, len(stream.done), len(trials)), flush=True)
 
-    try:
-        run_tasks(
-            run_trial, jobs, workers=workers, backend=backend, address=address, on_result=on_result, source=SOURCE
-        )
-    except KeyboardInterrupt:
-        sys.stdout.flush()
-        raise SweepInterrupted(len(stream.done), len(trials), out) from None
+    run_tasks(run_trial, jobs, workers=workers, backend=backend, address=address, on_result=on_result, source=SOURCE)
