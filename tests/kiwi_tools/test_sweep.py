@@ -105,6 +105,20 @@ def test_unknown_backend_and_workers_are_refused_before_anything_is_written(tmp_
     assert not out.exists()
 
 
+def test_a_sweep_in_out_is_neither_overwritten_nor_resumed_with_another_grid(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    header = {"stream": "kiwi sweep", "schema": 1, "config_sha256": "0" * 64, "tasks": 4}
+    (out / "sweep.jsonl").write_text(json.dumps(header) + "\n")
+    before = sorted(p.name for p in out.iterdir())
+    for flags, words in (([], "already holds a sweep; --resume continues it"), (["--resume"], "another config")):
+        assert kiwi(["sweep", "smoke", "--out", str(out), *flags]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0], err
+    assert (out / "sweep.jsonl").read_text() == json.dumps(header) + "\n"
+    assert sorted(p.name for p in out.iterdir() if p.name != ".lock") == before
+
+
 def test_iqm_and_its_bootstrap_band():
     assert iqm(np.array([1.0, 2.0, 3.0, 4.0])) == 2.5  # n = 4: one value cut at each end
     assert iqm(np.array([0.0, 1, 2, 3, 4, 5, 6, 100])) == 3.5  # the outlier does not move it
