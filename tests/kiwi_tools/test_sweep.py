@@ -119,6 +119,15 @@ def test_a_sweep_in_out_is_neither_overwritten_nor_resumed_with_another_grid(tmp
     assert sorted(p.name for p in out.iterdir() if p.name != ".lock") == before
 
 
+def test_help_names_the_outputs_in_plain_text(capsys):
+    with pytest.raises(SystemExit) as exc:
+        kiwi(["sweep", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert "``" not in text and ":class:" not in text
+    assert all(word in text for word in ("sweep.jsonl", "summary.csv", "trial.json", "--resume", "--backend"))
+
+
 def test_iqm_and_its_bootstrap_band():
     assert iqm(np.array([1.0, 2.0, 3.0, 4.0])) == 2.5  # n = 4: one value cut at each end
     assert iqm(np.array([0.0, 1, 2, 3, 4, 5, 6, 100])) == 3.5  # the outlier does not move it
