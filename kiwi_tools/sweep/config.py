@@ -185,22 +185,25 @@ def _set(data: dict[str, Any], key: str, value: Any) -> None:
     data[head] = {**(inner if isinstance(inner, Mapping) else {}), tail: value}
 
 
-def _check_run(run: Mapping[str, Any], source: str, where: str) -> None:
+def _check_run(run: Mapping[str, Any], source: str, in_grid: set[str]) -> None:
+    def where(key: str) -> str:
+        return f"{'grid' if key in in_grid else 'base'}.{key}"
+
     shield, env, seed, steps = run.get("shield"), run["env"], run["seed"], run["timesteps"]
     if shield is None:
         raise ConfigError(source, "shield", "no shield given; put it in base or grid")
     if shield not in SHIELD_NAMES:
         raise ConfigError(
-            source, f"{where}.shield", f"unknown shield {shield!r}; choose one of: {', '.join(SHIELD_NAMES)}"
+            source, where("shield"), f"unknown shield {shield!r}; choose one of: {', '.join(SHIELD_NAMES)}"
         )
     if env not in ENV_IDS:
-        raise ConfigError(source, f"{where}.env", f"unknown env {env!r}; choose one of: {', '.join(ENV_IDS)}")
+        raise ConfigError(source, where("env"), f"unknown env {env!r}; choose one of: {', '.join(ENV_IDS)}")
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise ConfigError(source, f"{where}.seed", f"must be an integer >= 0, got {seed!r}")
+        raise ConfigError(source, where("seed"), f"must be an integer >= 0, got {seed!r}")
     if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps <= 0):
-        raise ConfigError(source, f"{where}.timesteps", f"must be an integer > 0, got {steps!r}")
+        raise ConfigError(source, where("timesteps"), f"must be an integer > 0, got {steps!r}")
     if not isinstance(run["robot"], str):
-        raise ConfigError(source, f"{where}.robot", f"expected a robot preset or YAML path, got {run['robot']!r}")
+        raise ConfigError(source, where("robot"), f"expected a robot preset or YAML path, got {run['robot']!r}")
 
 
 def expand(sweep: SweepConfig) -> list[Trial]:
@@ -222,9 +225,8 @@ def expand(sweep: SweepConfig) -> list[Trial]:
         point = dict(zip(keys, values, strict=True))
         settings = {**dict(sweep.base), **point}
         name = trial_name({k: v for k, v in point.items() if k in varying})
-        where = "grid" if set(point) & set(RUN_KEYS) else "base"
         run = {**RUN_DEFAULTS, **{k: v for k, v in settings.items() if k in RUN_KEYS}}
-        _check_run(run, sweep.source, where)
+        _check_run(run, sweep.source, set(point))
         data = json.loads(json.dumps(start))
         for key, value in settings.items():
             if key not in RUN_KEYS:

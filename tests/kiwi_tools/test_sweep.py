@@ -81,6 +81,7 @@ def test_grid_reaches_training_fields_and_nested_keys(tmp_path):
         ("grid: {shield: [reserve], sheild: [none]}\n", "grid.sheild"),
         ("grid: {shield: [reserve]}\nseeds: [0]\n", "seeds"),
         ("grid: {shield: [reserve, resrve]}\n", "grid.shield"),
+        ("base: {shield: resrve}\ngrid: {seed: [0, 1]}\n", "base.shield"),
         ("base: {shield: reserve}\ngrid: {n_envs: [0]}\n", "n_envs"),
         ("base: {shield: reserve}\ngrid: {seed: []}\n", "grid.seed"),
         ("base: {shield: reserve}\ngrid: {seed: [1, 1]}\n", "grid.seed"),
