@@ -75,7 +75,9 @@ def format_tables(trials: Sequence[Trial], records: Sequence[dict[str, Any]]) ->
             f"{r['slip_steps']:10d}  {r['collisions']:10d}  {_num(r['wall_time_s'], '.1f'):>8s}"
         )
     by_name = {r["trial"]: r for r in records}
-    rows = {label: [by_name[t.name] for t in ts] for label, ts in groups(trials, ("seed",)).items()}
+    grouped = groups(trials, ("seed",))
+    one = len(grouped) == 1  # nothing but the seed varies: the row is the shield's
+    rows = {(ts[0].shield if one else label): [by_name[t.name] for t in ts] for label, ts in grouped.items()}
     w = max(len(k) for k in rows)
     head = f"{'over seeds':{w}s}  seeds  success mean  success IQM  time-to-goal mean [s]  violations mean"
     lines += ["", head, "-" * len(head)]
