@@ -166,7 +166,8 @@ def _run(
         f"({backend}, {workers} worker{'s' if workers > 1 else ''}) into {out}",
         flush=True,
     )
-    jobs = [TrialJob(trials[i], str(root / trials[i].name)) for i in todo]
+    # an absolute folder: a Ray worker (on another node too) does not run in this process's working directory
+    jobs = [TrialJob(trials[i], str((root / trials[i].name).resolve())) for i in todo]
 
     def on_result(k: int, record: dict[str, Any]) -> None:
         stream.append(todo[k], record)
