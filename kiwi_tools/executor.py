@@ -236,6 +236,8 @@ def _start_ray(ray: Any, workers: int, address: str | None, source: str) -> bool
     """Start (no address) or join (address) Ray unless it already runs here; True when this call started it."""
     if ray.is_initialized():
         return False
+    if address is not None:
+        _check_reachable(address, source)
     try:
         if address is None:
             ray.init(num_cpus=workers, include_dashboard=False, logging_level="WARNING")
@@ -246,6 +248,23 @@ def _start_ray(ray: Any, workers: int, address: str | None, source: str) -> bool
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ConfigError(source, "--address" if address else "--backend", f"{where}: {first}") from None
     return True
+
+
+def _check_reachable(address: str, source: str, timeout: float = 5.0) -> None:
+    """A ``HOST:PORT`` (or ``ray://HOST:PORT``) address answers a TCP connect within ``timeout`` seconds.
+
+    ``ray.init`` itself retries an unreachable address for minutes; this fails in
+    seconds instead. Other forms (``auto``, a bare host) are left to Ray.
+    """
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ConfigError(source, "--address", f"cannot reach a Ray cluster at {address!r}: {exc}") from None
 
 
 def _run_ray(
@@ -276,7 +295,8 @@ def _run_ray(
                 done += 1
     except BaseException:
         for ref in pending:  # the finished ones are left alone
-            ray.cancel(ref, force=True)
+            with contextlib.suppress(Exception):  # it finished meanwhile: nothing to cancel
+                ray.cancel(ref, force=True)
         raise
     finally:
         if started:

@@ -196,6 +196,15 @@ def test_unknown_backend_and_missing_ray_are_one_line_exit_2(tmp_path, capsys, m
     assert not (tmp_path / "b").exists()
 
 
+def test_an_unreachable_ray_address_fails_at_once_writing_nothing(tmp_path, capsys):
+    pytest.importorskip("ray")
+    cfg = _config(tmp_path, TINY)
+    assert main(_bench(cfg, tmp_path / "a", "--backend", "ray", "--address", "127.0.0.1:1")) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--address: cannot reach a Ray cluster at '127.0.0.1:1'" in err[0]
+    assert not (tmp_path / "a" / "results.json").exists()
+
+
 def _rollouts(steps: int) -> list[RolloutTask]:
     robot = load_robot("kiwi")
     return [
