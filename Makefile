@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed-stamp
 export SDL_VIDEODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 
-.PHONY: install bench test lint perf peer-venv clean
+.PHONY: install bench test lint perf sweep scale peer-venv clean
 
 install: $(STAMP)
 
@@ -28,6 +28,12 @@ test: $(STAMP)  ## lint, types, the layer contract, then the whole test suite
 
 perf: $(STAMP)  ## kiwi perf (make peer-venv first for the gym-pusht peer)
 	$(BIN)/kiwi perf
+
+sweep: $(STAMP)  ## PPO over configs/sweep/default.yaml (3 shields x 5 seeds); add --resume to continue one
+	$(BIN)/kiwi sweep default --workers 2
+
+scale: $(STAMP)  ## the scaling table of docs/scale.md (local pool and Ray, 1 and 2 workers)
+	$(BIN)/python benchmarks/scale.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
