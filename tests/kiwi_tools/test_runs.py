@@ -33,8 +33,8 @@ obstacle_layouts: 1
 reference: false
 trace_scenario: [0.0, 1.0]
 """
-#: Long enough to interrupt: 2 shields x (8 directions x 2 distances + 2 layouts) = 36 episodes.
-SMALL = TINY.replace("shields: [reserve]", "shields: [reserve, none]").replace("directions: 3", "directions: 8")
+#: Long enough to interrupt: 2 shields x (16 directions x 2 distances + 2 layouts) = 68 episodes.
+SMALL = TINY.replace("shields: [reserve]", "shields: [reserve, none]").replace("directions: 3", "directions: 16")
 SMALL = SMALL.replace("distances: [1.0]", "distances: [1.0, 3.0]").replace("obstacle_layouts: 1", "obstacle_layouts: 2")
 
 
@@ -69,15 +69,16 @@ def test_sigint_then_resume_gives_the_results_of_an_uninterrupted_run(tmp_path):
         text=True,
     )
     stream = cut / "episodes.jsonl"
-    while proc.poll() is None and not (stream.exists() and len(stream.read_text().splitlines()) > 4):
-        time.sleep(0.02)
+    while proc.poll() is None and not (stream.exists() and len(stream.read_text().splitlines()) > 2):
+        time.sleep(0.005)  # the header and two episodes
+    assert proc.poll() is None, "the run ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     last = err.replace("\r", "\n").strip().splitlines()[-1]
-    assert proc.returncode == 130 and "Traceback" not in err
+    assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
     saved = _records(cut)
-    assert 4 <= len(saved) < 36
-    assert last.startswith(f"kiwi benchmark: interrupted; {len(saved)} of 36 episodes are saved in {stream}")
+    assert 2 <= len(saved) < 68
+    assert last.startswith(f"kiwi benchmark: interrupted; {len(saved)} of 68 episodes are saved in {stream}")
     assert last.endswith("--workers 2 --resume")
     assert not (cut / "results.json").exists()
     before = stream.read_bytes()
@@ -88,7 +89,7 @@ def test_sigint_then_resume_gives_the_results_of_an_uninterrupted_run(tmp_path):
     assert (cut / "results.json").read_bytes() == (whole / "results.json").read_bytes()
     after = _records(cut)
     assert stream.read_bytes().startswith(before)  # what was saved stayed; only the rest ran
-    assert sorted(r["index"] for r in after) == list(range(36))
+    assert sorted(r["index"] for r in after) == list(range(68))
 
 
 def test_a_second_run_into_a_locked_folder_is_one_line_exit_2(tmp_path, capsys):

@@ -151,7 +151,8 @@ def _interrupt_after_first_trial(out: Path) -> tuple[int, str]:
     marker = out / "trials" / SMOKE_NAMES[0] / DONE_FILE
     deadline = time.monotonic() + 600  # a guard against a hang, not a timing
     while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+        time.sleep(0.005)
+    assert proc.poll() is None, f"the sweep ended before it could be interrupted: {proc.communicate()}"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
     return proc.returncode, err
