@@ -32,13 +32,20 @@ from shields.sigma_numba import (
     _report_arrays,
     _sanitize,
     _speeds,
+    _work,
+    check_helpers,
     jit,
 )
 
 __all__ = ["box_batch", "box_one", "none_batch", "none_one"]
 
+#: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
+SIGMA_NUMBA_SHA256 = "3aedf523fdc8d8ed4ead0dde95f4f8b5726bbcc52a0fa5eada838ac529df26d3"
+check_helpers(SIGMA_NUMBA_SHA256, "shields/constant_numba.py")
+
 _BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_speed")
 _Vec = tuple[float, float, float]
+_NO_BOX = np.ones(9)  # the raw base has no box; the kernels take one all the same
 
 
 @jit
@@ -50,34 +57,42 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 @jit
 def _report_reserves(
-    tab: np.ndarray, model: np.ndarray, q: _Vec, c: _Vec, w: np.ndarray, dt: float, bufs: np.ndarray
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: _Vec,
+    c: _Vec,
+    w: np.ndarray,
+    dt: float,
+    g0: np.ndarray,
+    g1: np.ndarray,
+    ws: np.ndarray,
 ) -> tuple[float, float]:
     """shields.constant._report_reserves for one robot: λ of the command, σ of the acceleration toward it."""
-    ws = bufs[2]
     _speeds(model, c[0], c[1], c[2], ws)
     lam = _lam_of(model, ws)
     f = _np_min(1.0, lam)
     x0, x1, x2 = (c[0] * f - q[0]) / dt, (c[1] * f - q[1]) / dt, (c[2] * f - q[2]) / dt
-    return lam, _detail(tab, model, q[0], q[1], q[2], x0, x1, x2, w, bufs[0], bufs[1])[0]
+    return lam, _detail(tab, model, q[0], q[1], q[2], x0, x1, x2, w, g0, g1)[0]
 
 
 @jit
 def _clip_wheels(model: np.ndarray, p: _Vec, ws: np.ndarray) -> tuple[float, float, float, bool, int]:
     """shields.constant._clip_wheels for one robot: (twist, clipped?, the fastest wheel); ws keeps p's speeds."""
-    n, lim = int(model[_N]), model[_WMAX]
+    n, lim, r = int(model[_N]), model[_WMAX], model[_R]
     _speeds(model, p[0], p[1], p[2], ws)
     clipped = False
     for i in range(n):
         clipped = clipped or abs(ws[i]) > lim
     if not clipped:
         return p[0], p[1], p[2], False, -1
-    out = [0.0, 0.0, 0.0]
-    pinv = _JAC + 3 * n  # the pseudo-inverse (3, n), row-major: twist = P (ω_clipped r), summed wheel by wheel
-    for j in range(3):
-        acc = _clip(ws[0], -lim, lim) * model[_R] * model[pinv + j * n]
-        for i in range(1, n):
-            acc = acc + _clip(ws[i], -lim, lim) * model[_R] * model[pinv + j * n + i]
-        out[j] = acc
+    # twist = P (ω_clipped r), P the pseudo-inverse (3, n) row-major, summed wheel by wheel
+    pinv = _JAC + 3 * n
+    t0 = _clip(ws[0], -lim, lim) * r * model[pinv]
+    t1 = _clip(ws[0], -lim, lim) * r * model[pinv + n]
+    t2 = _clip(ws[0], -lim, lim) * r * model[pinv + 2 * n]
+    for i in range(1, n):
+        x = _clip(ws[i], -lim, lim) * r
+        t0, t1, t2 = t0 + x * model[pinv + i], t1 + x * model[pinv + n + i], t2 + x * model[pinv + 2 * n + i]
     fastest = 0
     top = abs(ws[0])
     for i in range(1, n):  # np.argmax of |ω|: the first NaN, else the first largest
@@ -86,29 +101,31 @@ def _clip_wheels(model: np.ndarray, p: _Vec, ws: np.ndarray) -> tuple[float, flo
         a = abs(ws[i])
         if a != a or a > top:
             top, fastest = a, i
-    return out[0], out[1], out[2], True, fastest
+    return t0, t1, t2, True, fastest
 
 
 @jit
 def _none_row(
     tab: np.ndarray,
     model: np.ndarray,
-    q_in: np.ndarray,
-    w_in: np.ndarray,
-    qc_in: np.ndarray,
+    q_src: np.ndarray,
+    qc_src: np.ndarray,
+    row: int,
+    w_src: np.ndarray,
+    w_row: int,
     dt: float,
-    bufs: np.ndarray,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
-    """NoShield.filter for one robot: out = (q_next, ω_set); (λ, σ, correction, binding, wheel, ...)."""
-    w = bufs[3]
-    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_in, w_in, qc_in, w)
+    """NoShield.filter for robot ``row``: out[row] = (q_next, ω_set); (λ, σ, correction, binding, wheel, ...)."""
+    g0, g1, ws, w = work
+    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
     c = (c0, c1, c2)
-    lam, sigma = _report_reserves(tab, model, (q0, q1, q2), c, w, dt, bufs)
-    n0, n1, n2, clipped, fastest = _clip_wheels(model, c, bufs[2])
+    lam, sigma = _report_reserves(tab, model, (q0, q1, q2), c, w, dt, g0, g1, ws)
+    n0, n1, n2, clipped, fastest = _clip_wheels(model, c, ws)
     binding = _WHEEL_SPEED if clipped else 0
     correction, binding, wheel, infeasible, intervened = _finish(
-        model, c, (n0, n1, n2), bad, binding, fastest, False, out
+        model, c, (n0, n1, n2), bad, binding, fastest, False, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
 
@@ -138,21 +155,16 @@ def _box_target(box: np.ndarray, scale: bool, c: _Vec) -> _Vec:
 @jit
 def _box_step(box: np.ndarray, scale: bool, q: _Vec, t: _Vec, dt: float) -> _Vec:
     """The velocity change toward t, each axis within its acceleration or deceleration limit (or scaled together)."""
-    dv = [t[0] - q[0], t[1] - q[1], t[2] - q[2]]
-    allowed = [0.0, 0.0, 0.0]
-    for j in range(3):
-        speeding_up = q[j] * t[j] >= 0 and abs(t[j]) >= abs(q[j])
-        allowed[j] = (box[3 + j] if speeding_up else box[6 + j]) * dt
-    if scale:
-        eta = allowed[0] / abs(dv[0]) if abs(dv[0]) > allowed[0] else 1.0
-        for j in range(1, 3):
-            eta = _np_min_acc(eta, allowed[j] / abs(dv[j]) if abs(dv[j]) > allowed[j] else 1.0)
-        return dv[0] * eta, dv[1] * eta, dv[2] * eta
-    return (
-        _clip(dv[0], -allowed[0], allowed[0]),
-        _clip(dv[1], -allowed[1], allowed[1]),
-        _clip(dv[2], -allowed[2], allowed[2]),
-    )
+    d0, d1, d2 = t[0] - q[0], t[1] - q[1], t[2] - q[2]
+    a0 = (box[3] if q[0] * t[0] >= 0 and abs(t[0]) >= abs(q[0]) else box[6]) * dt  # speeding up, or slowing
+    a1 = (box[4] if q[1] * t[1] >= 0 and abs(t[1]) >= abs(q[1]) else box[7]) * dt
+    a2 = (box[5] if q[2] * t[2] >= 0 and abs(t[2]) >= abs(q[2]) else box[8]) * dt
+    if not scale:
+        return _clip(d0, -a0, a0), _clip(d1, -a1, a1), _clip(d2, -a2, a2)
+    eta = a0 / abs(d0) if abs(d0) > a0 else 1.0
+    eta = _np_min_acc(eta, a1 / abs(d1) if abs(d1) > a1 else 1.0)
+    eta = _np_min_acc(eta, a2 / abs(d2) if abs(d2) > a2 else 1.0)
+    return d0 * eta, d1 * eta, d2 * eta
 
 
 @jit
@@ -161,21 +173,23 @@ def _box_row(
     model: np.ndarray,
     box: np.ndarray,
     scale: bool,
-    q_in: np.ndarray,
-    w_in: np.ndarray,
-    qc_in: np.ndarray,
+    q_src: np.ndarray,
+    qc_src: np.ndarray,
+    row: int,
+    w_src: np.ndarray,
+    w_row: int,
     dt: float,
-    bufs: np.ndarray,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
-    """ConstantLimitShield.filter for one robot: out = (q_next, ω_set); (λ, σ, correction, binding, wheel, ...)."""
-    w = bufs[3]
-    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_in, w_in, qc_in, w)
+    """ConstantLimitShield.filter for robot ``row``: out[row] = (q_next, ω_set); (λ, σ, correction, ...)."""
+    g0, g1, ws, w = work
+    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
     q, c = (q0, q1, q2), (c0, c1, c2)
-    lam, sigma = _report_reserves(tab, model, q, c, w, dt, bufs)
+    lam, sigma = _report_reserves(tab, model, q, c, w, dt, g0, g1, ws)
     t = _box_target(box, scale, c)
     dv = _box_step(box, scale, q, t, dt)
-    n0, n1, n2, clipped, fastest = _clip_wheels(model, (q0 + dv[0], q1 + dv[1], q2 + dv[2]), bufs[2])
+    n0, n1, n2, clipped, fastest = _clip_wheels(model, (q0 + dv[0], q1 + dv[1], q2 + dv[2]), ws)
     boxed = False
     for j in range(3):
         boxed = boxed or abs(t[j] - c[j]) > 1e-12
@@ -183,7 +197,7 @@ def _box_row(
         boxed = boxed or abs(dv[j] - (t[j] - q[j])) > 1e-12
     binding = _WHEEL_SPEED if clipped else (_BOX if boxed else 0)
     correction, binding, wheel, infeasible, intervened = _finish(
-        model, c, (n0, n1, n2), bad, binding, fastest, False, out
+        model, c, (n0, n1, n2), bad, binding, fastest, False, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
 
@@ -193,26 +207,25 @@ _Values = tuple[float, float, float, int, int, bool, bool]
 
 
 @jit
-def _none_one_kernel(
-    tab: np.ndarray, model: np.ndarray, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float, out: np.ndarray
-) -> _Values:
-    return _none_row(tab, model, q, w, qc, dt, np.empty((4, max(tab.shape[1], 2 * int(model[_N])))), out)
-
-
-@jit
-def _box_one_kernel(
+def _one_kernel(
     tab: np.ndarray,
     model: np.ndarray,
     box: np.ndarray,
     scale: bool,
+    none: bool,
     q: np.ndarray,
     w: np.ndarray,
     qc: np.ndarray,
     dt: float,
     out: np.ndarray,
 ) -> _Values:
-    bufs = np.empty((4, max(tab.shape[1], 2 * int(model[_N]))))
-    return _box_row(tab, model, box, scale, q, w, qc, dt, bufs, out)
+    b = _work(tab)
+    work = (b[0], b[1], b[4], b[5])
+    n = w.shape[0]
+    w2, q2, qc2, out2 = w.reshape((1, n)), q.reshape((1, 3)), qc.reshape((1, 3)), out.reshape((1, out.shape[0]))
+    if none:
+        return _none_row(tab, model, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, work, out2)
+    return _box_row(tab, model, box, scale, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, work, out2)
 
 
 @jit
@@ -235,14 +248,15 @@ def _batch_kernel(
     inf: np.ndarray,
     inter: np.ndarray,
 ) -> None:
-    bufs = np.empty((4, max(tab.shape[1], 2 * int(model[_N]))))
+    b = _work(tab)
+    work = (b[0], b[1], b[4], b[5])
     given = w.shape[1] > 0  # else w is (1, 0): wheel speeds from each twist
     for i in range(q.shape[0]):
-        wi = w[i if given else 0]
+        w_row = i if given else -1
         if none:
-            res = _none_row(tab, model, q[i], wi, qc[i], dt, bufs, out[i])
+            res = _none_row(tab, model, q, qc, i, w, w_row, dt, work, out)
         else:
-            res = _box_row(tab, model, box, scale, q[i], wi, qc[i], dt, bufs, out[i])
+            res = _box_row(tab, model, box, scale, q, qc, i, w, w_row, dt, work, out)
         lam[i], sigma[i], corr[i] = res[0], res[1], res[2]
         binding[i], wheel[i], inf[i], inter[i] = res[3], res[4], res[5], res[6]
 
@@ -272,7 +286,7 @@ def none_one(
     """NoShield's step for one robot, compiled (``p``: the exact boundary's tables, as its report uses)."""
     q, w, qc = _one_inputs(p, twist, wheel_speeds, command)
     out = np.empty(3 + p.n)
-    return _one_result(out, _none_one_kernel(p.tab, p.model, q, w, qc, float(dt), out))
+    return _one_result(out, _one_kernel(p.tab, p.model, _NO_BOX, False, True, q, w, qc, float(dt), out))
 
 
 def box_one(
@@ -287,7 +301,7 @@ def box_one(
     """ConstantLimitShield's step for one robot, compiled; ``box`` = (max_velocity, max_accel, max_decel)."""
     q, w, qc = _one_inputs(p, twist, wheel_speeds, command)
     out = np.empty(3 + p.n)
-    return _one_result(out, _box_one_kernel(p.tab, p.model, box, scale, q, w, qc, float(dt), out))
+    return _one_result(out, _one_kernel(p.tab, p.model, box, scale, False, q, w, qc, float(dt), out))
 
 
 def _batch(
@@ -311,7 +325,7 @@ def none_batch(
     p: Packed, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
 ) -> ShieldResult:
     """NoShield's step for a batch (any leading axes), compiled."""
-    return _batch(p, np.ones(9), False, True, twist, wheel_speeds, command, dt)
+    return _batch(p, _NO_BOX, False, True, twist, wheel_speeds, command, dt)
 
 
 def box_batch(

@@ -1,10 +1,12 @@
-"""The reserve shield's step for one robot in plain floats: the fast path beside the batched reference.
+"""The reserve shield's step for one robot in plain floats: the one-robot reference beside the batched one.
 
-:class:`shields.reserve.ReserveShield` runs the batched numpy step (the
-readable specification) for a batch and this one for a single robot; every
-sum runs in the same order, so the two agree bit for bit (a property test
-checks it), and anything unusual (a non-finite or huge input, an infeasible
-state) goes to the batched path itself.
+With the reference implementations selected (``KIWI_KERNELS=reference``, or
+no numba), :class:`shields.reserve.ReserveShield` runs the batched numpy step
+(the readable specification) for a batch and this one for a single robot;
+every sum runs in the same order, so the two agree bit for bit (a property
+test checks it), and anything unusual (a non-finite or huge input, an
+infeasible state) goes to the batched path itself. The compiled one-robot
+kernel (:mod:`shields.reserve_numba`) is tied to this path bit for bit.
 """
 
 from __future__ import annotations

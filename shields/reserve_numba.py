@@ -63,10 +63,16 @@ from shields.sigma_numba import (
     _report_arrays,
     _sanitize,
     _speeds,
+    _work,
+    check_helpers,
     jit,
 )
 
 __all__ = ["reserve_batch", "reserve_one"]
+
+#: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
+SIGMA_NUMBA_SHA256 = "3aedf523fdc8d8ed4ead0dde95f4f8b5726bbcc52a0fa5eada838ac529df26d3"
+check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
 
@@ -232,24 +238,26 @@ def _end_scale(
     x: tuple[float, float, float],
     infeasible: bool,
     hold: bool,
-    bufs: np.ndarray,
+    g1: np.ndarray,
+    g_end: np.ndarray,
+    w_end: np.ndarray,
+    env: np.ndarray,
     live: np.ndarray,
 ) -> tuple[float, int]:
     """ReserveShield._end_scale for one robot: (scale, the row that bound at the end or -1).
 
-    bufs[1] holds the rows' g1 for ξ = x (as :func:`_detail` leaves it).
+    g1 holds the rows' g1 for ξ = x (as :func:`_detail` leaves it); the rest are work buffers.
     """
     if infeasible or not s > 0:
         return s, -1
     m = 5 * int(model[_N])
-    g1, g_end, w = bufs[1], bufs[2], bufs[3]
-    if not _end_values(tab, model, q, t, s, g1, hold, w, g_end):
+    if not _end_values(tab, model, q, t, s, g1, hold, w_end, g_end):
         return s, -1
     end_row = first = _argmax(g_end, m)
     size = abs(q[0]) + abs(q[1]) + abs(q[2]) + abs(t[0]) + abs(t[1]) + abs(t[2])
     size += abs(x[0]) + abs(x[1]) + abs(x[2]) + abs(q[2] * q[1]) + abs(q[2] * q[0]) + q[2] * q[2]
     if size < model[_BIG]:  # no row can overflow: the reference's screening holds
-        count = _live_rows(tab, model, q, t, s, x, g1, hold, bufs[4], live)
+        count = _live_rows(tab, model, q, t, s, x, g1, hold, env, live)
     else:
         count = m
         for k in range(m):
@@ -257,7 +265,7 @@ def _end_scale(
     lo, hi = 0.0, s
     for _ in range(_END_BISECTIONS):
         mid = 0.5 * (lo + hi)
-        k = _end_violated(tab, model, q, t, mid, g1, hold, w, live, count, first)
+        k = _end_violated(tab, model, q, t, mid, g1, hold, w_end, live, count, first)
         if k < 0:
             lo = mid
         else:
@@ -310,11 +318,11 @@ def _pull_in(
     infeasible: bool,
     dt: float,
     hold: bool,
-    bufs: np.ndarray,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     live: np.ndarray,
 ) -> tuple[float, float, float]:
-    """ReserveShield._pull_in for one robot: q_next inside the velocity limit."""
-    ws = bufs[4]
+    """ReserveShield._pull_in for one robot: q_next inside the velocity limit (work: g0, g1, end rows, end ω, ω)."""
+    g0, g1, g_end, w_end, ws = work
     _speeds(model, nq[0], nq[1], nq[2], ws)
     lam_next = _lam_of(model, ws)
     f = _np_min(1.0, lam_next)
@@ -325,8 +333,8 @@ def _pull_in(
     if not _lam_of(model, ws) < _OUTSIDE:
         return i0, i1, i2
     x = ((i0 - q[0]) / dt, (i1 - q[1]) / dt, (i2 - q[2]) / dt)
-    sigma = _detail(tab, model, q[0], q[1], q[2], x[0], x[1], x[2], w, bufs[0], bufs[1])[0]
-    s, _ = _end_scale(tab, model, q, (i0, i1, i2), _np_min(1.0, sigma), x, infeasible, hold, bufs, live)
+    sigma = _detail(tab, model, q[0], q[1], q[2], x[0], x[1], x[2], w, g0, g1)[0]
+    s, _ = _end_scale(tab, model, q, (i0, i1, i2), _np_min(1.0, sigma), x, infeasible, hold, g1, g_end, w_end, ws, live)
     if s < 1.0:
         return q[0] + s * (i0 - q[0]), q[1] + s * (i1 - q[1]), q[2] + s * (i2 - q[2])
     return i0, i1, i2
@@ -337,40 +345,45 @@ def _pull_in(
 def _reserve_row(
     tab: np.ndarray,
     model: np.ndarray,
-    q_in: np.ndarray,
-    w_in: np.ndarray,
-    qc_in: np.ndarray,
+    q_src: np.ndarray,
+    qc_src: np.ndarray,
+    row: int,
+    w_src: np.ndarray,
+    w_row: int,
     dt: float,
     hold: bool,
     brake: bool,
-    bufs: np.ndarray,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     live: np.ndarray,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
-    """ReserveShield._filter_batch for one robot: out = (q_next, ω_set); (λ, σ, correction, binding, wheel, ...)."""
-    w, ws = bufs[5], bufs[4]
-    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_in, w_in, qc_in, w)
+    """ReserveShield._filter_batch for robot ``row``: out[row] = (q_next, ω_set); (λ, σ, correction, binding, ...).
+
+    work: the buffers of :func:`shields.sigma_numba._work`, one array each.
+    """
+    g0, g1, g_end, w_end, ws, w = work
+    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
     q = (q0, q1, q2)
     _speeds(model, c0, c1, c2, ws)
     lam = _lam_of(model, ws)
     f = _np_min(1.0, lam)
     t = (c0 * f, c1 * f, c2 * f)
     x = ((t[0] - q0) / dt, (t[1] - q1) / dt, (t[2] - q2) / dt)
-    sigma, binding, wheel, infeasible = _detail(tab, model, q0, q1, q2, x[0], x[1], x[2], w, bufs[0], bufs[1])
-    s, end_row = _end_scale(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, bufs, live)
+    sigma, binding, wheel, infeasible = _detail(tab, model, q0, q1, q2, x[0], x[1], x[2], w, g0, g1)
+    s, end_row = _end_scale(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, g1, g_end, w_end, ws, live)
     nq = (q0 + s * (t[0] - q0), q1 + s * (t[1] - q1), q2 + s * (t[2] - q2))
     if end_row >= 0:
         binding, wheel = int(tab[_KIND, end_row]), int(tab[_WHEEL, end_row])
     if infeasible:
-        nq = _brake(tab, model, q0, q1, q2, w, dt, brake, bufs[0])
-    nq = _pull_in(tab, model, q, w, nq, infeasible, dt, hold, bufs, live)
+        nq = _brake(tab, model, q0, q1, q2, w, dt, brake, g0)
+    nq = _pull_in(tab, model, q, w, nq, infeasible, dt, hold, (g0, g1, g_end, w_end, ws), live)
     if sigma >= 1.0 and lam < 1.0:
         _speeds(model, c0, c1, c2, ws)
         for i in range(int(model[_N])):
             ws[i] = abs(ws[i])
         binding, wheel = _WHEEL_SPEED, _argmax(ws, int(model[_N]))
     correction, binding, wheel, infeasible, intervened = _finish(
-        model, (c0, c1, c2), nq, bad, binding, wheel, infeasible, out
+        model, (c0, c1, c2), nq, bad, binding, wheel, infeasible, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
 
@@ -387,9 +400,12 @@ def _reserve_one_kernel(
     brake: bool,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
-    bufs = np.empty((6, tab.shape[1]))
+    b = _work(tab)
+    work = (b[0], b[1], b[2], b[3], b[4], b[5])
     live = np.empty(tab.shape[1], dtype=np.int64)
-    return _reserve_row(tab, model, q, w, qc, dt, hold, brake, bufs, live, out)
+    n = w.shape[0]
+    w2, q2, qc2, out2 = w.reshape((1, n)), q.reshape((1, 3)), qc.reshape((1, 3)), out.reshape((1, out.shape[0]))
+    return _reserve_row(tab, model, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, hold, brake, work, live, out2)
 
 
 @jit
@@ -411,11 +427,12 @@ def _reserve_batch_kernel(
     infeasible: np.ndarray,
     intervened: np.ndarray,
 ) -> None:
-    bufs = np.empty((6, tab.shape[1]))
+    b = _work(tab)
+    work = (b[0], b[1], b[2], b[3], b[4], b[5])
     live = np.empty(tab.shape[1], dtype=np.int64)
     given = w.shape[1] > 0  # else w is (1, 0): wheel speeds from each twist
     for i in range(q.shape[0]):
-        res = _reserve_row(tab, model, q[i], w[i if given else 0], qc[i], dt, hold, brake, bufs, live, out[i])
+        res = _reserve_row(tab, model, q, qc, i, w, i if given else -1, dt, hold, brake, work, live, out)
         lam[i], sigma[i], correction[i] = res[0], res[1], res[2]
         binding[i], wheel[i], infeasible[i], intervened[i] = res[3], res[4], res[5], res[6]
 

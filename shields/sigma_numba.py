@@ -15,11 +15,21 @@ reference's does, instead of raising). ``cache=True`` keeps the compiled
 code beside this file, so only the first process after a change compiles.
 This module imports numba: :mod:`shields.numba_dispatch` says whether it
 may be used, and the shields import it on first use.
+
+numba's cache checks only the file of each cached function, while the
+kernels of :mod:`shields.reserve_numba`, :mod:`shields.constant_numba` and
+:mod:`shields.stopping_numba` compile this module's helpers into their
+own cached code. Each of them therefore records this file's SHA-256
+(``SIGMA_NUMBA_SHA256``) and :func:`check_helpers` refuses to load it when
+the two differ: a change here must change that line there, which renews
+their caches.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 from typing import NamedTuple
 
 import numba
@@ -29,10 +39,39 @@ from kiwi_model.spec import RobotSpec
 from shields.base import ShieldReport, ShieldResult
 from shields.constraints import _NOMINAL, Margins, _table
 
-__all__ = ["Packed", "jit", "lam_one", "pack", "sigma_many", "sigma_one"]
+__all__ = [
+    "Packed",
+    "check_helpers",
+    "helpers_sha256",
+    "jit",
+    "lam_one",
+    "pack",
+    "sigma_many",
+    "sigma_one",
+]
 
 #: The compiler settings of every shield kernel: cached, no GIL, numpy's float division, no fastmath.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+def helpers_sha256() -> str:
+    """SHA-256 of this file, the helpers the other kernel modules compile into their cached code."""
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+
+def check_helpers(recorded: str, module: str) -> None:
+    """Refuse to load ``module`` if it was written against another version of this file.
+
+    Raises:
+        RuntimeError: the recorded SHA-256 is not this file's (the message says what to change).
+    """
+    actual = helpers_sha256()
+    if recorded != actual:
+        raise RuntimeError(
+            f"shields/sigma_numba.py changed since {module} recorded it: set SIGMA_NUMBA_SHA256 = {actual!r} "
+            f"in {module} (numba checks only a kernel's own file, so its cached code would be stale)"
+        )
+
 
 _DBL_MAX = float(np.finfo(np.float64).max)
 _INF = math.inf
@@ -244,14 +283,25 @@ def _detail(
 
 
 # ---------------------------------------------------------------- inputs, as sanitize_state has them
+# The row helpers read and write whole arrays at a row index, and take their work buffers as
+# arguments: a slice or a row view made in a helper costs an atomic reference count each time.
+@jit
+def _work(tab: np.ndarray) -> np.ndarray:
+    """Work buffers of one kernel call, a line each of 5n: g0, g1, the end rows, the end wheels, ω, ω measured."""
+    return np.empty((6, tab.shape[1]))
+
+
 @jit
 def _sanitize(
-    model: np.ndarray, q: np.ndarray, w_in: np.ndarray, qc: np.ndarray, w: np.ndarray
+    model: np.ndarray, q_src: np.ndarray, qc_src: np.ndarray, row: int, w_src: np.ndarray, w_row: int, w: np.ndarray
 ) -> tuple[float, float, float, float, float, float, bool]:
-    """sanitize_state for one robot: (q, q_c, bad); w holds the wheel speeds (zeros for an unknown state)."""
+    """sanitize_state for robot ``row``: (q, q_c, bad); w gets its wheel speeds (zeros for an unknown state).
+
+    ``w_row`` < 0: the wheel speeds come from the twist, its non-finite entries taken as 0.
+    """
     n = int(model[_N])
-    q0, q1, q2 = q[0], q[1], q[2]
-    if w_in.shape[0] == 0:  # from the twist, its non-finite entries taken as 0
+    q0, q1, q2 = q_src[row, 0], q_src[row, 1], q_src[row, 2]
+    if w_row < 0:
         _speeds(
             model,
             q0 if math.isfinite(q0) else 0.0,
@@ -261,7 +311,7 @@ def _sanitize(
         )
     else:
         for i in range(n):
-            w[i] = w_in[i]
+            w[i] = w_src[w_row, i]
     bad = not (math.isfinite(q0) and math.isfinite(q1) and math.isfinite(q2))
     for i in range(n):
         bad = bad or not math.isfinite(w[i])
@@ -269,7 +319,7 @@ def _sanitize(
         q0 = q1 = q2 = 0.0
         for i in range(n):
             w[i] = 0.0
-    c0, c1, c2 = qc[0], qc[1], qc[2]
+    c0, c1, c2 = qc_src[row, 0], qc_src[row, 1], qc_src[row, 2]
     if not (math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2)):
         c0 = c1 = c2 = 0.0
     return q0, q1, q2, c0, c1, c2, bad
@@ -285,8 +335,9 @@ def _finish(
     wheel: int,
     infeasible: bool,
     out: np.ndarray,
+    row: int,
 ) -> tuple[float, int, int, bool, bool]:
-    """shields.base.finish for one robot: out = (q_next, ω_set).
+    """shields.base.finish for one robot: out[row] = (q_next, ω_set).
 
     Returns (correction, binding, wheel, infeasible, intervened).
     """
@@ -299,8 +350,11 @@ def _finish(
     intervened = correction > 1e-12
     if not (intervened or infeasible):
         binding, wheel = 0, -1
-    out[0], out[1], out[2] = n0, n1, n2
-    _speeds(model, n0, n1, n2, out[3:])
+    out[row, 0], out[row, 1], out[row, 2] = n0, n1, n2
+    r = model[_R]
+    for i in range(int(model[_N])):  # mechanics.wheel_speeds, as _speeds
+        j = _JAC + 3 * i
+        out[row, 3 + i] = (n0 * model[j] + n1 * model[j + 1] + n2 * model[j + 2]) / r
     return correction, binding, wheel, infeasible, intervened
 
 
@@ -344,24 +398,25 @@ def _sigma_many_kernel(
     tab: np.ndarray, model: np.ndarray, q: np.ndarray, xi: np.ndarray, w: np.ndarray, out: np.ndarray
 ) -> None:
     """acceleration_reserve row by row (wheel speeds from q when w is empty)."""
-    bufs = np.empty((3, max(tab.shape[1], int(model[_N]))))
-    ws = bufs[2]
+    work = _work(tab)
+    g0, g1, ws = work[0], work[1], work[4]
     for i in range(q.shape[0]):
         if w.shape[1] == 0:
             _speeds(model, q[i, 0], q[i, 1], q[i, 2], ws)
         else:
             for j in range(int(model[_N])):
                 ws[j] = w[i, j]
-        out[i] = _detail(tab, model, q[i, 0], q[i, 1], q[i, 2], xi[i, 0], xi[i, 1], xi[i, 2], ws, bufs[0], bufs[1])[0]
+        out[i] = _detail(tab, model, q[i, 0], q[i, 1], q[i, 2], xi[i, 0], xi[i, 1], xi[i, 2], ws, g0, g1)[0]
 
 
 @jit
 def _sigma_one_kernel(
     tab: np.ndarray, model: np.ndarray, q0: float, q1: float, q2: float, x0: float, x1: float, x2: float
 ) -> float:
-    bufs = np.empty((3, max(tab.shape[1], int(model[_N]))))
-    _speeds(model, q0, q1, q2, bufs[2])
-    return _detail(tab, model, q0, q1, q2, x0, x1, x2, bufs[2], bufs[0], bufs[1])[0]
+    work = _work(tab)
+    ws = work[4]
+    _speeds(model, q0, q1, q2, ws)
+    return _detail(tab, model, q0, q1, q2, x0, x1, x2, ws, work[0], work[1])[0]
 
 
 def sigma_one(p: Packed, q: np.ndarray, xi: np.ndarray) -> float:

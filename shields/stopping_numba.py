@@ -15,9 +15,13 @@ import math
 
 import numpy as np
 
-from shields.sigma_numba import _N, Packed, _detail, _speeds, jit
+from shields.sigma_numba import Packed, _detail, _speeds, _work, check_helpers, jit
 
 __all__ = ["braking_arrays"]
+
+#: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
+SIGMA_NUMBA_SHA256 = "3aedf523fdc8d8ed4ead0dde95f4f8b5726bbcc52a0fa5eada838ac529df26d3"
+check_helpers(SIGMA_NUMBA_SHA256, "shields/stopping_numba.py")
 
 
 @jit
@@ -25,7 +29,8 @@ def _profile_kernel(
     tab: np.ndarray, model: np.ndarray, q: np.ndarray, keep_spin: bool, grid: int, time: np.ndarray, dist: np.ndarray
 ) -> None:
     """time and distance (N, grid + 1) from rest to u_k q_i for every twist q_i (N, 3)."""
-    bufs = np.empty((3, max(tab.shape[1], int(model[_N]))))
+    work = _work(tab)
+    g0, g1, ws = work[0], work[1], work[4]
     du = 1.0 / grid
     for i in range(q.shape[0]):
         q0, q1, q2 = q[i, 0], q[i, 1], q[i, 2]
@@ -37,8 +42,8 @@ def _profile_kernel(
         for k in range(1, grid + 1):
             u = 1.0 if k == grid else k * du  # np.linspace: k times the step, the end exact
             s0, s1, s2 = u * q0, u * q1, q2 * 1.0 if keep_spin else u * q2
-            _speeds(model, s0, s1, s2, bufs[2])
-            sigma = _detail(tab, model, s0, s1, s2, -q0, -q1, b2, bufs[2], bufs[0], bufs[1])[0]
+            _speeds(model, s0, s1, s2, ws)
+            sigma = _detail(tab, model, s0, s1, s2, -q0, -q1, b2, ws, g0, g1)[0]
             inv = 1.0 / sigma if sigma > 0 else math.inf  # σ = inf (q = 0) gives 0
             t_sum = t_sum + inv * du
             d_sum = d_sum + u * inv * du

@@ -45,7 +45,7 @@ pytestmark = pytest.mark.filterwarnings(
     "ignore:invalid value encountered:RuntimeWarning", "ignore:overflow encountered:RuntimeWarning"
 )
 
-from shields import constant_numba, reserve_numba, sigma_numba  # noqa: E402  (needs numba)
+from shields import constant_numba, reserve_numba, sigma_numba, stopping_numba  # noqa: E402  (needs numba)
 
 REPORT = ("lam", "sigma", "intervened", "correction", "binding", "binding_wheel", "state_infeasible")
 SPECS = [load_robot(name) for name in ("kiwi", "kiwi_tall", "omni4")] + random_robots(17, 9)
@@ -275,6 +275,14 @@ def test_leading_axes_and_shape_errors(kiwi_tall):
         batch(np.zeros((2, 3)), None, np.zeros((3, 3)), 0.02)
     with pytest.raises(ValueError, match="wheel_speeds must have shape"):
         batch(np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 3)), 0.02)
+
+
+def test_kernel_modules_record_the_helpers_they_compile_in():
+    """numba's cache checks only a kernel's own file: a change to the shared helpers must show in the others."""
+    for module in (reserve_numba, constant_numba, stopping_numba):
+        assert sigma_numba.helpers_sha256() == module.SIGMA_NUMBA_SHA256, module.__name__
+    with pytest.raises(RuntimeError, match=r"set SIGMA_NUMBA_SHA256 = '[0-9a-f]{64}' in shields/x_numba.py"):
+        sigma_numba.check_helpers("0" * 64, "shields/x_numba.py")
 
 
 # ---------------------------------------------------------------- which path runs
