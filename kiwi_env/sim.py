@@ -33,7 +33,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import operator
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -41,7 +41,7 @@ import pymunk
 
 from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
 from kiwi_env.sim_types import GripPatch, SimConfig, StepReport, _as_patch, load_sim_config
-from kiwi_env.substeps import SubstepKernels
+from kiwi_env.substeps import SubstepKernels, compiled_kernels
 from kiwi_model import mechanics
 from kiwi_model.config import build
 from kiwi_model.spec import RobotSpec, load_robot
@@ -66,6 +66,8 @@ _ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
 _ROBOT_CATEGORY = 0b10
 _SCENERY = pymunk.ShapeFilter(categories=0b01)
 _RAYS = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ _ROBOT_CATEGORY)
+# The rays' filter as Chipmunk's struct, converted once (Space.segment_query_first converts it per call).
+_RAYS_C = pymunk.ffi.new("cpShapeFilter *", tuple(_RAYS))[0]
 
 
 #: The preset whose drive lag J_eff / Kp the default PI gains were tuned to.
@@ -125,6 +127,8 @@ class Simulator(SubstepKernels):
         self._patches: tuple[GripPatch, ...] = ()
         radius = config.chassis_radius or float(np.max(np.hypot(*spec.positions.T))) + 0.03
         self.chassis_radius = radius
+        self._kernels = compiled_kernels()
+        self._ray_hit = pymunk.ffi.new("cpSegmentQueryInfo *")  # filled by every ray's query
         self.reset()
 
     # ------------------------------------------------------------ public state
@@ -303,6 +307,7 @@ class Simulator(SubstepKernels):
         self._jw = max(jw, 1e-9)  # J_w = 0 is allowed: keep a tiny inertia so the solve stays finite
         self._j_unsat = jw + cfg.speed_kp * dt  # implicit P: Kp dt joins the wheel's inertia
         self._solves: dict[tuple, tuple] = {}
+        self._cruises: dict[bytes, tuple] = {}  # reset's start states, per twist (see _cruise)
         mp = mechanics.linear_maps(spec)
         self._Nc = tuple(float(v) for v in mp.load_const)
         # N = load_const + load_a0 · a, with a the CoG's inertial acceleration in body axes.
@@ -329,9 +334,15 @@ class Simulator(SubstepKernels):
         self._line = (spec.motor.stall_torque, 1.0 / spec.motor.no_load_speed)
         kp = cfg.speed_kp
         self._resolve_consts = (n, dt, r, kp, cfg.speed_ki * dt, self._jw, self._j_unsat, self._inv_m / dt)
+        self._setup_kernels()
 
     # ------------------------------------------------------------ reset / step
-    def reset(self, pose: Sequence[float] = (0.0, 0.0, 0.0), twist: Sequence[float] = (0.0, 0.0, 0.0)) -> StepReport:
+    def reset(
+        self,
+        pose: Sequence[float] = (0.0, 0.0, 0.0),
+        twist: Sequence[float] = (0.0, 0.0, 0.0),
+        obstacles: Sequence[Obstacle] | None = None,
+    ) -> StepReport:
         """Rebuild the world from scratch with the robot at ``pose`` moving at ``twist``.
 
         The wheels spin to match the twist, and the speed controllers start holding
@@ -341,11 +352,15 @@ class Simulator(SubstepKernels):
         Args:
             pose: (x, y, θ) of the body origin in the world [m, m, rad].
             twist: (v_x, v_y, ω) of the body origin in the body frame.
+            obstacles: new static obstacles, as :meth:`set_obstacles` would set them
+                (None keeps the current ones); the world is rebuilt with them only once.
         """
         pose_t = tuple(float(v) for v in pose)
         q = tuple(float(v) for v in twist)
         if len(pose_t) != 3 or len(q) != 3 or not all(map(math.isfinite, pose_t + q)):
             raise ValueError(f"pose and twist must be 3 finite numbers each, got {pose!r} and {twist!r}")
+        if obstacles is not None:
+            self._obstacles = self._check_obstacles(obstacles)
         if self.__dict__.get("_spec") is not self.nominal_spec or self.__dict__.get("_payload_changed", True):
             self._spec = self.nominal_spec
             self._prepare()
@@ -356,32 +371,29 @@ class Simulator(SubstepKernels):
         body.position = pose_t[:2]
         body.angle = pose_t[2]
         self._set_twist(q)
-        qa = np.array(q)
-        w = mechanics.wheel_speeds(self._spec, qa)
-        self._w = [float(v) for v in w]
+        w, integ, loads, forces = self._cruise(q)
+        self._w = w.tolist()
         self._set_prev = tuple(self._w)
-        torque0 = mechanics.wheel_torques(self._spec, qa, np.zeros(3))
-        lo, hi = mechanics.torque_bounds(self._spec, w)
-        self._integ = [float(v) for v in np.clip(torque0, lo, hi)]
+        self._integ = list(integ)
         self._sat_side = [0] * self._n
         self._dw_prev = 0.0
         self._contacts = 0
+        self._touching = False
         self._codes = [0] * self._n
         self._was_sliding = [False] * self._n
         self._odom = list(pose_t)
         self._steps = 0
         self._q_last = self._twist_tuple()
         self._hit = None
-        loads = mechanics.wheel_loads(self._spec, qa, np.zeros(3))
         return StepReport(
             time=0.0,
             pose=self.pose,
             twist=np.array(self._twist_tuple()),
-            wheel_speeds=w,
+            wheel_speeds=w.copy(),
             sliding=np.zeros(self._n, dtype=bool),
             saturated=np.zeros(self._n, dtype=bool),
-            loads=loads,
-            forces=mechanics.wheel_forces(self._spec, qa, np.zeros(3)),
+            loads=loads.copy(),
+            forces=forces.copy(),
             torques=np.array(self._integ),
             min_load=loads.copy(),
             tipped=bool(np.any(loads < 0)),
@@ -392,6 +404,25 @@ class Simulator(SubstepKernels):
             accel=np.zeros(3),
         )
 
+    def _cruise(self, q: tuple[float, float, float]) -> tuple[np.ndarray, tuple[float, ...], np.ndarray, np.ndarray]:
+        """Wheel speeds, integrator preloads, loads and forces of a steady cruise at twist ``q``.
+
+        The model's answers for this spec, kept for a few twists (an env resets at rest
+        every episode); the key is the twist's bytes, so a -0.0 is not a 0.0.
+        """
+        key = struct.pack("3d", *q)
+        hit = self._cruises.get(key)
+        if hit is None:
+            qa, zero = np.array(q), np.zeros(3)
+            w = mechanics.wheel_speeds(self._spec, qa)
+            torque0 = mechanics.wheel_torques(self._spec, qa, zero)
+            lo, hi = mechanics.torque_bounds(self._spec, w)
+            integ = tuple(float(v) for v in np.clip(torque0, lo, hi))
+            hit = (w, integ, mechanics.wheel_loads(self._spec, qa, zero), mechanics.wheel_forces(self._spec, qa, zero))
+            if len(self._cruises) < 8:
+                self._cruises[key] = hit
+        return hit
+
     def _twist_tuple(self) -> tuple[float, float, float]:
         b = self._body._body
         v = _cp.cpBodyGetVelocity(b)
@@ -401,6 +432,17 @@ class Simulator(SubstepKernels):
         cx, cy = self._cog
         # v_O = v_CoG − ω ẑ × c, in body axes.
         return (c * v.x + s * v.y + w * cy, -s * v.x + c * v.y - w * cx, w)
+
+    def _chassis(self) -> tuple[float, float, float, float, float, float]:
+        """Pose (x, y, θ) and twist (v_x, v_y, ω) of O, each pymunk value read once (as in :meth:`_twist_tuple`)."""
+        b = self._body._body
+        p = _cp.cpBodyGetPosition(b)
+        v = _cp.cpBodyGetVelocity(b)
+        w = _cp.cpBodyGetAngularVelocity(b)
+        th = _cp.cpBodyGetAngle(b)
+        c, s = math.cos(th), math.sin(th)
+        cx, cy = self._cog
+        return (p.x, p.y, th, c * v.x + s * v.y + w * cy, -s * v.x + c * v.y - w * cx, w)
 
     def _set_twist(self, q: Sequence[float]) -> None:
         vx, vy, w = q
@@ -420,60 +462,56 @@ class Simulator(SubstepKernels):
         Raises:
             ValueError: wrong shape or a non-finite setpoint.
         """
+        target = self._target(wheel_setpoints)
+        q0 = self._q_last
+        self._hit = None
+        # One float array for the report, sliced into views (a dozen np.array calls cost more than the physics).
+        flat, flags, tipped = self._advance(target)
+        self._set_prev = target
+        self._steps += 1
+        x, y, th, vx, vy, w = self._chassis()
+        self._q_last = (vx, vy, w)
+        inv_t = 1.0 / self.config.control_dt
+        flat[:9] = (x, y, th, vx, vy, w, (vx - q0[0]) * inv_t, (vy - q0[1]) * inv_t, (w - q0[2]) * inv_t)
+        n = self._n
+        if n == 3:  # ten rows of three: the views in one call
+            pose, twist, accel, wheels, loads, forces, torques, min_load, odom, odom_twist = flat.reshape(10, 3)
+        else:
+            pose, twist, accel = flat[0:3], flat[3:6], flat[6:9]
+            wheels, loads, forces, torques, min_load = (flat[9 + k * n : 9 + (k + 1) * n] for k in range(5))
+            odom, odom_twist = flat[9 + 5 * n : 12 + 5 * n], flat[12 + 5 * n :]
+        sliding, saturated = flags
+        return StepReport(
+            self._steps * self.config.control_dt,
+            pose,
+            twist,
+            wheels,
+            sliding,
+            saturated,
+            loads,
+            forces,
+            torques,
+            min_load,
+            tipped,
+            self._hit is not None,
+            self._hit,
+            odom,
+            odom_twist,
+            accel,
+        )
+
+    def _target(self, wheel_setpoints: np.ndarray) -> tuple[float, ...]:
+        """The setpoints checked and clipped to ±Ω_max, as floats."""
         n = self._n
         arr = wheel_setpoints if isinstance(wheel_setpoints, np.ndarray) else np.asarray(wheel_setpoints, dtype=float)
         sp = arr.tolist()
-        if arr.shape != (n,) or not all(isinstance(v, float | int) for v in sp):
+        # A float array's list holds floats; anything else (object, complex, text) is checked entry by entry.
+        if arr.shape != (n,) or (arr.dtype.kind != "f" and not all(isinstance(v, float | int) for v in sp)):
             raise ValueError(f"wheel_setpoints must have shape ({n},), got {np.shape(wheel_setpoints)}")
         if not all(map(math.isfinite, sp)):
             raise ValueError(f"wheel_setpoints must be finite, got {wheel_setpoints}")
         lim = self._spec.motor.max_speed
-        target = tuple(lim if v > lim else (-lim if v < -lim else float(v)) for v in sp)
-        q0 = self._q_last
-        self._hit = None
-        sliding, saturated, loads, forces, torques, min_load, tipped = (
-            self._simulate3(target) if self._unrolled else self._simulate(target)
-        )
-        self._set_prev = target
-        self._steps += 1
-        q1 = self._q_last = self._twist_tuple()
-        inv_t = 1.0 / self.config.control_dt
-        b = self._body._body
-        p = _cp.cpBodyGetPosition(b)
-        # One float array for the report, sliced into views (a dozen np.array calls cost more than the physics).
-        accel = ((q1[0] - q0[0]) * inv_t, (q1[1] - q0[1]) * inv_t, (q1[2] - q0[2]) * inv_t)
-        head = (p.x, p.y, _cp.cpBodyGetAngle(b), *q1)
-        flat = np.array(
-            [*head, *self._w, *loads, *forces, *torques, *min_load, *self._odom, *self._odom_twist(), *accel]
-        )
-        flags = np.array([sliding, saturated])
-        k = 6
-        views = []
-        for size in (n, n, n, n, n, 3, 3, 3):
-            views.append(flat[k : k + size])
-            k += size
-        return StepReport(
-            time=self._steps * self.config.control_dt,
-            pose=flat[0:3],
-            twist=flat[3:6],
-            wheel_speeds=views[0],
-            sliding=flags[0],
-            saturated=flags[1],
-            loads=views[1],
-            forces=views[2],
-            torques=views[3],
-            min_load=views[4],
-            tipped=tipped,
-            collided=self._hit is not None,
-            collided_with=self._hit,
-            odom_pose=views[5],
-            odom_twist=views[6],
-            accel=views[7],
-        )
-
-    def _odom_twist(self) -> list[float]:
-        w = self._w
-        return [sum(map(operator.mul, row, w)) for row in self._odo]
+        return tuple([lim if v > lim else (-lim if v < -lim else float(v)) for v in sp])
 
     def ray_cast(self, angles_body: np.ndarray, max_range: float) -> np.ndarray:
         """Ranges [m] from the body origin along body-frame angles, to walls and obstacles.
@@ -481,15 +519,19 @@ class Simulator(SubstepKernels):
         The robot's own shape is excluded; a ray that hits nothing returns ``max_range``.
         """
         angles = np.asarray(angles_body, dtype=float)
-        p = _cp.cpBodyGetPosition(self._body._body)
-        th = _cp.cpBodyGetAngle(self._body._body)
+        b = self._body._body
+        p = _cp.cpBodyGetPosition(b)
+        th = _cp.cpBodyGetAngle(b)
         ox, oy = p.x, p.y
-        query = self._space.segment_query_first
-        out = np.empty(angles.shape)
-        flat = out.reshape(-1)
-        for k, a in enumerate(angles.reshape(-1)):
-            wa = th + float(a)
-            end = (ox + max_range * math.cos(wa), oy + max_range * math.sin(wa))
-            hit = query((ox, oy), end, 0.0, _RAYS)
-            flat[k] = max_range if hit is None else hit.alpha * max_range
-        return out
+        origin = (ox, oy)
+        # Chipmunk's query itself, into one result struct: Space.segment_query_first allocates a
+        # struct and builds a SegmentQueryInfo with two Vec2d per ray, for the same alpha.
+        query, space, hit, null = _cp.cpSpaceSegmentQueryFirst, self._space._space, self._ray_hit, pymunk.ffi.NULL
+        cos, sin = math.cos, math.sin
+        ranges = []
+        for a in angles.reshape(-1).tolist():
+            wa = th + a
+            end = (ox + max_range * cos(wa), oy + max_range * sin(wa))
+            shape = query(space, origin, end, 0.0, _RAYS_C, hit)
+            ranges.append(max_range if shape == null else hit.alpha * max_range)
+        return np.array(ranges).reshape(angles.shape)

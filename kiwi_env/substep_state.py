@@ -12,6 +12,7 @@ grip patches under each wheel.
 from __future__ import annotations
 
 import math
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -24,7 +25,18 @@ class SubstepState:
     """Base of :class:`kiwi_env.substeps.SubstepKernels`: the state the kernels read, the mode solves, the grip."""
 
     _contacts: int
+    _touching: bool  # pymunk resolved a contact in the last period
     _peak: tuple[float, ...]
+    _kernels: ModuleType | None  # kiwi_env.substeps_numba, or None for the Python loops
+    _unrolled: bool
+    # The compiled kernels' workspaces, where their inputs and outputs start, their mode-solve table.
+    _kf: np.ndarray
+    _ki: np.ndarray
+    _k_in: int
+    _k_out: int
+    _k_end: int
+    _k_keys: np.ndarray
+    _k_tab: np.ndarray
     # Everything else the kernels read is precomputed by Simulator._prepare and reset (see there).
     _A: Any
     _Ak: Any

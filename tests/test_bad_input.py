@@ -163,6 +163,19 @@ SPEC_ROWS = [
         id="spec-wheel-unknown-key",
     ),
     pytest.param("wheels", [1, 2, 3], "wheels[0]", "expected a mapping", id="spec-wheel-not-mapping"),
+    pytest.param(
+        "wheels",
+        [
+            {
+                "position": [0.25 * math.cos(2 * math.pi * k / 13), 0.25 * math.sin(2 * math.pi * k / 13)],
+                "drive_angle_deg": 360.0 * k / 13 + 90.0,
+            }
+            for k in range(13)
+        ],
+        "wheels",
+        "at most 12 wheels, got 13",
+        id="spec-wheels-too-many",
+    ),
 ]
 
 
@@ -675,7 +688,82 @@ CLI_ROWS = [
     pytest.param(
         lambda t: ["evaluate", str(t / "missing.zip")], "missing.zip not found", id="cli-evaluate-missing-model"
     ),
+    pytest.param(
+        lambda t: ["benchmark", "--config", _bench(t, "env_options:\n" + _laughs("  "))],
+        "bench.yaml: YAML aliases expand the value at line 13, column 7 to more than 100000 values",
+        id="cli-benchmark-yaml-alias-bomb",
+    ),
+    pytest.param(
+        lambda t: ["evaluate", _pickled_zip(t)],
+        "model.zip holds pickled Python objects (policy_class) that SB3 would unpickle",
+        id="cli-evaluate-pickled-zip",
+    ),
+    pytest.param(
+        lambda t: ["benchmark", "--config", _bench(t, ""), "--agent", f"ppo:{_pickled_zip(t)}", "--workers", "2"],
+        "model.zip holds pickled Python objects (policy_class)",
+        id="cli-benchmark-pickled-zip",
+    ),
+    pytest.param(
+        lambda t: ["train", "--shield", "reserve", "--out", str(t / "o"), "--resume", "--logdir", _pickled_ckpt(t)],
+        "ckpt_000000512.zip holds pickled Python objects (policy_class)",
+        id="cli-train-resume-pickled-checkpoint",
+    ),
+    pytest.param(
+        lambda t: ["export-policy", _pickled_zip(t)],
+        "refused: pass --trust-pickle if you trust whoever made it",
+        id="cli-export-policy-untrusted",
+    ),
+    pytest.param(
+        lambda t: ["evaluate", _tampered_policy(t)],
+        "SHA-256",
+        id="cli-evaluate-weights-sha256-mismatch",
+    ),
+    pytest.param(
+        lambda t: ["evaluate", _not_a_zip(t)],
+        "model.zip: not a readable zip file",
+        id="cli-evaluate-not-a-zip",
+    ),
 ]
+
+
+def _pickled_zip(tmp: Path) -> str:
+    """An SB3-shaped zip whose data holds one (harmless) pickle: refused before anything is unpickled."""
+    import base64
+    import json
+    import pickle
+    import zipfile
+
+    entry = {":type:": "<class 'type'>", ":serialized:": base64.b64encode(pickle.dumps(int)).decode()}
+    path = tmp / "model.zip"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("data", json.dumps({"policy_class": entry}))
+    return str(path)
+
+
+def _pickled_ckpt(tmp: Path) -> str:
+    folder = tmp / "logs" / "checkpoints"
+    folder.mkdir(parents=True)
+    Path(_pickled_zip(tmp)).rename(folder / "ckpt_000000512.zip")
+    (folder / "ckpt_000000512.json").write_text('{"run": {}, "timesteps": 512}')
+    return str(tmp / "logs")
+
+
+def _tampered_policy(tmp: Path) -> str:
+    import shutil
+
+    folder = tmp / "kiwi_tall-reserve"
+    shutil.copytree(ROOT / "policies" / "kiwi_tall-reserve", folder)
+    weights = folder / "policy.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 0x01
+    weights.write_bytes(bytes(data))
+    return str(folder)
+
+
+def _not_a_zip(tmp: Path) -> str:
+    path = tmp / "model.zip"
+    path.write_text("not a zip\n")
+    return str(path)
 
 
 @pytest.mark.parametrize(("argv", "words"), CLI_ROWS)
@@ -702,6 +790,134 @@ def test_cli_one_line_exit_2(tmp_path: Path, argv: Any, words: str) -> None:
     assert words in lines[0]
 
 
+# ---------------------------------------------------------------- obstacle layouts (reset)
+CORRIDOR = {"start": (-2.0, 0.0, 0.0), "goal": (2.0, 0.0)}
+# (env options, reset options, words in the one-line error)
+LAYOUT_ROWS = [
+    pytest.param(
+        {"arena_size": (1.5, 1.5)},
+        {},
+        "obstacles: 4 to 8 obstacles do not fit in arena_size (1.5, 1.5) m: after 20000 draws",
+        id="reset-obstacles-do-not-fit",
+    ),
+    pytest.param(
+        {"arena_size": (6.0, 1.2), "obstacles": (4, 4)},
+        CORRIDOR,
+        "obstacles: none of 50 layouts of 4 to 4 obstacles in arena_size (6.0, 1.2) m left a path",
+        id="reset-obstacles-leave-no-path",
+    ),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "options", "words"), LAYOUT_ROWS)
+def test_obstacle_layout_that_cannot_fit(kwargs: dict[str, Any], options: dict[str, Any], words: str) -> None:
+    """A bounded placement: the reset raises (it used to retry for ever, or fall back to no obstacles)."""
+    env = gym.make("KiwiDriveObstacles-v0", **kwargs)
+    with pytest.raises(ConfigError) as err:
+        env.reset(seed=0, options=options)
+    assert words in str(err.value)
+    assert "use a larger arena_size or fewer obstacles" in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+# ---------------------------------------------------------------- YAML reading (every config loader)
+def _laughs(indent: str = "") -> str:
+    """The "billion laughs": nine lines of nested aliases that expand to 9**9 strings."""
+    lines = [f"{indent}l0: &l0 [{', '.join(['lol'] * 9)}]"]
+    lines += [f"{indent}l{k}: &l{k} [{', '.join([f'*l{k - 1}'] * 9)}]" for k in range(1, 9)]
+    return "\n".join(lines) + "\n"
+
+
+def _load(kind: str, path: Path) -> Any:
+    """Load ``path`` with the loader of one config kind."""
+    if kind == "robot":
+        return load_robot(path)
+    if kind == "env":
+        return gym.make("KiwiDrive-v0", config=str(path))
+    if kind == "train":
+        return pytest.importorskip("agents.train").load_train_config(path)
+    from kiwi_tools.benchmark import BenchmarkConfig
+
+    return BenchmarkConfig.load(path)
+
+
+# (loader, file content, words in the one-line error that names the file)
+YAML_ROWS = [
+    pytest.param(
+        "robot",
+        _laughs(),
+        "YAML aliases expand the value at line 6, column 5 to more than 100000",
+        id="file-yaml-alias-bomb",
+    ),
+    pytest.param(
+        "env",
+        "reward: &r {progress: *r}\n",
+        "YAML alias *r at line 1, column 23 is inside the value it names",
+        id="env-yaml-recursive-alias",
+    ),
+    pytest.param(
+        "train",
+        "policy_kwargs: &p {net_arch: [*p]}\n",
+        "YAML alias *p at line 1, column 31 is inside the value it names",
+        id="train-yaml-recursive-alias",
+    ),
+    pytest.param(
+        "bench",
+        "env_options:\n" + _laughs("  "),
+        "YAML aliases expand the value at line 7, column 7 to more than 100000",
+        id="bench-yaml-alias-bomb",
+    ),
+    pytest.param(
+        "robot",
+        yaml.safe_dump(_changed("mass", DELETE)) + "mass: 1:30\n",
+        "mass: expected a number, got '1:30'",
+        id="file-yaml-sexagesimal",
+    ),
+    pytest.param(
+        "robot",
+        yaml.safe_dump(_changed("mass", DELETE)) + "mass: 1e400\n",
+        "mass: 1e400 is beyond the largest float",
+        id="file-yaml-float-overflow",
+    ),
+    pytest.param(
+        "robot",
+        yaml.safe_dump(_changed("mass", DELETE)) + "mass: " + "9" * 400 + "\n",
+        "mass: expected a finite number, got an integer beyond 1.8e308",
+        id="file-yaml-integer-overflow",
+    ),
+    pytest.param(
+        "env",
+        "observe_reserves: yes\n",
+        "observe_reserves: expected true or false, got 'yes'",
+        id="env-yaml-yes-not-bool",
+    ),
+    pytest.param(
+        "train", "eval_freq: 1:30\n", "eval_freq: expected an integer, got '1:30'", id="train-yaml-sexagesimal"
+    ),
+    pytest.param(
+        "bench", "reference: on\n", "reference: expected true or false, got 'on'", id="bench-yaml-on-not-bool"
+    ),
+    pytest.param(
+        "bench",
+        "env_options: {goal_tolerance: 1e400}\n",
+        "env_options.goal_tolerance: 1e400 is beyond the largest float",
+        id="bench-yaml-float-overflow",
+    ),
+]
+
+
+@pytest.mark.parametrize(("kind", "text", "words"), YAML_ROWS)
+def test_yaml_reading(tmp_path: Path, kind: str, text: str, words: str) -> None:
+    path = tmp_path / f"{kind}.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        _load(kind, path)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: "), msg
+    assert words in msg
+    assert "\n" not in msg
+
+
 # ---------------------------------------------------------------- the doc table
 ALL_ROWS = [
     *SPEC_ROWS,
@@ -715,6 +931,8 @@ ALL_ROWS = [
     *TRAIN_ROWS,
     *BENCH_ROWS,
     *CLI_ROWS,
+    *LAYOUT_ROWS,
+    *YAML_ROWS,
 ]
 #: rows tested by a single named test rather than a parameter list
 SINGLE_ROWS = {

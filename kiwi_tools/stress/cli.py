@@ -33,9 +33,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from kiwi_model.config import ConfigError, FieldError, build
+from agents.jsonio import check_writable
+from kiwi_model.config import ConfigError, FieldError, build, parse_yaml
 from kiwi_tools.stress.config import DEFAULT_SHIELDS, ENVS, PRESETS, SENSING_FAULTS, StressConfig
 from kiwi_tools.stress.outputs import write_outputs
 from kiwi_tools.stress.results import format_table
@@ -128,8 +127,8 @@ def _shield_params(items: Sequence[str]) -> dict[str, dict[str, Any]]:
         if not (sep and dot and shield and name):
             raise ConfigError("kiwi stress", "--shield-param", f"expected SHIELD.KEY=VALUE, got {item!r}")
         try:
-            params.setdefault(shield, {})[name] = yaml.safe_load(value)
-        except yaml.YAMLError:
+            params.setdefault(shield, {})[name] = parse_yaml(value, f"--shield-param {item}")
+        except ConfigError:
             raise ConfigError("kiwi stress", "--shield-param", f"{item!r}: VALUE does not parse as YAML") from None
     return params
 
@@ -163,9 +162,10 @@ def config_from_args(args: argparse.Namespace) -> StressConfig:
 
 def _main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
+    out = check_writable(Path(args.out), "--out", "kiwi stress")  # before any rollout runs
     t0 = time.perf_counter()
     result = run_stress(cfg)
-    paths = write_outputs(Path(args.out), result)
+    paths = write_outputs(out, result)
     print(format_table(result))
     print(f"\n{len(result.rows)} rollouts in {time.perf_counter() - t0:.1f} s; wrote {', '.join(map(str, paths))}")
     return 0
