@@ -285,6 +285,60 @@ def test_kernel_modules_record_the_helpers_they_compile_in():
         sigma_numba.check_helpers("0" * 64, "shields/x_numba.py")
 
 
+_PROFILE = """
+import numpy as np
+from kiwi_model import load_robot
+from shields import sigma_numba, stopping_numba
+dist, _ = stopping_numba.braking_arrays(sigma_numba.pack(load_robot("kiwi_tall")), np.array([1.5, 0.5, 2.0]), False, 8)
+print(dist.tolist())
+"""
+
+
+@pytest.mark.slow
+def test_an_edit_of_the_shared_helpers_never_leaves_stale_compiled_code(tmp_path):
+    """Edit a helper in a copy of the shields package whose dependent kernel numba has cached: never the old floats.
+
+    numba's cache index checks only the cached function's own file, so
+    without the recorded hash the braking profile would load its machine
+    code, stale helper inlined, and return the floats from before the edit.
+    """
+    import os
+    import shutil
+
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    pkg = tmp_path / "shields"
+    shutil.copytree(os.path.join(repo, "shields"), pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), repo]), "KIWI_KERNELS": "numba"}
+    env.pop("NUMBA_CACHE_DIR", None)  # the cache beside the copied files
+
+    def profile() -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-c", _PROFILE], capture_output=True, text=True, env=env, cwd=tmp_path)
+
+    before = profile()
+    assert before.returncode == 0, before.stderr
+    assert list((pkg / "__pycache__").glob("stopping_numba.*.nbi")), "numba cached nothing"
+    helpers = pkg / "sigma_numba.py"
+    source = helpers.read_text()
+    speeds = "out[i] = (q0 * model[j] + q1 * model[j + 1] + q2 * model[j + 2]) / r\n"
+    assert source.count(speeds) == 1
+    helpers.write_text(source.replace(speeds, speeds.replace("/ r", "/ (0.5 * r)")))  # _speeds: twice the ω
+
+    stale = profile()
+    assert stale.returncode != 0, f"the old compiled code ran: {stale.stdout.strip()} (before: {before.stdout.strip()})"
+    assert "set SIGMA_NUMBA_SHA256" in stale.stderr, stale.stderr
+    # Doing what the message says renews the dependent module's cache: the edit now shows.
+    dependent = pkg / "stopping_numba.py"
+    old = stopping_numba.SIGMA_NUMBA_SHA256
+    dependent.write_text(
+        dependent.read_text().replace(old, sigma_numba.hashlib.sha256(helpers.read_bytes()).hexdigest())
+    )
+    mtime = dependent.stat().st_mtime + 10.0  # a new stamp even where the clock's step is coarse
+    os.utime(dependent, (mtime, mtime))
+    after = profile()
+    assert after.returncode == 0, after.stderr
+    assert after.stdout != before.stdout
+
+
 # ---------------------------------------------------------------- which path runs
 def test_kiwi_kernels_picks_the_path(kiwi_tall, monkeypatch):
     monkeypatch.setenv("KIWI_KERNELS", "reference")
