@@ -105,6 +105,7 @@ class Simulator(SubstepKernels):
 
     _space: pymunk.Space
     _body: pymunk.Body
+    _chassis_shape: pymunk.Circle
     _obstacle_shapes: list[pymunk.Shape]
     _spec: RobotSpec
     _n: int
@@ -180,6 +181,7 @@ class Simulator(SubstepKernels):
     def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
         """Replace the static obstacles now (and for later resets)."""
         self._obstacles = self._check_obstacles(obstacles)
+        self._scenery = None  # the static shapes were changed in place: the next reset builds them anew
         space = self._space
         space.remove(*self._obstacle_shapes)
         self._obstacle_shapes = [self._obstacle_shape(o) for o in self._obstacles]
@@ -248,7 +250,7 @@ class Simulator(SubstepKernels):
 
     def _build_space(self) -> None:
         """A fresh pymunk Space: arena walls, obstacles and the chassis (nothing survives a reset)."""
-        cfg, spec = self.config, self._spec
+        cfg = self.config
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         space.collision_slop = 0.001  # [m]; pymunk's default (0.1) is meant for pixels
@@ -267,17 +269,42 @@ class Simulator(SubstepKernels):
         space.add(*walls)
         self._obstacle_shapes = [self._obstacle_shape(o) for o in self._obstacles]
         space.add(*self._obstacle_shapes)
+        self._add_robot()
+        space.on_collision(_ROBOT, _WALL, pre_solve=self._on_contact, data="wall")
+        space.on_collision(_ROBOT, _OBSTACLE, pre_solve=self._on_contact, data="obstacle")
+        self._scenery = (cfg, self._obstacles)
+
+    def _add_robot(self) -> None:
+        """A new chassis body and its circle in the space."""
+        spec = self._spec
         body = pymunk.Body(spec.mass, spec.yaw_inertia)
         body.center_of_gravity = spec.cog
         chassis = pymunk.Circle(body, self.chassis_radius)
         chassis.collision_type = _ROBOT
-        chassis.friction = cfg.wall_friction
+        chassis.friction = self.config.wall_friction
         chassis.elasticity = 0.0
         chassis.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
-        space.add(body, chassis)
-        self._body = body
-        space.on_collision(_ROBOT, _WALL, pre_solve=self._on_contact, data="wall")
-        space.on_collision(_ROBOT, _OBSTACLE, pre_solve=self._on_contact, data="obstacle")
+        self._space.add(body, chassis)
+        self._body, self._chassis_shape = body, chassis
+
+    def _renew_world(self) -> None:
+        """The world of a reset: only a new robot where the walls and obstacles are those last built.
+
+        Building the walls is most of a reset's cost, and an episode of an
+        unshielded robot under random actions lasts a few steps. The old
+        chassis leaves the space with its contacts (removing a shape drops
+        its cached arbiters, so no contact impulse is carried over), the new
+        one starts with no state of its own, and the static shapes stand as
+        they were built, so the space steps as a rebuilt one does
+        (``tests/kiwi_env/test_sim_reset.py`` compares both, step for step).
+        The obstacles changed by :meth:`set_obstacles` or a reset's own
+        obstacles rebuild it all.
+        """
+        if self.__dict__.get("_scenery") != (self.config, self._obstacles):
+            self._build_space()
+            return
+        self._space.remove(self._body, self._chassis_shape)
+        self._add_robot()
 
     def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: str) -> None:
         self._contacts += 1  # the chassis state must be re-read: pymunk changed it
@@ -366,7 +393,7 @@ class Simulator(SubstepKernels):
             self._prepare()
             self._payload_changed = False
         self._peak = (self._spec.motor.peak_torque,) * self._n
-        self._build_space()
+        self._renew_world()
         body = self._body
         body.position = pose_t[:2]
         body.angle = pose_t[2]
