@@ -27,9 +27,13 @@ One process run measures and prints a table (and writes ``DIR/perf.json``):
 
 Rows with a goal show it beside the figure and whether it is met.
 
-Every figure is a wall-clock median (``time.perf_counter``) with the process
-pinned to one core; the table's header gives the core and the load average,
-because on a shared machine both matter. These are measurements, not tests.
+Every figure is a median of the process's CPU time (``time.process_time``,
+the peer's in its own interpreter too) with the process pinned to one core,
+so the time the scheduler gives other jobs on a shared machine is not
+counted; the cold start, a fresh interpreter's imports and first step, is
+wall-clock. The table's header gives the core and the load average, because
+on a shared machine both still matter (caches, memory bandwidth). These are
+measurements, not tests.
 
 Modules: :mod:`~kiwi_tools.perf.config` (the run's sizes, a table row),
 :mod:`~kiwi_tools.perf.timing` (medians, the pinned core),

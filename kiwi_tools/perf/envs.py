@@ -5,7 +5,6 @@ from __future__ import annotations
 import cProfile
 import io
 import pstats
-import time
 from typing import Any
 
 import gymnasium as gym
@@ -14,7 +13,7 @@ import numpy as np
 import kiwi_env  # noqa: F401  (registers the envs)
 
 from .config import QP_PEER, SHIELDS, PerfConfig, Row
-from .timing import Stopwatch, at_least, at_most, median
+from .timing import Stopwatch, at_least, at_most, clock, median
 
 #: KiwiDrive-v0 with the reserve shield, steps/s: 6× PushT-v0 where that runs ~4,000.
 ENV_GOAL = 25_000.0
@@ -33,12 +32,12 @@ def env_rate(env_id: str, steps: int, repeats: int, seed: int = 0, **make_kw: An
     actions = [env.action_space.sample() for _ in range(steps)]
     rates = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
-        rates.append(steps / (time.perf_counter() - t0))
+        rates.append(steps / (clock() - t0))
     env.close()
     return median(rates)
 
@@ -126,12 +125,12 @@ def step_breakdown(cfg: PerfConfig, shield: str = "reserve") -> dict[str, float]
     shield_sw, sim_sw = Stopwatch(core.shield.filter), Stopwatch(core.sim.step)
     core.shield.filter, core.sim.step = shield_sw, sim_sw  # instance attributes shadow the methods
     actions = [env.action_space.sample() for _ in range(cfg.share_steps)]
-    t0 = time.perf_counter()
+    t0 = clock()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
-    total = time.perf_counter() - t0
+    total = clock() - t0
     env.close()
     n = cfg.share_steps
     return {"step": total / n, "shield": shield_sw.total / n, "sim": sim_sw.total / n}

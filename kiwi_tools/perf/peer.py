@@ -21,12 +21,12 @@ _PEER_SCRIPT = textwrap.dedent(
     actions = [env.action_space.sample() for _ in range(steps)]
     rates = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
-        rates.append(steps / (time.perf_counter() - t0))
+        rates.append(steps / (time.process_time() - t0))
     versions = {k: md.version(k) for k in ("gym-pusht", "pymunk", "gymnasium")}
     print(json.dumps({"rate": statistics.median(rates), "versions": versions, "python": sys.version.split()[0]}))
     """

@@ -1,7 +1,10 @@
-"""How ``kiwi perf`` times things: wall-clock medians on one pinned core, goals checked.
+"""How ``kiwi perf`` times things: medians of this process's CPU time on one pinned core, goals checked.
 
-Every figure is a median of ``time.perf_counter`` differences; measurements,
-not tests.
+Every figure is a median of :func:`clock` differences: ``time.process_time``,
+the CPU time of this process. On a machine shared with other jobs the wall
+clock also counts the time the scheduler gives them (a load average of 6 on
+2 cores doubled and tripled wall-clock figures between runs of the same
+code); the CPU time does not. Measurements, not tests.
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ from typing import Any
 
 import numpy as np
 
+#: The clock of every in-process figure: CPU time of this process [s] (the module docstring says why).
+clock = time.process_time
+
 
 def median(xs: list[float]) -> float:
     """The median of ``xs`` as a float."""
@@ -26,10 +32,10 @@ def time_calls(fn: Callable[[], object], number: int, repeats: int) -> float:
     """Median seconds per call of ``fn`` over ``repeats`` runs of ``number`` calls."""
     per = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(number):
             fn()
-        per.append((time.perf_counter() - t0) / number)
+        per.append((clock() - t0) / number)
     return median(per)
 
 
@@ -71,10 +77,10 @@ def single_us(
     pairs = [(q[i % len(q)], qc[i % len(q)]) for i in range(calls)]
 
     def loop(f: Callable[[np.ndarray, np.ndarray], object]) -> float:
-        t0 = time.perf_counter()
+        t0 = clock()
         for a, b in pairs:
             f(a, b)
-        return (time.perf_counter() - t0) / calls
+        return (clock() - t0) / calls
 
     fn(*pairs[0])  # a first call may load compiled code: not part of the per-call cost
     per = [loop(fn) for _ in range(reps)]
@@ -94,10 +100,10 @@ def filter_us(
     triples = [(q[i % len(q)], w[i % len(q)], qc[i % len(q)]) for i in range(calls)]
 
     def loop(f: Callable[[np.ndarray, np.ndarray, np.ndarray], object]) -> float:
-        t0 = time.perf_counter()
+        t0 = clock()
         for a, b, c in triples:
             f(a, b, c)
-        return (time.perf_counter() - t0) / calls
+        return (clock() - t0) / calls
 
     fn(*triples[0])  # a first call may load compiled code: not part of the per-call cost
     per = [loop(fn) for _ in range(reps)]
@@ -106,15 +112,15 @@ def filter_us(
 
 
 class Stopwatch:
-    """Wraps a callable and adds up the wall time spent in it."""
+    """Wraps a callable and adds up the time (:func:`clock`) spent in it."""
 
     def __init__(self, fn: Callable[..., Any]) -> None:
         self.fn = fn
         self.total = 0.0
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        t0 = time.perf_counter()
+        t0 = clock()
         try:
             return self.fn(*args, **kwargs)
         finally:
-            self.total += time.perf_counter() - t0
+            self.total += clock() - t0

@@ -10,12 +10,11 @@ rollout buffer and the gradient steps.
 
 from __future__ import annotations
 
-import time
 from functools import partial
 from typing import Any
 
 from .config import PerfConfig, Row
-from .timing import Stopwatch
+from .timing import Stopwatch, clock
 
 
 def _the(env: Any) -> Any:
@@ -73,9 +72,9 @@ def training_rows(cfg: PerfConfig) -> list[Row]:
     )
     for watch in watches:
         watch.total = 0.0
-    t0 = time.perf_counter()
+    t0 = clock()
     model.learn(total_timesteps=cfg.ppo_steps)
-    total = time.perf_counter() - t0
+    total = clock() - t0
     venv.close()
     env_time = sum(w.total for w in watches)
     steps = int(model.num_timesteps)
