@@ -106,6 +106,7 @@ class Simulator(SubstepKernels):
     _space: pymunk.Space
     _body: pymunk.Body
     _chassis_shape: pymunk.Circle
+    _scenery: tuple[SimConfig, tuple[Obstacle, ...]] | None  # what the static shapes were built from
     _obstacle_shapes: list[pymunk.Shape]
     _spec: RobotSpec
     _n: int
