@@ -41,6 +41,7 @@ import pymunk
 
 from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
 from kiwi_env.sim_types import GripPatch, SimConfig, StepReport, _as_patch, load_sim_config
+from kiwi_env.sim_world import _ROBOT_CATEGORY, SimWorld
 from kiwi_env.substeps import SubstepKernels, compiled_kernels
 from kiwi_model import mechanics
 from kiwi_model.config import build
@@ -62,9 +63,6 @@ __all__ = [
 # pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call, several
 # times the cost of the raw call; the hot loop reads and writes the chassis state every substep.
 _cp = pymunk.cp
-_ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
-_ROBOT_CATEGORY = 0b10
-_SCENERY = pymunk.ShapeFilter(categories=0b01)
 _RAYS = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ _ROBOT_CATEGORY)
 # The rays' filter as Chipmunk's struct, converted once (Space.segment_query_first converts it per call).
 _RAYS_C = pymunk.ffi.new("cpShapeFilter *", tuple(_RAYS))[0]
@@ -91,7 +89,7 @@ def drive_gain_scale(spec: RobotSpec, base: SimConfig | None = None) -> float:
     return max(1.0, mechanics.reflected_inertia(spec) / (reference_drive_lag() * kp))
 
 
-class Simulator(SubstepKernels):
+class Simulator(SubstepKernels, SimWorld):
     """A kiwi-drive (any n-omniwheel) base in a pymunk world.
 
     Args:
@@ -105,8 +103,6 @@ class Simulator(SubstepKernels):
 
     _space: pymunk.Space
     _body: pymunk.Body
-    _chassis_shape: pymunk.Circle
-    _scenery: tuple[SimConfig, tuple[Obstacle, ...]] | None  # what the static shapes were built from
     _obstacle_shapes: list[pymunk.Shape]
     _spec: RobotSpec
     _n: int
@@ -233,87 +229,6 @@ class Simulator(SubstepKernels):
         peak = list(self._peak)
         peak[wheel] = self._spec.motor.peak_torque * scale
         self._peak = tuple(peak)
-
-    def _obstacle_shape(self, o: Obstacle) -> pymunk.Shape:
-        static = self._space.static_body
-        if isinstance(o, CircleObstacle):
-            shape: pymunk.Shape = pymunk.Circle(static, o.radius, (o.x, o.y))
-        else:
-            c, s = math.cos(o.angle), math.sin(o.angle)
-            hw, hh = o.width / 2, o.height / 2
-            corners = [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
-            shape = pymunk.Poly(static, [(o.x + c * x - s * y, o.y + s * x + c * y) for x, y in corners])
-        shape.collision_type = _OBSTACLE
-        shape.friction = self.config.wall_friction
-        shape.elasticity = 0.0
-        shape.filter = _SCENERY
-        return shape
-
-    def _build_space(self) -> None:
-        """A fresh pymunk Space: arena walls, obstacles and the chassis (nothing survives a reset)."""
-        cfg = self.config
-        space = pymunk.Space()
-        space.gravity = (0.0, 0.0)
-        space.collision_slop = 0.001  # [m]; pymunk's default (0.1) is meant for pixels
-        self._space = space
-        hw, hh = cfg.arena_size[0] / 2, cfg.arena_size[1] / 2
-        t = 0.05  # wall half-thickness: the segment is moved out so its inner face is the arena edge
-        corners = [(-hw - t, -hh - t), (hw + t, -hh - t), (hw + t, hh + t), (-hw - t, hh + t)]
-        walls = []
-        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
-            seg = pymunk.Segment(space.static_body, a, b, t)
-            seg.collision_type = _WALL
-            seg.friction = cfg.wall_friction
-            seg.elasticity = 0.0
-            seg.filter = _SCENERY
-            walls.append(seg)
-        space.add(*walls)
-        self._obstacle_shapes = [self._obstacle_shape(o) for o in self._obstacles]
-        space.add(*self._obstacle_shapes)
-        self._add_robot()
-        space.on_collision(_ROBOT, _WALL, pre_solve=self._on_contact, data="wall")
-        space.on_collision(_ROBOT, _OBSTACLE, pre_solve=self._on_contact, data="obstacle")
-        self._scenery = (cfg, self._obstacles)
-
-    def _add_robot(self) -> None:
-        """A new chassis body and its circle in the space."""
-        spec = self._spec
-        body = pymunk.Body(spec.mass, spec.yaw_inertia)
-        body.center_of_gravity = spec.cog
-        chassis = pymunk.Circle(body, self.chassis_radius)
-        chassis.collision_type = _ROBOT
-        chassis.friction = self.config.wall_friction
-        chassis.elasticity = 0.0
-        chassis.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
-        self._space.add(body, chassis)
-        self._body, self._chassis_shape = body, chassis
-
-    def _renew_world(self) -> None:
-        """The world of a reset: only a new robot where the walls and obstacles are those last built.
-
-        Building the walls is most of a reset's cost, and an episode of an
-        unshielded robot under random actions lasts a few steps. The old
-        chassis leaves the space with its contacts (removing a shape drops
-        its cached arbiters, so no contact impulse is carried over), the new
-        one starts with no state of its own, and the static shapes stand as
-        they were built, so the space steps as a rebuilt one does
-        (``tests/kiwi_env/test_sim_reset.py`` compares both, step for step).
-        The obstacles changed by :meth:`set_obstacles` or a reset's own
-        obstacles rebuild it all.
-        """
-        if self.__dict__.get("_scenery") != (self.config, self._obstacles):
-            self._build_space()
-            return
-        self._space.remove(self._body, self._chassis_shape)
-        self._add_robot()
-
-    def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: str) -> None:
-        self._contacts += 1  # the chassis state must be re-read: pymunk changed it
-        if self._hit != "obstacle":
-            self._hit = data
-        if self.config.bumper_stop:
-            # The substep loops re-read the envelope after a contact: zero torque, wheels coast.
-            self._peak = (0.0,) * self._n
 
     # ------------------------------------------------------------ precomputation
     def _prepare(self) -> None:
