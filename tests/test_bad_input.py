@@ -392,7 +392,9 @@ ACTION_ERROR_ROWS = [
     pytest.param(0.5, "action must have shape (3,), got ()", id="action-scalar"),
     pytest.param(np.array(["a", "b", "c"]), "action must be real numbers of shape (3,)", id="action-text"),
     pytest.param(np.array([1 + 1j, 0, 0]), "action must be real numbers of shape (3,)", id="action-complex"),
-    pytest.param(np.array([None, 0, 0], dtype=object), "action must be finite", id="action-none-entry"),
+    pytest.param(
+        np.array([None, 0, 0], dtype=object), "action must be real numbers of shape (3,)", id="action-none-entry"
+    ),
 ]
 
 
@@ -556,12 +558,12 @@ def test_train_config(tmp_path: Path, text: str | None, words: str) -> None:
 BENCH_ROWS = [
     pytest.param("robots: [kiwi]\ndirectons: 4\n", "directons: unknown key; valid keys are: ", id="bench-unknown-key"),
     pytest.param(
-        "shields: [resrve]\n", "shields: unknown shield 'resrve'; choose from: reserve", id="bench-shield-unknown"
+        "shields: [resrve]\n", "shields: unknown shield 'resrve'; choose one of: reserve", id="bench-shield-unknown"
     ),
     pytest.param(
         "agents: [random]\n", "agents: unknown agent 'random'; use goto or ppo:PATH", id="bench-agent-unknown"
     ),
-    pytest.param("directions: -1\n", "directions: must be >= 0", id="bench-directions-negative"),
+    pytest.param("directions: -1\n", "directions: must be 0..3600", id="bench-directions-negative"),
     pytest.param(
         "faults: {slick: {grip_patch: []}}\n", "faults.slick.grip_patch: unknown key", id="bench-fault-unknown-key"
     ),
@@ -667,7 +669,7 @@ CLI_ROWS = [
             "--out",
             str(t / "o"),
         ],
-        "goal_tolerance: must be > 0 m",
+        "env_options.goal_tolerance: must be > 0 m",
         id="cli-benchmark-bad-env-option-in-worker",
     ),
     pytest.param(
@@ -944,10 +946,12 @@ SINGLE_ROWS = {
 
 
 def test_every_doc_row_is_a_test() -> None:
-    """The bad-input table's row ids are exactly the ids tested in this file."""
+    """The bad-input table's row ids are exactly the ids tested in this file and in test_bad_settings.py."""
+    from test_bad_settings import SETTINGS_ROWS, SETTINGS_SINGLE_ROWS  # tests/ is on the path of its own tests
+
     table = DOC.read_text().split("<!-- bad-input-table -->")[1]
     documented = re.findall(r"^\| `([a-z0-9_.-]+)` \|", table, flags=re.MULTILINE)
-    tested = [p.id for p in ALL_ROWS] + list(SINGLE_ROWS)
+    tested = [p.id for p in [*ALL_ROWS, *SETTINGS_ROWS]] + list(SINGLE_ROWS) + list(SETTINGS_SINGLE_ROWS)
     assert len(set(tested)) == len(tested), "duplicate row id in the tests"
     assert len(set(documented)) == len(documented), "duplicate row id in the doc"
     assert sorted(documented) == sorted(tested)

@@ -18,7 +18,15 @@ import numpy as np
 from agents.jsonio import write_json, write_text
 from kiwi_tools.benchmark.config import BenchmarkConfig
 
-__all__ = ["RECORD_FIELDS", "agent_label", "format_table", "summarize", "traces_of", "write_results"]
+__all__ = [
+    "RECORD_FIELDS",
+    "agent_label",
+    "format_table",
+    "record_from_stream",
+    "summarize",
+    "traces_of",
+    "write_results",
+]
 
 #: keys of every episode record in results.json
 RECORD_FIELDS: tuple[str, ...] = (
@@ -45,6 +53,15 @@ RECORD_FIELDS: tuple[str, ...] = (
     "reference_time",
     "ratio_to_reference",
 )
+
+
+def record_from_stream(line: dict[str, Any]) -> dict[str, Any]:
+    """A record as :func:`~kiwi_tools.benchmark.episode.run_episode` returned it, from its JSON in the stream.
+
+    JSON has no NaN (:func:`agents.jsonio.json_safe` writes null); every value of a record
+    outside its trace is a number or a flag, so a null there was NaN. A trace keeps its nulls.
+    """
+    return {k: (math.nan if v is None and k != "trace" else v) for k, v in line.items()}
 
 
 def _mean(xs: Iterable[float]) -> float:
@@ -99,11 +116,13 @@ def agent_label(agent: str) -> str:
 
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
-    """The summary as an aligned text table."""
+    """The summary as an aligned text table (robot and shield columns as wide as their longest name)."""
     extra = any(r["fault"] != "none" or r["margins"] != "default" for r in rows)
+    rw = max([10, *(len(r["robot"]) for r in rows)])
+    sw = max([19, *(len(r["shield"]) for r in rows)])
     head = (
         (f"{'fault':<11} {'margins':<11} " if extra else "")
-        + f"{'robot':<10} {'suite':<9} {'agent':<24} {'shield':<19} {'eps':>4} {'success':>8} {'med TTG':>8} "
+        + f"{'robot':<{rw}} {'suite':<9} {'agent':<24} {'shield':<{sw}} {'eps':>4} {'success':>8} {'med TTG':>8} "
         f"{'mean TTG':>9} {'/ optimum':>9} {'slip st':>8} {'slip ep':>8} {'tipped':>7} {'collided':>8} {'odo err':>8}"
     )
     lines = [head, "-" * len(head)]
@@ -114,7 +133,7 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     for r in rows:
         lines.append(
             (f"{r['fault'][:11]:<11} {r['margins'][:11]:<11} " if extra else "")
-            + f"{r['robot']:<10} {r['suite']:<9} {agent_label(r['agent'])[:24]:<24} {r['shield']:<19} "
+            + f"{r['robot']:<{rw}} {r['suite']:<9} {agent_label(r['agent'])[:24]:<24} {r['shield']:<{sw}} "
             f"{r['episodes']:>4} "
             f"{100 * r['success_rate']:>7.1f}% {num(r['median_ttg']):>8} {num(r['mean_ttg']):>9} "
             f"{num(r['mean_ratio'], '.3f'):>9} {r['slip_steps']:>8} {r['slip_episodes']:>8} {r['tipovers']:>7} "

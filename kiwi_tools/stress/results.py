@@ -15,6 +15,7 @@ from kiwi_env.sim import drive_gain_scale
 from kiwi_model.generate import spec_to_mapping
 from kiwi_model.spec import RobotSpec
 from kiwi_tools.stress.config import REFERENCE_SHIELD, SENSING_FAULTS, StressConfig
+from shields import shield_label
 
 __all__ = [
     "Condition",
@@ -129,11 +130,11 @@ class StressResult:
     summary: tuple[ShieldSummary, ...]
 
     def to_json(self) -> dict[str, Any]:
-        """The ``results.json`` document."""
+        """The ``results.json`` document: the config without ``workers``, so it is the same for any worker count."""
         generated = {r.name for r in self.robots[len(self.config.robots) :]}
         return {
             "schema": 1,
-            "config": asdict(self.config),
+            "config": {k: v for k, v in asdict(self.config).items() if k != "workers"},
             "sensing_faults": SENSING_FAULTS,
             "robots": [
                 {
@@ -222,7 +223,7 @@ def format_table(result: StressResult) -> str:
         [
             r.robot,
             str(r.wheels),
-            r.shield,
+            shield_label(r.shield),
             str(r.switch_every),
             r.sensing,
             str(r.episodes),
@@ -240,7 +241,7 @@ def format_table(result: StressResult) -> str:
     s_head = ["shield", "max slide %", "worst rollout", "tip w/o coll", "tip w/ coll", "coll", "min speed / safe"]
     s_body = [
         [
-            s.shield,
+            shield_label(s.shield),
             f"{s.max_sliding_pct:.1f}",
             s.worst_robot,
             str(s.tipovers),

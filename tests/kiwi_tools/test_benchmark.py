@@ -15,6 +15,8 @@ import yaml
 from kiwi_model import ConfigError
 from kiwi_tools.benchmark import RECORD_FIELDS, BenchmarkConfig, format_table, run_benchmark, tasks_for, write_outputs
 
+ROOT = Path(__file__).resolve().parents[2]
+
 
 def small_config(**over):
     base = dict(
@@ -139,3 +141,38 @@ def test_agent_labels_are_short():
     assert agent_label("goto") == "goto"
     assert agent_label("ppo:policies/kiwi_tall-reserve/model.zip") == "ppo:kiwi_tall-reserve"
     assert agent_label("ppo:/x/my_policy.zip") == "ppo:my_policy"
+
+
+def test_table_columns_fit_long_names():
+    row = dict(
+        fault="none", margins="default", robot="a_robot_with_a_long_name", suite="open", agent="goto",
+        shield="nav2:kiwi_tall-constant-datasheet", episodes=2, success_rate=1.0, median_ttg=1.0, mean_ttg=1.0,
+        mean_ratio=None, slip_steps=0, slip_episodes=0, tipovers=0, collisions=0, mean_odometry_error=0.0,
+    )  # fmt: skip
+    lines = format_table([row, dict(row, robot="kiwi", shield="reserve")]).splitlines()
+    assert len({len(line) for line in lines}) == 1  # every row as wide as the header: the columns line up
+    assert lines[2].index(" 2 ") == lines[3].index(" 2 ")
+
+
+def test_shield_params_reach_their_shield_only():
+    cfg = small_config(
+        shields=["reserve+stop", "reserve+stop-const"], shield_params={"reserve+stop-const": {"stop_decel": 0.35}}
+    )
+    params = {t.shield: t.shield_params for t in tasks_for(cfg)}
+    assert params == {"reserve+stop": {}, "reserve+stop-const": {"stop_decel": 0.35}}
+    shipped = BenchmarkConfig.load(ROOT / "configs/benchmark/stop_guard_tuned.yaml")
+    assert shipped.shield_params == {"reserve+stop-const": {"stop_decel": 0.35}}
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"reserve+stop": {"stop_decel": 1.0}}, "shield_params.reserve+stop: only the constant model"),
+        ({"constant-safe": {}}, "'constant-safe' is not among shields"),
+        ({"reserve+stop-const": 3}, "expected a mapping of parameters"),
+        ({"reserve+stop-const": {"stop_rays": 0}}, "shield_params.reserve+stop-const"),
+    ],
+)
+def test_bad_shield_params_are_refused(params, message):
+    with pytest.raises(ConfigError, match=message.replace("+", r"\+").replace(".", r"\.")):
+        small_config(shields=["reserve+stop", "reserve+stop-const"], shield_params=params)
