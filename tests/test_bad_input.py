@@ -660,6 +660,16 @@ CLI_ROWS = [
         id="cli-benchmark-workers-zero",
     ),
     pytest.param(
+        lambda t: ["benchmark", "--config", _bench(t, ""), "--backend", "dask"],
+        "--backend: unknown backend 'dask'; choose one of: local, ray",
+        id="cli-benchmark-unknown-backend",
+    ),
+    pytest.param(
+        lambda t: ["benchmark", "--config", _bench(t, ""), "--address", "10.0.0.1:6379"],
+        "--address: is the address of a Ray cluster: give it with --backend ray",
+        id="cli-benchmark-address-without-ray",
+    ),
+    pytest.param(
         lambda t: [
             "benchmark",
             "--config",

@@ -437,7 +437,27 @@ SETTINGS_ROWS = [
     *BENCH_SETTING_ROWS,
     *CLI_SETTING_ROWS,
 ]
+
+
+def _run_folder_tests() -> Any:
+    """tests/kiwi_tools/test_runs.py, where the rows about run folders (lock, resume) are tested."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_folder_rows", ROOT / "tests" / "kiwi_tools" / "test_runs.py")
+    if spec is None or spec.loader is None:
+        raise ImportError("tests/kiwi_tools/test_runs.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_RUNS = _run_folder_tests()
 SETTINGS_SINGLE_ROWS = {
     "env-goal_distance-near-diagonal": test_goal_distance_near_the_diagonal_is_never_shorter,
     "limits-name-absolute-path": test_limits_default_folder_ignores_a_path_in_the_name,
+    "cli-benchmark-out-locked": _RUNS.test_a_second_run_into_a_locked_folder_is_one_line_exit_2,
+    "cli-benchmark-resume-other-config": _RUNS.test_resume_refuses_a_stream_of_another_config,
+    "cli-benchmark-unfinished-stream-without-resume": _RUNS.test_an_unfinished_stream_is_kept_unless_the_config_changed,
+    "cli-benchmark-ray-missing": _RUNS.test_unknown_backend_and_missing_ray_are_one_line_exit_2,
+    "cli-benchmark-ray-unreachable": _RUNS.test_an_unreachable_ray_address_fails_at_once_writing_nothing,
 }
