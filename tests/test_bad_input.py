@@ -778,9 +778,8 @@ def _not_a_zip(tmp: Path) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize(("argv", "words"), CLI_ROWS)
-def test_cli_one_line_exit_2(tmp_path: Path, argv: Any, words: str) -> None:
-    args = argv(tmp_path)
+def assert_cli_one_line_exit_2(tmp_path: Path, args: list[str], words: str) -> None:
+    """``kiwi ARGS`` in a fresh interpreter (cwd ``tmp_path``) exits 2 with one error line holding ``words``."""
     if args[0] in ("train", "evaluate"):
         pytest.importorskip(f"agents.{args[0]}")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -800,6 +799,11 @@ def test_cli_one_line_exit_2(tmp_path: Path, argv: Any, words: str) -> None:
     assert len(lines) == 1, out.stderr
     assert lines[0].startswith(f"kiwi {args[0]}: error: ")
     assert words in lines[0]
+
+
+@pytest.mark.parametrize(("argv", "words"), CLI_ROWS)
+def test_cli_one_line_exit_2(tmp_path: Path, argv: Any, words: str) -> None:
+    assert_cli_one_line_exit_2(tmp_path, argv(tmp_path), words)
 
 
 # ---------------------------------------------------------------- obstacle layouts (reset)

@@ -5,8 +5,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -394,24 +392,9 @@ CLI_SETTING_ROWS = [
 
 @pytest.mark.parametrize(("argv", "words"), CLI_SETTING_ROWS)
 def test_cli_setting_one_line_exit_2(tmp_path: Path, argv: Callable[[Path], list[str]], words: str) -> None:
-    args = argv(tmp_path)
-    if args[0] in ("train", "evaluate"):
-        pytest.importorskip(f"agents.{args[0]}")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    out = subprocess.run(
-        [sys.executable, "-m", "kiwi_tools.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
-        env=env,
-    )
-    assert out.returncode == 2, out.stderr
-    assert "Traceback" not in out.stderr
-    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, out.stderr
-    assert lines[0].startswith(f"kiwi {args[0]}: error: ")
-    assert words in lines[0]
+    from test_bad_input import assert_cli_one_line_exit_2  # tests/ is on the path of its own tests
+
+    assert_cli_one_line_exit_2(tmp_path, argv(tmp_path), words)
     assert not (tmp_path / "o" / "results.json").exists()
 
 
