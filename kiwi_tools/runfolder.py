@@ -221,8 +221,8 @@ def _is_finished(lines: list[tuple[dict[str, Any], int]]) -> bool:
 @contextlib.contextmanager
 def deferred_sigint() -> Iterator[None]:
     """Hold Ctrl-C while the block runs (the outputs are written as one set), then act on it."""
-    if threading.current_thread() is not threading.main_thread():
-        yield  # signal handlers belong to the main thread
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        yield  # signal handlers belong to the main thread; an ignored Ctrl-C (nohup, `cmd &`) stays ignored
         return
     caught: list[int] = []
 

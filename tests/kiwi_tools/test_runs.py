@@ -38,6 +38,15 @@ SMALL = TINY.replace("shields: [reserve]", "shields: [reserve, none]").replace("
 SMALL = SMALL.replace("distances: [1.0]", "distances: [1.0, 3.0]").replace("obstacle_layouts: 1", "obstacle_layouts: 2")
 
 
+def sigint_by_default() -> None:
+    """In the child before exec: Ctrl-C's default, so Python raises KeyboardInterrupt there.
+
+    A test run started in the background by a non-interactive shell (``make test &``)
+    inherits SIGINT ignored, and Python keeps an inherited SIG_IGN.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _config(tmp_path: Path, text: str, name: str = "bench.yaml") -> str:
     path = tmp_path / name
     path.write_text(text)
@@ -67,6 +76,7 @@ def test_sigint_then_resume_gives_the_results_of_an_uninterrupted_run(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=sigint_by_default,
     )
     stream = cut / "episodes.jsonl"
     while proc.poll() is None and not (stream.exists() and len(stream.read_text().splitlines()) > 2):
@@ -176,11 +186,26 @@ def test_an_unfinished_stream_is_kept_unless_the_config_changed(tmp_path):
 
 def test_ctrl_c_while_the_outputs_are_written_waits_for_them():
     written = []
-    with pytest.raises(KeyboardInterrupt), deferred_sigint():
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)  # the signal is delivered here, and held
-        written.append("results.json")
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever ran pytest
+    try:
+        with pytest.raises(KeyboardInterrupt), deferred_sigint():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # the signal is delivered here, and held
+            written.append("results.json")
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     assert written == ["results.json"]
+
+
+def test_an_ignored_ctrl_c_stays_ignored_while_the_outputs_are_written():
+    inherited = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as under nohup or `cmd &` in a script
+    try:
+        with deferred_sigint():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_unknown_backend_and_missing_ray_are_one_line_exit_2(tmp_path, capsys, monkeypatch):

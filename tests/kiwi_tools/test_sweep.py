@@ -147,7 +147,15 @@ def _interrupt_after_first_trial(out: Path) -> tuple[int, str]:
     """``kiwi sweep smoke`` in a subprocess, sent SIGINT once its first trial's done marker exists."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     cmd = [sys.executable, "-m", "kiwi_tools.cli", "sweep", "smoke", "--out", str(out)]
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # not an inherited SIG_IGN (`make test &`)
+    )
     marker = out / "trials" / SMOKE_NAMES[0] / DONE_FILE
     deadline = time.monotonic() + 600  # a guard against a hang, not a timing
     while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
