@@ -34,6 +34,7 @@ from agents.policy_files import (
 from agents.train.config import PolicyKwargs, TrainConfig, load_train_config
 from agents.train.episodes import make_env
 from agents.train.features import goal_features_class, sb3_policy_kwargs
+from kiwi_env.env_config import observation_options
 from kiwi_model.config import ConfigError, parse_yaml
 
 __all__ = ["DEFAULT_RUN", "build_policy", "export_policy", "load_policy", "policy_path", "trained_with"]
@@ -49,7 +50,10 @@ def _folder(path: Path) -> Path:
 
 
 def trained_with(model: str | Path) -> dict[str, Any]:
-    """The ``run`` block (robot, shield, env, seed, weights) and ``shield_params`` of a policy's config.yaml, or {}.
+    """The ``run`` block (robot, shield, env, seed, weights), ``shield_params`` and ``observation`` of a config.yaml.
+
+    ``observation`` holds the training env options that shape the observation
+    (:data:`kiwi_env.env_config.OBSERVATION_OPTIONS`); {} without a config.yaml.
 
     ``model`` is the policy's folder or a file in it.
     """
@@ -62,6 +66,8 @@ def trained_with(model: str | Path) -> dict[str, Any]:
     run = data.get("run")
     meta = dict(run) if isinstance(run, dict) else {}
     meta["shield_params"] = data.get("shield_params") or {}
+    env_options = data.get("env_options")
+    meta["observation"] = observation_options(env_options) if isinstance(env_options, dict) else {}
     return meta
 
 

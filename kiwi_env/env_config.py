@@ -94,6 +94,15 @@ class FaultConfig:
         require(0 <= self.command_delay <= 50, "command_delay", f"must be 0..50 steps, got {self.command_delay}")
 
 
+#: The options that shape the observation: a policy runs only with the values it was trained with.
+OBSERVATION_OPTIONS: tuple[str, ...] = ("observe_reserves", "observe_wheels")
+
+
+def observation_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """The entries of ``options`` (``gym.make`` keywords) that shape the observation."""
+    return {key: options[key] for key in OBSERVATION_OPTIONS if key in options}
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Options of both environments (the keyword arguments of ``gym.make``, flat).
@@ -112,6 +121,9 @@ class EnvConfig:
         stop_speed: success requires the speed below this [m/s].
         time_limit: truncation time [s].
         observe_reserves: append the shield's λ and σ to the observation.
+        observe_wheels: the encoder wheel speeds in the observation (one per
+            wheel); False leaves them out, so the observation's size does not
+            depend on the wheel count and one policy can run on several robots.
         obstacles: (min, max) obstacle count (obstacles variant only).
         n_rays: range readings in the ring (obstacles variant only).
         ray_range: range sensor reach [m].
@@ -125,6 +137,7 @@ class EnvConfig:
     stop_speed: float = 0.1
     time_limit: float = 20.0
     observe_reserves: bool = False
+    observe_wheels: bool = True
     obstacles: tuple[int, int] = (4, 8)
     n_rays: int = 24
     ray_range: float = 3.0

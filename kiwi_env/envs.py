@@ -69,7 +69,7 @@ class KiwiDriveEnv(gym.Env):
     0-1       goal in the body frame / arena diagonal                       [-1, 1]
     2-3       heading (cos θ, sin θ)                                        [-1, 1]
     4-6       odometry twist / per-axis top speed                           [-2, 2]
-    7-7+n     encoder wheel speeds / Ω_max                                  [-2, 2]
+    7-7+n     encoder wheel speeds / Ω_max (only if ``observe_wheels``)     [-2, 2]
     next 3    previous action                                               [-1, 1]
     next 2    λ and σ, min(x, 10)/10 (only if ``observe_reserves``)         [0, 1]
     last k    ranges / ray_range (obstacles variant, ``n_rays`` readings)   [0, 1]
@@ -166,7 +166,8 @@ class KiwiDriveEnv(gym.Env):
         self._axis_max = axis_maxima(self.spec_robot)
         self._axis_max_f = tuple(self._axis_max.tolist())
         self._diag = math.hypot(*self.cfg.sim.arena_size)
-        self._n_obs = 2 + 2 + 3 + n + 3 + (2 if self.cfg.observe_reserves else 0)
+        n_wheel_obs = n if self.cfg.observe_wheels else 0
+        self._n_obs = 2 + 2 + 3 + n_wheel_obs + 3 + (2 if self.cfg.observe_reserves else 0)
         if self._with_obstacles:
             self._n_obs += self.cfg.n_rays
             self._ray_angles = np.linspace(0.0, 2 * math.pi, self.cfg.n_rays, endpoint=False)
@@ -196,7 +197,7 @@ class KiwiDriveEnv(gym.Env):
         return make_pipeline(shield, self.spec_robot, **params)
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        n = self.spec_robot.n_wheels
+        n = self.spec_robot.n_wheels if self.cfg.observe_wheels else 0
         hi = np.concatenate([np.ones(4), np.full(3 + n, 2.0), np.ones(3)])
         lo = -hi
         if self.cfg.observe_reserves:
@@ -373,7 +374,8 @@ class KiwiDriveEnv(gym.Env):
         twist, wheels = self._sensed
         values = [(c * dx + s * dy) / diag, (-s * dx + c * dy) / diag, c, s]
         values += [v / m for v, m in zip(twist.tolist(), self._axis_max_f, strict=True)]
-        values += [v / max_speed for v in wheels.tolist()]
+        if self.cfg.observe_wheels:
+            values += [v / max_speed for v in wheels.tolist()]
         values += self._prev_action
         if self.cfg.observe_reserves:
             values += [clip01(self._last["lam"]), clip01(self._last["sigma"])]

@@ -45,7 +45,7 @@ def evaluate_model(
     check_choices(shield, env_id, robot, "kiwi evaluate")
     torch.set_num_threads(1)
     policy = load_policy(path, "kiwi evaluate", "MODEL", trust_pickle)
-    env = make_env(robot, shield, env_id, shield_params=params)
+    env = make_env(robot, shield, env_id, shield_params=params, **meta.get("observation", {}))
     want, got = policy.observation_space.shape, env.observation_space.shape
     if want != got:
         env.close()
@@ -53,7 +53,8 @@ def evaluate_model(
             "kiwi evaluate",
             "--robot",
             f"the policy reads observations of shape {want}, but {robot!r} on {env_id} gives {got} "
-            "(the observation holds one speed per wheel: evaluate on a robot with the wheel count it was trained on)",
+            "(the observation holds one speed per wheel: evaluate on a robot with the wheel count it was trained on, "
+            "or train with env_options {observe_wheels: false})",
         )
     try:
         result = evaluate_policy(policy, env, episodes, seed)

@@ -24,6 +24,7 @@ from agents.train.config import TrainConfig, default_out
 from agents.train.episodes import make_env
 from agents.train.features import sb3_policy_kwargs
 from agents.train.run import TrainingRun, checkpoints, make_callbacks, save_model
+from kiwi_env.env_config import observation_options
 from kiwi_model.config import ConfigError
 from shields import shield_label
 
@@ -178,7 +179,8 @@ def train(
         return make_env(robot, shield, env_id, cfg.reward, cfg.shield_params, **cfg.env_options)
 
     venv = DummyVecEnv([env_fn] * cfg.n_envs)
-    eval_env = make_env(robot, shield, env_id, shield_params=cfg.shield_params)  # default reward and options
+    # default reward and options, but the observation the policy reads
+    eval_env = make_env(robot, shield, env_id, shield_params=cfg.shield_params, **observation_options(cfg.env_options))
     run = TrainingRun(out, logdir, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET, verbose=not progress_bar)
     run.identity = {"robot": robot, "shield": shield, "env": env_id, "network": cfg.to_dict()["policy_kwargs"]}
     run.checkpoint_every = checkpoint_interval(cfg, total)

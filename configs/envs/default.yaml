@@ -22,6 +22,7 @@
 #   stop_speed        [m/s] success also needs the speed below this
 #   time_limit        [s] truncation
 #   observe_reserves  append the shield's lambda and sigma to the observation
+#   observe_wheels    the encoder wheel speeds in the observation (false: the same size on any robot)
 #   obstacles         [min, max] obstacle count (obstacles variant)
 #   n_rays            range readings (obstacles variant)
 #   ray_range         [m] range sensor reach

@@ -83,18 +83,18 @@ def ppo_path(agent: str) -> Path:
     return rooted if policy_exists(rooted) else path
 
 
-def _trained_on(agents: Sequence[str]) -> dict[str, tuple[str | None, str | None]]:
-    """(robot stem, shield) each ``ppo:PATH`` agent was trained with, from the ``config.yaml``
-    ``kiwi train`` writes beside the model; None where it does not say (the policy then
-    runs with every robot or shield of the suite)."""
+def _trained_on(agents: Sequence[str]) -> dict[str, tuple[str | None, str | None, dict[str, Any]]]:
+    """(robot stem, shield, observation options) each ``ppo:PATH`` agent was trained with, from
+    the ``config.yaml`` ``kiwi train`` writes beside the model; None where it does not say (the
+    policy then runs with every robot or shield of the suite), {} for the default observation."""
     from agents.evaluate import trained_with
 
-    out: dict[str, tuple[str | None, str | None]] = {}
+    out: dict[str, tuple[str | None, str | None, dict[str, Any]]] = {}
     for agent in agents:
         if agent.startswith("ppo:"):
             meta = trained_with(ppo_path(agent))
             robot = Path(str(meta["robot"])).stem if "robot" in meta else None
-            out[agent] = (robot, meta.get("shield"))
+            out[agent] = (robot, meta.get("shield"), dict(meta.get("observation") or {}))
     return out
 
 
@@ -111,7 +111,7 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
                 margin_sets = cfg.margins if (cfg.margins and shield == "reserve") else {"default": {}}
                 for margins, params in margin_sets.items():
                     for agent in cfg.agents:
-                        t_robot, t_shield = trained.get(agent, (None, None))
+                        t_robot, t_shield, observed = trained.get(agent, (None, None, {}))
                         if t_robot not in (None, Path(robot).stem) or t_shield not in (None, shield):
                             continue
                         common: dict[str, Any] = {
@@ -121,7 +121,7 @@ def tasks_for(cfg: BenchmarkConfig) -> list[Task]:
                             "fault": fault,
                             "agent": agent,
                             "time_limit": cfg.time_limit,
-                            "env_options": env_options,
+                            "env_options": {**env_options, **observed} if observed else env_options,
                             "shield_params": {**cfg.shield_params.get(shield, {}), **params},
                         }
                         for name, deg, dist, start, goal in opens:

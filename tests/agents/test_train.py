@@ -248,3 +248,17 @@ def test_model_and_config_are_written_together(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):  # Ctrl-C while the new model is being saved
         train(cfg, "none", timesteps=512, seed=0, out=tmp_path, progress_bar=False, tensorboard=False)
     assert (tmp_path / "config.yaml").read_text() == before  # still the config of the model beside it
+
+
+def test_a_policy_without_wheel_speeds_runs_on_a_robot_with_another_wheel_count(tmp_path):
+    from agents.evaluate import evaluate_model
+    from kiwi_tools.benchmark import BenchmarkConfig, tasks_for
+
+    cfg = tiny(eval_freq=0, checkpoint_freq=0, env_options={"observe_wheels": False})
+    train(cfg, "reserve", timesteps=512, seed=0, out=tmp_path, progress_bar=False, tensorboard=False)
+    on_quad = evaluate_model(tmp_path, episodes=1, robot="omni4")  # trained on the three-wheeled kiwi_tall
+    assert on_quad["robot"] == "omni4" and on_quad["episodes"] == 1
+    with pytest.raises(ConfigError, match="observe_wheels: false"):
+        evaluate_model(POLICIES / "kiwi_tall-reserve", episodes=1, robot="omni4")  # one speed per wheel
+    bench = BenchmarkConfig.load(None, robots=["kiwi_tall"], shields=["reserve"], agents=[f"ppo:{tmp_path}"])
+    assert all(t.env_options.get("observe_wheels") is False for t in tasks_for(bench))
