@@ -74,6 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # subcommand not built yet
             raise
         mod.add_parser(sub)
+    if "evaluate" in sub.choices:  # its episodes run on the tools' executor (agents cannot import it)
+        from kiwi_tools.executor import map_in_session
+
+        sub.choices["evaluate"].set_defaults(map_tasks=map_in_session)
     for p in sub.choices.values():
         p.description = plain(p.description)
     for name, (module, text) in FORWARDED.items():

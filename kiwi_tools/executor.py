@@ -41,7 +41,15 @@ from typing import Any, TypeVar
 
 from kiwi_model.config import ConfigError
 
-__all__ = ["BACKENDS", "CLUSTER_EXTRA", "WorkerLostError", "backend_session", "check_backend", "run_tasks"]
+__all__ = [
+    "BACKENDS",
+    "CLUSTER_EXTRA",
+    "WorkerLostError",
+    "backend_session",
+    "check_backend",
+    "map_in_session",
+    "run_tasks",
+]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -109,6 +117,20 @@ def run_tasks(
     else:
         _run_pool(fn, tasks, workers, keep, initializer, max_retries)
     return [results[i] for i in range(len(tasks))]
+
+
+def map_in_session(
+    fn: Callable[[T], R],
+    tasks: Sequence[T],
+    *,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    source: str = "kiwi evaluate",
+) -> list[R]:
+    """:func:`run_tasks` inside :func:`backend_session`: for a command with no run folder (``kiwi evaluate``)."""
+    with backend_session(backend, address, workers, source):
+        return run_tasks(fn, tasks, workers=workers, backend=backend, address=address, source=source)
 
 
 def check_backend(backend: str, address: str | None, source: str) -> None:

@@ -49,11 +49,27 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--trust-pickle", action="store_true", help="load an SB3 zip that holds pickles (runs any code it carries)"
     )
-    p.set_defaults(func=_main)
+    p.add_argument("--workers", type=int, default=1, help="processes running episodes (default 1; same result)")
+    p.add_argument("--backend", default="local", help="local (a process pool, the default) or ray")
+    p.add_argument("--address", default=None, help="a Ray cluster's address (with --backend ray)")
+    # the kiwi command sets map_tasks to its executor (kiwi_tools.executor), which this layer cannot import
+    p.set_defaults(func=_main, map_tasks=None)
 
 
 def _main(args: argparse.Namespace) -> int:
-    r = evaluate_model(args.model, args.episodes, args.robot, args.shield, args.env, args.seed, args.trust_pickle)
+    r = evaluate_model(
+        args.model,
+        args.episodes,
+        args.robot,
+        args.shield,
+        args.env,
+        args.seed,
+        args.trust_pickle,
+        workers=args.workers,
+        map_tasks=args.map_tasks,
+        backend=args.backend,
+        address=args.address,
+    )
     print(format_result(r))
     if args.json:
         write_json(Path(args.json), r)

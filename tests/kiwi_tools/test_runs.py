@@ -341,3 +341,31 @@ def test_a_ray_worker_killed_mid_task_is_retried(local_ray):
     rows = run_tasks(run_rollout, tasks, workers=2, backend="ray", on_result=kill_a_busy_worker)
     assert killed and rows == [run_rollout(t) for t in tasks]
     assert not Path(f"/proc/{killed[0]}").exists()
+
+
+SHIPPED_POLICY = Path(__file__).resolve().parents[2] / "policies" / "kiwi_tall-reserve"
+
+
+def test_evaluate_gives_the_same_result_for_any_worker_count():
+    pytest.importorskip("stable_baselines3")
+    from agents.evaluate import evaluate_model
+    from agents.evaluate.policy import split_episodes
+    from kiwi_tools.executor import map_in_session
+
+    assert split_episodes(7, 10, 3) == [(3, 10), (2, 13), (2, 15)]
+    assert split_episodes(2, 0, 5) == [(1, 0), (1, 1)]
+    here = evaluate_model(SHIPPED_POLICY, episodes=5)
+    for workers in (2, 3):
+        assert evaluate_model(SHIPPED_POLICY, episodes=5, workers=workers, map_tasks=map_in_session) == here
+    with pytest.raises(ConfigError, match="only through the kiwi command"):
+        evaluate_model(SHIPPED_POLICY, episodes=5, workers=2)  # python -m agents.evaluate has no executor
+
+
+def test_evaluate_on_ray_gives_the_local_result(local_ray):
+    pytest.importorskip("stable_baselines3")
+    from agents.evaluate import evaluate_model
+    from kiwi_tools.executor import map_in_session
+
+    on_ray = evaluate_model(SHIPPED_POLICY, episodes=4, workers=2, map_tasks=map_in_session, backend="ray")
+    assert on_ray == evaluate_model(SHIPPED_POLICY, episodes=4)
+    assert local_ray.is_initialized()  # the session it joined is left running for its owner
