@@ -27,6 +27,7 @@ from shields.sigma_numba import (
     _finish,
     _lam_of,
     _np_max,
+    _np_max_acc,
     _np_min,
     _np_min_acc,
     _report_arrays,
@@ -40,7 +41,7 @@ from shields.sigma_numba import (
 __all__ = ["box_batch", "box_one", "none_batch", "none_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "9d10d9bd8c7dda4e84a06b234de763193ed70a89a7ee0a5fcfa3593c240a8ffb"
+SIGMA_NUMBA_SHA256 = "d561fd0c2484cf9b013e63dfba28f6e7f716b9252fe9b477ab3ed86d446fe884"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/constant_numba.py")
 
 _BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_speed")
@@ -128,16 +129,6 @@ def _none_row(
         model, c, (n0, n1, n2), bad, binding, fastest, False, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
-
-
-@jit
-def _np_max_acc(acc: float, v: float) -> float:
-    """One step of np.max's reduction: NaN once any value is NaN."""
-    if acc != acc:
-        return acc
-    if v != v:
-        return v
-    return v if v > acc else acc
 
 
 @jit

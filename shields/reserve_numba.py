@@ -71,7 +71,7 @@ from shields.sigma_numba import (
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "9d10d9bd8c7dda4e84a06b234de763193ed70a89a7ee0a5fcfa3593c240a8ffb"
+SIGMA_NUMBA_SHA256 = "d561fd0c2484cf9b013e63dfba28f6e7f716b9252fe9b477ab3ed86d446fe884"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")

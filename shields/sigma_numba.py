@@ -158,6 +158,16 @@ def _np_min_acc(acc: float, v: float) -> float:
 
 
 @jit
+def _np_max_acc(acc: float, v: float) -> float:
+    """One step of np.max's reduction: NaN once any value is NaN."""
+    if acc != acc:
+        return acc
+    if v != v:
+        return v
+    return v if v > acc else acc
+
+
+@jit
 def _ratio(g0: float, g1: float) -> float:
     """One entry of shields.constraints._ratios: max(−g0/g1, 0) where g1 > 0, else +inf."""
     if g1 > 0:

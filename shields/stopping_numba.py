@@ -20,7 +20,7 @@ from shields.sigma_numba import Packed, _detail, _speeds, _work, check_helpers, 
 __all__ = ["braking_arrays"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "9d10d9bd8c7dda4e84a06b234de763193ed70a89a7ee0a5fcfa3593c240a8ffb"
+SIGMA_NUMBA_SHA256 = "d561fd0c2484cf9b013e63dfba28f6e7f716b9252fe9b477ab3ed86d446fe884"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stopping_numba.py")
 
 
