@@ -148,12 +148,13 @@ def evaluate_model(
             "(the observation holds one speed per wheel: evaluate on a robot with the wheel count it was trained on, "
             "or train with env_options {observe_wheels: false})",
         )
-    try:
-        if map_tasks is None:
+    if map_tasks is None:  # here, with the policy and env already built
+        try:
             result = evaluate_policy(policy, env, episodes, seed)
-    finally:
+        finally:
+            env.close()
+    else:
         env.close()
-    if map_tasks is not None:
         chunks = [
             EvaluationChunk(str(path), robot, shield, env_id, dict(params), observation, n, first, trust_pickle)
             for n, first in split_episodes(episodes, seed, workers)
