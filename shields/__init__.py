@@ -75,7 +75,7 @@ __all__ = [
 def _reserve(spec: RobotSpec, **params: Any) -> Shield:
     margins = params.pop("margins", None)
     # Ablation switches of the shield step (both on by default); the rest are margins.
-    steps: dict[str, Any] = {k: params.pop(k) for k in ("end_hold", "recovery") if k in params}
+    steps: dict[str, Any] = {k: params.pop(k) for k in ("end_hold", "recovery", "saturation") if k in params}
     if margins is None and not params:
         return _reserve_shield(spec, None, steps)  # the shield's default margins
     if margins is None or isinstance(margins, dict):
@@ -253,8 +253,9 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
             each with an optional ``+stop`` or ``+stop-const``.
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
         **params: shield parameters (``k_mu``, ``k_n``, ``k_tau`` or ``margins`` for
-            ``reserve``, each defaulting to :func:`shield_margins` of the spec;
-            ``scale_velocities`` for the constant ones).
+            ``reserve``, each defaulting to :func:`shield_margins` of the spec, and
+            its step's switches ``end_hold``, ``recovery``, ``saturation``
+            (:class:`ReserveShield`); ``scale_velocities`` for the constant ones).
 
     Returns:
         The pure shield core: it plans from the twist it is given. Put it behind

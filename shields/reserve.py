@@ -41,6 +41,7 @@ from shields.constraints import (
 )
 from shields.numba_dispatch import compiled_kernels
 from shields.reserve_fast import _ScalarReserve
+from shields.saturation import SATURATION_MODES, axis_caps, axis_saturated_command
 
 __all__ = [
     "RECOVERY_MODES",
@@ -192,12 +193,20 @@ class ReserveShield:
             the end of the period with ξ' only, for ablation studies).
         recovery: ``coast`` (default) or ``brake`` (toward rest along −q, ignoring
             the violated rows: the earlier behaviour, for ablation studies).
+        saturation: ``line`` (default: MODEL.md's step, along the line to the
+            target) or ``axis`` (a request σ cannot meet is first clipped per axis,
+            :mod:`shields.saturation`).
     """
 
     name = "reserve"
 
     def __init__(
-        self, spec: RobotSpec, margins: Margins | None = None, end_hold: bool = True, recovery: str = "coast"
+        self,
+        spec: RobotSpec,
+        margins: Margins | None = None,
+        end_hold: bool = True,
+        recovery: str = "coast",
+        saturation: str = "line",
     ) -> None:
         require(isinstance(end_hold, bool), "end_hold", f"expected true or false, got {end_hold!r}")
         require(
@@ -205,14 +214,23 @@ class ReserveShield:
             "recovery",
             f"unknown recovery {recovery!r}; choose one of: {', '.join(RECOVERY_MODES)}",
         )
+        require(
+            saturation in SATURATION_MODES,
+            "saturation",
+            f"unknown saturation {saturation!r}; choose one of: {', '.join(SATURATION_MODES)}",
+        )
         self.spec = spec
         self.margins = shield_margins(spec) if margins is None else margins
         self.end_hold = end_hold
         self.recovery = recovery
+        self.saturation = saturation
+        self._caps = axis_caps(spec, self.margins) if saturation == "axis" else None
 
     def __repr__(self) -> str:
-        extra = ("" if self.end_hold else ", end_hold=False") + (
-            "" if self.recovery == "coast" else ", recovery='brake'"
+        extra = (
+            ("" if self.end_hold else ", end_hold=False")
+            + ("" if self.recovery == "coast" else ", recovery='brake'")
+            + ("" if self.saturation == "line" else f", saturation={self.saturation!r}")
         )
         return f"ReserveShield({self.spec.name or 'robot'}, {self.margins}{extra})"
 
@@ -228,6 +246,8 @@ class ReserveShield:
         nd_q = twist.ndim if type(twist) is np.ndarray else np.ndim(twist)
         nd_c = command.ndim if type(command) is np.ndarray else np.ndim(command)
         paths = self.__dict__.get("_paths") or self._choose_paths()
+        if self._caps is not None:
+            command = axis_saturated_command(self.spec, self.margins, self._caps, twist, command, dt)
         return paths[0 if nd_q == 1 and nd_c == 1 else 1](twist, wheel_speeds, command, dt)
 
     def _choose_paths(self) -> tuple[Callable[..., ShieldResult], Callable[..., ShieldResult]]:

@@ -162,6 +162,9 @@ def test_shield_params_reach_their_shield_only():
     assert params == {"reserve+stop": {}, "reserve+stop-const": {"stop_decel": 0.35}}
     shipped = BenchmarkConfig.load(ROOT / "configs/benchmark/stop_guard_tuned.yaml")
     assert shipped.shield_params == {"reserve+stop-const": {"stop_decel": 0.35}}
+    saturation = BenchmarkConfig.load(ROOT / "configs/benchmark/saturation_axis.yaml")
+    (task,) = {t.shield_params["saturation"] for t in tasks_for(saturation)}
+    assert task == "axis"
 
 
 @pytest.mark.parametrize(
