@@ -28,6 +28,7 @@ twist) plus what the robot knows about itself (spec, shield, limits).
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -35,12 +36,18 @@ import numpy as np
 
 from agents.heading import DirectionLimits, best_turn, direction_limits
 from kiwi_env.layout import OccupancyGrid
+from kiwi_model.generate import spec_to_mapping
 from kiwi_model.spec import RobotSpec
 from shields import ConstantLimitShield, LimitBox, ReserveShield, datasheet_box
 from shields.constant import axis_maxima
 from shields.reserve import reserve_functions
 
 __all__ = ["GotoPlanner", "PathPlanner", "make_planner"]
+
+
+#: DirectionLimits by (planner class, robot, margins, box), oldest first; at most _DIRECTIONS_KEPT of them.
+_DIRECTIONS: dict[tuple[str, str, Any, Any], DirectionLimits] = {}
+_DIRECTIONS_KEPT = 64
 
 
 def _box_along(limits: tuple[float, float, float], u: tuple[float, float, float]) -> float:
@@ -124,9 +131,26 @@ class GotoPlanner:
         return self._sigma(q, np.array([u0, u1, 0.0]))
 
     def direction_limits(self) -> DirectionLimits:
-        """:meth:`top_speed`, :meth:`accel` and :meth:`decel` sampled around the robot (built once)."""
+        """:meth:`top_speed`, :meth:`accel` and :meth:`decel` sampled around the robot.
+
+        Built once per robot, margins and box in a process (a few thousand λ/σ
+        calls; the benchmark builds a planner per episode): they are all the
+        samples depend on.
+        """
         if self._directions is None:
-            self._directions = direction_limits(self.top_speed, self.accel, self.decel)
+            key = (
+                type(self).__qualname__,
+                json.dumps(spec_to_mapping(self.spec), sort_keys=True),
+                getattr(self.shield, "margins", None),
+                self.box,
+            )
+            cached = _DIRECTIONS.get(key)
+            if cached is None:
+                cached = direction_limits(self.top_speed, self.accel, self.decel)
+                if len(_DIRECTIONS) >= _DIRECTIONS_KEPT:
+                    _DIRECTIONS.pop(next(iter(_DIRECTIONS)))
+                _DIRECTIONS[key] = cached
+            self._directions = cached
         return self._directions
 
     def decel(self, q: np.ndarray, u: np.ndarray) -> float:

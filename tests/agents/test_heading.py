@@ -67,3 +67,22 @@ def test_reserve_limits_are_direction_aware_on_the_tall_kiwi():
     assert lim.decel[at[60], 0] > 1.5 * lim.decel[at[0], 0]
     assert lim.top_speed[at[30]] < lim.top_speed[at[0]]
     assert lim.decel[at[0], 0] == pytest.approx(planner.decel(np.zeros(3), np.array([1.0, 0.0])))
+
+
+def test_direction_limits_are_built_once_per_robot_margins_and_box():
+    from agents import planners
+    from agents.heading import direction_limits
+
+    planners._DIRECTIONS.clear()
+    first = GotoPlanner.from_env(KiwiDriveEnv(robot="kiwi_tall", shield="reserve")).direction_limits()
+    again = GotoPlanner.from_env(KiwiDriveEnv(robot="kiwi_tall", shield="reserve")).direction_limits()
+    assert again is first
+    loose = GotoPlanner.from_env(KiwiDriveEnv(robot="kiwi_tall", shield="reserve", shield_params={"k_mu": 0.5}))
+    box = GotoPlanner.from_env(KiwiDriveEnv(robot="kiwi_tall", shield="constant-safe"))
+    other = GotoPlanner.from_env(KiwiDriveEnv(robot="kiwi", shield="reserve"))
+    built = [p.direction_limits() for p in (loose, box, other)]
+    assert all(b is not first for b in built) and len(planners._DIRECTIONS) == 4
+    fresh = direction_limits(loose.top_speed, loose.accel, loose.decel)
+    for field in ("top_speed", "accel", "decel"):
+        np.testing.assert_array_equal(getattr(built[0], field), getattr(fresh, field))
+    assert not np.array_equal(built[0].accel, first.accel)  # the margins are part of the key
