@@ -8,8 +8,12 @@ A :class:`RunFolder` is opened before the first task runs:
   clearing; a second run into the same folder meanwhile is refused with one
   line naming the holder's pid.
 * **Stream.** Each finished task is appended to a JSON-lines file as
-  ``{"index": i, "key": "...", "record": {...}}``, flushed and fsync'd line
-  by line, so a crash or Ctrl-C loses at most the tasks in flight. The first
+  ``{"index": i, "key": "...", "record": {...}}``, flushed line by line
+  (in the file before the next task is taken: a crash, a kill or Ctrl-C
+  loses at most the tasks in flight) and fsync'd at most
+  :data:`SYNC_EVERY` seconds apart and at the end (an operating-system crash
+  or power loss loses at most that much more; fsync costs ~6 ms a call here,
+  a tenth of an episode). The first
   line is a header with the SHA-256 of the run's config; the last one, once
   the run's outputs are written, a footer ``{"finished": N}``.
 * **Resume.** With ``resume=True`` the records already in the stream are
@@ -30,11 +34,13 @@ import argparse
 import contextlib
 import hashlib
 import json
+import math
 import os
 import shlex
 import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import FrameType
@@ -44,6 +50,9 @@ from agents.jsonio import json_safe, write_text
 from kiwi_model.config import ConfigError
 
 __all__ = ["LOCK_NAME", "RunFolder", "add_run_arguments", "config_hash", "deferred_sigint", "resume_hint", "stopped"]
+
+#: Seconds between two fsyncs of a stream (every line is flushed at once).
+SYNC_EVERY = 1.0
 
 #: The lock file's name in the output folder.
 LOCK_NAME = ".lock"
@@ -87,6 +96,7 @@ class RunFolder:
         self.done: dict[int, Any] = {}
         self._lock_fd: int | None = None
         self._fh: Any = None
+        self._synced = -math.inf  # time.monotonic() of the last fsync
         self._lock()
         try:
             self._open(resume)
@@ -117,6 +127,9 @@ class RunFolder:
     def close(self) -> None:
         """Close the stream and release the lock (the lock file stays; the next run reuses it)."""
         if self._fh is not None:
+            with contextlib.suppress(OSError):  # a full disk: what is in the file stays; close() must not raise
+                self._fh.flush()
+                os.fsync(self._fh.fileno())
             self._fh.close()
             self._fh = None
         if self._lock_fd is not None:
@@ -175,12 +188,15 @@ class RunFolder:
             self.done[i] = line["record"]
 
     def append(self, index: int, record: Any) -> None:
-        """Save one finished task's record (one line, on disk before this returns)."""
+        """Save one finished task's record: one line, in the file before this returns (see the module doc)."""
         self.done[index] = record
         line = {"index": index, "key": self.keys[index], "record": json_safe(record)}
         self._fh.write(json.dumps(line, separators=(",", ":")) + "\n")
         self._fh.flush()
-        os.fsync(self._fh.fileno())
+        now = time.monotonic()
+        if now - self._synced >= SYNC_EVERY:
+            os.fsync(self._fh.fileno())
+            self._synced = now
 
     def finish(self) -> None:
         """Mark the stream as belonging to a run whose outputs are written."""

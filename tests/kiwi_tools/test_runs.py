@@ -184,6 +184,22 @@ def test_an_unfinished_stream_is_kept_unless_the_config_changed(tmp_path):
     assert len((tmp_path / "s.jsonl").read_text().splitlines()) == 1  # a fresh header, nothing appended
 
 
+def test_lines_land_at_once_and_fsync_waits_a_second(tmp_path, monkeypatch):
+    from kiwi_tools import runfolder
+
+    clock, synced = [100.0], []
+    monkeypatch.setattr(runfolder.time, "monotonic", lambda: clock[0])
+    keys = [str(i) for i in range(30)]
+    with RunFolder(tmp_path, "s.jsonl", {}, keys, "kiwi stress") as folder:
+        monkeypatch.setattr(runfolder.os, "fsync", lambda fd: synced.append(clock[0]))  # after the header's
+        for i in range(30):
+            folder.append(i, {"i": i})
+            assert len((tmp_path / "s.jsonl").read_text().splitlines()) == i + 2  # in the file before the next task
+            clock[0] += 0.25
+    # 30 lines over 7.5 s: the first line, then one a second, and the close
+    assert synced == [100.0, 101.0, 102.0, 103.0, 104.0, 105.0, 106.0, 107.0, 107.5]
+
+
 def test_ctrl_c_while_the_outputs_are_written_waits_for_them():
     written = []
     inherited = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever ran pytest
