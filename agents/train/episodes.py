@@ -9,6 +9,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.actor import DeterministicActor
+
 __all__ = ["SafetyRecord", "evaluate_policy", "make_env"]
 
 
@@ -82,12 +84,12 @@ def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> dict[
     """
     times: list[float] = []
     successes = tipovers = slip_steps = collisions = 0
+    act = DeterministicActor(model)
     for i in range(episodes):
         obs, info = env.reset(seed=seed + i)
         done = False
         while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
+            obs, _, terminated, truncated, info = env.step(act(obs))
             slip_steps += bool(np.any(info["slipping"]))
             done = terminated or truncated
         tipovers += bool(info["tipped"])

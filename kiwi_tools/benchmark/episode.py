@@ -48,17 +48,18 @@ class _PPOAgent:
     def __init__(self, path: str) -> None:
         import torch
 
+        from agents.actor import DeterministicActor
         from agents.policy_io import load_policy
 
         torch.set_num_threads(1)
         self.model = load_policy(path, "kiwi benchmark", "agents", trust_pickle=False, flag=None)
+        self.act = DeterministicActor(self.model)
 
     def reset(self) -> None:
         """Policies are memoryless here."""
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(obs, deterministic=True)
-        return action
+        return self.act(obs)
 
 
 def _agent(task: Task, env: Any) -> Any:
