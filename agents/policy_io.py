@@ -141,8 +141,22 @@ def _load_weights(path: Path, meta: Mapping[str, Any], source: str, field: str) 
     return policy
 
 
+class _NoOptimizer:
+    """The optimizer slot of an evaluation policy: it holds no state and refuses to step."""
+
+    def __init__(self, params: Any, lr: float = 0.0, **kwargs: Any) -> None:
+        self.param_groups: list[dict[str, Any]] = []
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        """Nothing to clear."""
+
+    def step(self, closure: Any = None) -> None:
+        """Refused: a policy rebuilt for evaluation is not trained (``kiwi train --resume`` restores its own)."""
+        raise RuntimeError("this policy was rebuilt for evaluation and has no optimizer")
+
+
 def build_policy(cfg: TrainConfig, run: Mapping[str, Any], source: str = "kiwi evaluate") -> Any:
-    """A fresh SB3 policy of ``cfg``'s network for the spaces of the env ``run`` names (in eval mode).
+    """A fresh SB3 policy of ``cfg``'s network for the spaces of the env ``run`` names (in eval mode, no optimizer).
 
     The spaces come from the training env itself (robot, shield, env id and the
     config's ``env_options``), so the observation size follows the robot's wheel count.
@@ -164,8 +178,10 @@ def build_policy(cfg: TrainConfig, run: Mapping[str, Any], source: str = "kiwi e
         spaces = env.observation_space, env.action_space
     finally:
         env.close()
-    # the learning-rate schedule only builds the optimizer, which evaluation never steps
-    policy = policy_class(*spaces, lambda _: 0.0, **sb3_policy_kwargs(cfg.policy_kwargs))
+    # The learning-rate schedule only builds the optimizer, which evaluation never steps; a torch
+    # optimizer's first construction imports torch's compiler (~2.7 s a process here), so none is built.
+    kwargs = {**sb3_policy_kwargs(cfg.policy_kwargs), "optimizer_class": _NoOptimizer, "optimizer_kwargs": {}}
+    policy = policy_class(*spaces, lambda _: 0.0, **kwargs)
     policy.set_training_mode(False)
     return policy
 

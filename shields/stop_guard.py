@@ -45,7 +45,7 @@ from kiwi_model.config import ConfigError
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, Shield, ShieldResult
 from shields.constraints import Margins
-from shields.reserve import acceleration_reserve, velocity_reserve
+from shields.reserve import acceleration_reserve, reserve_functions
 from shields.stopping import braking_profile
 
 __all__ = ["GUARD_MODELS", "StopGuard", "weakest_brake"]
@@ -207,7 +207,7 @@ class StopGuard:
         The factor includes the wheel-speed limit's λ (when q_c is past it).
         """
         c = np.asarray(command, dtype=float)
-        lam = min(1.0, float(velocity_reserve(self.spec, c)))
+        lam = min(1.0, self._lam(c))
         return self._fit(c * lam, dt) * lam
 
     def _fit(self, c: np.ndarray, dt: float) -> float:
@@ -257,17 +257,24 @@ class StopGuard:
     def _guarded(self, q: np.ndarray, c: np.ndarray, dt: float) -> np.ndarray | None:
         """The command the inner shield gets, or None when the guard lets ``c`` pass unchanged."""
         if q.shape == (3,) and np.isfinite(q).all() and math.hypot(q[0], q[1]) > _CREEP:
-            q = q * min(1.0, float(velocity_reserve(self.spec, q)))
+            q = q * min(1.0, self._lam(q))
             now = self._fit(q, dt)
             if now < _STILL_SAFE:
                 self.last_scale = 0.0
                 return q * now
-        lam = min(1.0, float(velocity_reserve(self.spec, c)))
+        lam = min(1.0, self._lam(c))
         beta = self._fit(c * lam, dt)
         if beta >= 1.0:
             return None
         self.last_scale = beta
         return c * (lam * beta)
+
+    def _lam(self, q: np.ndarray) -> float:
+        """λ(q) of one twist: the compiled kernel when numba is there (the same floats as velocity_reserve)."""
+        lam = self.__dict__.get("_lam_one")
+        if lam is None:
+            lam = self.__dict__["_lam_one"] = reserve_functions(self.spec)[0]
+        return float(lam(q))
 
     def _reaction(self, dt: float) -> float:
         if self.reaction_time is not None:

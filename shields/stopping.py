@@ -42,6 +42,10 @@ __all__ = ["GRID", "BrakingProfile", "StopEstimate", "braking_profile", "constan
 #: Steps of the braking integrals over u in [0, 1].
 GRID = 16
 
+#: The grid u_k of every compiled profile, shared and read-only.
+_GRID_U = np.linspace(0.0, 1.0, GRID + 1)
+_GRID_U.flags.writeable = False
+
 
 @dataclass(frozen=True)
 class StopEstimate:
@@ -90,7 +94,7 @@ def braking_profile(
     if q.shape[-1:] != (3,):
         raise ValueError(f"twist must have shape (3,) or (N, 3), got {q.shape}")
     distance, time = stopping_numba.braking_arrays(sigma_numba.pack(spec, margins), q, keep_spin, GRID)
-    return BrakingProfile(np.linspace(0.0, 1.0, GRID + 1), distance, time, np.hypot(q[..., 0], q[..., 1]))
+    return BrakingProfile(_GRID_U, distance, time, np.hypot(q[..., 0], q[..., 1]))
 
 
 def _braking_profile_numpy(

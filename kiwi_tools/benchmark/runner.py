@@ -77,9 +77,10 @@ def run_benchmark(
         workers: worker processes (or the local Ray's CPUs).
         progress: show a progress bar.
         backend, address: see :func:`kiwi_tools.executor.run_tasks`.
-        folder: stream each record there, and skip the episodes it holds.
+        folder: stream each record there, and skip the episodes it holds (:func:`open_folder`
+            has checked ``cfg`` already; without a folder it is checked here).
     """
-    tasks = check_benchmark(cfg)
+    tasks = tasks_for(cfg) if folder is not None else check_benchmark(cfg)
     done: dict[int, dict[str, Any]] = {}
     if folder is not None:
         done = {i: record_from_stream(r) for i, r in folder.done.items()}
