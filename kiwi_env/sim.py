@@ -40,6 +40,7 @@ import numpy as np
 import pymunk
 
 from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
+from kiwi_env.rays import FALLBACK, RayScene, query_ranges
 from kiwi_env.sim_types import GripPatch, SimConfig, StepReport, _as_patch, load_sim_config
 from kiwi_env.sim_world import _ROBOT_CATEGORY, SimWorld
 from kiwi_env.substeps import SubstepKernels, compiled_kernels
@@ -460,21 +461,33 @@ class Simulator(SubstepKernels, SimWorld):
         """Ranges [m] from the body origin along body-frame angles, to walls and obstacles.
 
         The robot's own shape is excluded; a ray that hits nothing returns ``max_range``.
+        pymunk's segment query answers (:func:`kiwi_env.rays.query_ranges`), or with the
+        compiled kernels its twin :mod:`kiwi_env.rays_numba`, the same floats in one call.
         """
         angles = np.asarray(angles_body, dtype=float)
         b = self._body._body
         p = _cp.cpBodyGetPosition(b)
         th = _cp.cpBodyGetAngle(b)
-        ox, oy = p.x, p.y
-        origin = (ox, oy)
-        # Chipmunk's query itself, into one result struct: Space.segment_query_first allocates a
-        # struct and builds a SegmentQueryInfo with two Vec2d per ray, for the same alpha.
-        query, space, hit, null = _cp.cpSpaceSegmentQueryFirst, self._space._space, self._ray_hit, pymunk.ffi.NULL
-        cos, sin = math.cos, math.sin
-        ranges = []
-        for a in angles.reshape(-1).tolist():
-            wa = th + a
-            end = (ox + max_range * cos(wa), oy + max_range * sin(wa))
-            shape = query(space, origin, end, 0.0, _RAYS_C, hit)
-            ranges.append(max_range if shape == null else hit.alpha * max_range)
-        return np.array(ranges).reshape(angles.shape)
+        origin = (p.x, p.y)
+        flat = angles if angles.ndim == 1 and angles.flags.c_contiguous else np.ascontiguousarray(angles.reshape(-1))
+        scene = self._scene() if self._kernels is not None else None
+        if scene is None:
+            ranges = np.array(query_ranges(self._space, _RAYS_C, self._ray_hit, origin, th, flat.tolist(), max_range))
+            return ranges.reshape(angles.shape)
+        out, flags, fallbacks = scene.cast(self._rays_kernel, origin, th, flat, max_range)
+        if fallbacks:  # the rare ray the kernel leaves to pymunk
+            for k in np.flatnonzero(flags == FALLBACK).tolist():
+                (out[k],) = query_ranges(self._space, _RAYS_C, self._ray_hit, origin, th, [float(flat[k])], max_range)
+        return out if out.shape == angles.shape else out.reshape(angles.shape)
+
+    def _scene(self) -> RayScene | None:
+        """The compiled query's copy of the static shapes, rebuilt when the space or its obstacles change."""
+        key = (self._space, self._obstacle_shapes)
+        cached = self.__dict__.get("_ray_scene")
+        if cached is None or cached[0] is not key[0] or cached[1] is not key[1]:
+            from kiwi_env import rays_numba  # numba is there: the substep kernels imported it
+
+            self._rays_kernel = rays_numba
+            cached = (*key, RayScene.of(self._space, _RAYS))
+            self._ray_scene = cached
+        return cached[2]
