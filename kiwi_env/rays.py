@@ -77,6 +77,8 @@ class RayScene:
             centre = v.mean(axis=0)
             bounds.append((*centre, float(np.max(np.hypot(*(v - centre).T))) * (1 + 1e-9)))
         self.bounds = np.array(bounds, dtype=float).reshape(-1, 3)
+        #: The kernel's scene arguments, in its order.
+        self.arrays = (self.segs, self.circles, self.planes, self.starts, self.bounds)
         self._flags = np.zeros(0, dtype=np.int8)
 
     @classmethod
@@ -107,6 +109,12 @@ class RayScene:
                 return None
         return cls(np.array(segs), np.array(circles), np.array(planes), np.array(starts))
 
+    def flags(self, n: int) -> np.ndarray:
+        """The kernel's flag buffer for ``n`` rays (one kept per scene: its contents are the last cast's)."""
+        if len(self._flags) != n:
+            self._flags = np.zeros(n, dtype=np.int8)
+        return self._flags
+
     def cast(
         self,
         kernels: ModuleType,
@@ -117,27 +125,12 @@ class RayScene:
     ) -> tuple[np.ndarray, np.ndarray, int]:
         """Ranges [m] along ``heading + angles`` (a 1-D float array), the kernel's flags, and how many rays fell back.
 
-        A ray flagged :data:`FALLBACK` has no range yet: the caller asks pymunk.
+        ``kernels`` is :mod:`kiwi_env.rays_numba`. A ray flagged :data:`FALLBACK` has no range yet:
+        the caller asks pymunk (:meth:`kiwi_env.sim.Simulator.ray_cast` does).
         """
-        n = len(angles)
-        if len(self._flags) != n:
-            self._flags = np.zeros(n, dtype=np.int8)
-        ranges = np.empty(n)
-        fallbacks = kernels.cast(
-            origin[0],
-            origin[1],
-            heading,
-            angles,
-            max_range,
-            self.segs,
-            self.circles,
-            self.planes,
-            self.starts,
-            self.bounds,
-            ranges,
-            self._flags,
-        )
-        return ranges, self._flags, fallbacks
+        ranges, flags = np.empty(len(angles)), self.flags(len(angles))
+        fallbacks = kernels.cast(origin[0], origin[1], heading, angles, max_range, *self.arrays, ranges, flags)
+        return ranges, flags, fallbacks
 
 
 def _poly_planes(verts: list[tuple[float, float]]) -> list[tuple[float, float, float, float]]:

@@ -35,6 +35,7 @@ import functools
 import math
 import struct
 from collections.abc import Sequence
+from types import ModuleType
 
 import numpy as np
 import pymunk
@@ -128,6 +129,7 @@ class Simulator(SubstepKernels, SimWorld):
         self.chassis_radius = radius
         self._kernels = compiled_kernels()
         self._ray_hit = pymunk.ffi.new("cpSegmentQueryInfo *")  # filled by every ray's query
+        self._ray_scene: tuple = (None, None, None, None)  # see _new_scene
         self.reset()
 
     # ------------------------------------------------------------ public state
@@ -470,24 +472,31 @@ class Simulator(SubstepKernels, SimWorld):
         th = _cp.cpBodyGetAngle(b)
         origin = (p.x, p.y)
         flat = angles if angles.ndim == 1 and angles.flags.c_contiguous else np.ascontiguousarray(angles.reshape(-1))
-        scene = self._scene() if self._kernels is not None else None
+        cached = self._ray_scene
+        if cached[0] is not self._space or cached[1] is not self._obstacle_shapes:
+            cached = self._new_scene()
+        scene = cached[2]
         if scene is None:
             ranges = np.array(query_ranges(self._space, _RAYS_C, self._ray_hit, origin, th, flat.tolist(), max_range))
             return ranges.reshape(angles.shape)
-        out, flags, fallbacks = scene.cast(self._rays_kernel, origin, th, flat, max_range)
-        if fallbacks:  # the rare ray the kernel leaves to pymunk
-            for k in np.flatnonzero(flags == FALLBACK).tolist():
+        out = np.empty(len(flat))
+        flags = scene.flags(len(flat))
+        if cached[3].cast(origin[0], origin[1], th, flat, max_range, *scene.arrays, out, flags):
+            for k in np.flatnonzero(flags == FALLBACK).tolist():  # the rare ray the kernel leaves to pymunk
                 (out[k],) = query_ranges(self._space, _RAYS_C, self._ray_hit, origin, th, [float(flat[k])], max_range)
         return out if out.shape == angles.shape else out.reshape(angles.shape)
 
-    def _scene(self) -> RayScene | None:
-        """The compiled query's copy of the static shapes, rebuilt when the space or its obstacles change."""
-        key = (self._space, self._obstacle_shapes)
-        cached = self.__dict__.get("_ray_scene")
-        if cached is None or cached[0] is not key[0] or cached[1] is not key[1]:
+    def _new_scene(self) -> tuple:
+        """(space, obstacle shapes, scene, kernels): the compiled query's copy of the static shapes and what it is of.
+
+        Built anew when the space or its obstacle shapes are new; no scene under the
+        reference kernels, or when a shape is one the compiled query does not know.
+        """
+        scene: RayScene | None = None
+        kernels: ModuleType | None = None
+        if self._kernels is not None:
             from kiwi_env import rays_numba  # numba is there: the substep kernels imported it
 
-            self._rays_kernel = rays_numba
-            cached = (*key, RayScene.of(self._space, _RAYS))
-            self._ray_scene = cached
-        return cached[2]
+            scene, kernels = RayScene.of(self._space, _RAYS), rays_numba
+        self._ray_scene = (self._space, self._obstacle_shapes, scene, kernels)
+        return self._ray_scene

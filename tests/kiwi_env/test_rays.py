@@ -49,7 +49,7 @@ def test_random_layouts_bit_identical(monkeypatch):
     for _ in range(40):
         start, goal = tuple(rng.uniform(-1, 1, 2)), tuple(rng.uniform(-1, 1, 2))
         sim.reset(obstacles=random_layout(rng, (w, h), start, goal, sim.chassis_radius))
-        scene = sim._scene()
+        scene = sim._new_scene()[2]
         assert scene is not None
         for k in range(30):
             sim._body.position = (rng.uniform(-w / 2 + 0.01, w / 2 - 0.01), rng.uniform(-h / 2 + 0.01, h / 2 - 0.01))
@@ -58,7 +58,7 @@ def test_random_layouts_bit_identical(monkeypatch):
             max_range = float(rng.choice([0.3, 1.0, 3.0, 10.0]))
             assert _same_bits(sim.ray_cast(angles, max_range), _pymunk(sim, angles, max_range))
             body = sim._body
-            _, flags, _ = scene.cast(sim._rays_kernel, tuple(body.position), body.angle, angles, max_range)
+            _, flags, _ = scene.cast(rays_numba, tuple(body.position), body.angle, angles, max_range)
             counts += np.bincount(flags, minlength=6)
     # Misses, wall faces, circles, box faces, and poses inside an obstacle (pymunk's alpha 0).
     for kind in (rays.MISS, rays.SEGMENT_FACE, rays.CIRCLE, rays.POLY_FACE, rays.FALLBACK):
@@ -119,7 +119,7 @@ def test_a_ray_into_a_corner_falls_back_and_agrees(monkeypatch):
     sim.reset(pose=(0.0, 0.0, 0.0))
     corner = np.array([math.atan2(h / 2, w / 2), 0.0])
     body = sim._body
-    _, flags, fallbacks = sim._scene().cast(sim._rays_kernel, (0.0, 0.0), body.angle, corner, 10.0)
+    _, flags, fallbacks = sim._new_scene()[2].cast(rays_numba, (0.0, 0.0), body.angle, corner, 10.0)
     assert flags[0] == rays.FALLBACK and flags[1] == rays.SEGMENT_FACE and fallbacks == 1
     assert _same_bits(sim.ray_cast(corner, 10.0), _pymunk(sim, corner, 10.0))
     assert sim.ray_cast(corner, 10.0)[0] == pytest.approx(math.hypot(w / 2, h / 2))
@@ -137,7 +137,7 @@ def test_unknown_shapes_take_pymunk(monkeypatch):
     """A rounded polygon, or a dynamic shape the rays do not filter out, leaves the whole cast to pymunk."""
     sim = _sim(monkeypatch)
     sim.reset(pose=(0.0, 0.0, 0.0), obstacles=[BoxObstacle(1.0, 0.0, 0.4, 0.4)])
-    assert sim._scene() is not None
+    assert sim._new_scene()[2] is not None
     for extra in (pymunk.Poly(sim._space.static_body, [(0, 1), (1, 1), (1, 2)], radius=0.1), pymunk.Circle(None, 0.1)):
         space = sim._space
         if extra.body is None:
@@ -146,9 +146,9 @@ def test_unknown_shapes_take_pymunk(monkeypatch):
             space.add(extra.body)
         space.add(extra)
         assert rays.RayScene.of(space, _RAYS) is None
-        sim._obstacle_shapes = [*sim._obstacle_shapes]  # a new list: the scene is built again
-        assert sim._scene() is None
+        sim._obstacle_shapes = [*sim._obstacle_shapes]  # a new list: the next cast builds its scene again
         assert _same_bits(sim.ray_cast(RING, 3.0), _pymunk(sim, RING, 3.0))
+        assert sim._ray_scene[0] is space and sim._ray_scene[2] is None
     assert sim.ray_cast(np.array([0.0, math.pi / 2, math.pi]), 3.0)[2] < 1.0  # the dynamic circle at (-1, 0)
 
 
@@ -156,6 +156,7 @@ def test_scene_follows_the_obstacles(monkeypatch):
     sim = _sim(monkeypatch)
     sim.reset(pose=(0.0, 0.0, 0.0), obstacles=[CircleObstacle(1.0, 0.0, 0.2)])
     assert sim.ray_cast(np.array([0.0]), 3.0)[0] == pytest.approx(0.8)
+    assert sim._ray_scene[2] is not None
     sim.set_obstacles([BoxObstacle(0.6, 0.0, 0.2, 0.4)])
     assert sim.ray_cast(np.array([0.0]), 3.0)[0] == pytest.approx(0.5)
     sim.reset(pose=(0.0, 0.0, 0.0), obstacles=[])
