@@ -35,11 +35,13 @@ import functools
 import math
 import struct
 from collections.abc import Sequence
+from types import ModuleType
 
 import numpy as np
 import pymunk
 
 from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
+from kiwi_env.rays import FALLBACK, RayScene, query_ranges
 from kiwi_env.sim_types import GripPatch, SimConfig, StepReport, _as_patch, load_sim_config
 from kiwi_env.sim_world import _ROBOT_CATEGORY, SimWorld
 from kiwi_env.substeps import SubstepKernels, compiled_kernels
@@ -127,6 +129,7 @@ class Simulator(SubstepKernels, SimWorld):
         self.chassis_radius = radius
         self._kernels = compiled_kernels()
         self._ray_hit = pymunk.ffi.new("cpSegmentQueryInfo *")  # filled by every ray's query
+        self._ray_scene: tuple = (None, None, None, None)  # see _new_scene
         self.reset()
 
     # ------------------------------------------------------------ public state
@@ -460,21 +463,40 @@ class Simulator(SubstepKernels, SimWorld):
         """Ranges [m] from the body origin along body-frame angles, to walls and obstacles.
 
         The robot's own shape is excluded; a ray that hits nothing returns ``max_range``.
+        pymunk's segment query answers (:func:`kiwi_env.rays.query_ranges`), or with the
+        compiled kernels its twin :mod:`kiwi_env.rays_numba`, the same floats in one call.
         """
         angles = np.asarray(angles_body, dtype=float)
         b = self._body._body
         p = _cp.cpBodyGetPosition(b)
         th = _cp.cpBodyGetAngle(b)
-        ox, oy = p.x, p.y
-        origin = (ox, oy)
-        # Chipmunk's query itself, into one result struct: Space.segment_query_first allocates a
-        # struct and builds a SegmentQueryInfo with two Vec2d per ray, for the same alpha.
-        query, space, hit, null = _cp.cpSpaceSegmentQueryFirst, self._space._space, self._ray_hit, pymunk.ffi.NULL
-        cos, sin = math.cos, math.sin
-        ranges = []
-        for a in angles.reshape(-1).tolist():
-            wa = th + a
-            end = (ox + max_range * cos(wa), oy + max_range * sin(wa))
-            shape = query(space, origin, end, 0.0, _RAYS_C, hit)
-            ranges.append(max_range if shape == null else hit.alpha * max_range)
-        return np.array(ranges).reshape(angles.shape)
+        origin = (p.x, p.y)
+        flat = angles if angles.ndim == 1 and angles.flags.c_contiguous else np.ascontiguousarray(angles.reshape(-1))
+        cached = self._ray_scene
+        if cached[0] is not self._space or cached[1] is not self._obstacle_shapes:
+            cached = self._new_scene()
+        scene = cached[2]
+        if scene is None:
+            ranges = np.array(query_ranges(self._space, _RAYS_C, self._ray_hit, origin, th, flat.tolist(), max_range))
+            return ranges.reshape(angles.shape)
+        out = np.empty(len(flat))
+        flags = scene.flags(len(flat))
+        if cached[3].cast(origin[0], origin[1], th, flat, max_range, *scene.arrays, out, flags):
+            for k in np.flatnonzero(flags == FALLBACK).tolist():  # the rare ray the kernel leaves to pymunk
+                (out[k],) = query_ranges(self._space, _RAYS_C, self._ray_hit, origin, th, [float(flat[k])], max_range)
+        return out if out.shape == angles.shape else out.reshape(angles.shape)
+
+    def _new_scene(self) -> tuple:
+        """(space, obstacle shapes, scene, kernels): the compiled query's copy of the static shapes and what it is of.
+
+        Built anew when the space or its obstacle shapes are new; no scene under the
+        reference kernels, or when a shape is one the compiled query does not know.
+        """
+        scene: RayScene | None = None
+        kernels: ModuleType | None = None
+        if self._kernels is not None:
+            from kiwi_env import rays_numba  # numba is there: the substep kernels imported it
+
+            scene, kernels = RayScene.of(self._space, _RAYS), rays_numba
+        self._ray_scene = (self._space, self._obstacle_shapes, scene, kernels)
+        return self._ray_scene
