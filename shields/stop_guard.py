@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -45,6 +46,7 @@ from kiwi_model.config import ConfigError
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, Shield, ShieldResult
 from shields.constraints import Margins
+from shields.numba_dispatch import compiled_kernels
 from shields.reserve import acceleration_reserve, reserve_functions
 from shields.stopping import braking_profile
 
@@ -154,11 +156,33 @@ class StopGuard:
         """
         if self._ranges is None:
             raise RuntimeError(f"{self.name} has no range readings: call sense(ranges) every period before filter")
-        r = np.maximum(self._ranges, 1e-9)  # a zero reading still has a direction
+        kernel = self.__dict__.get("_free_kernel")
+        if kernel is None:
+            kernel = self.__dict__["_free_kernel"] = _free_distance_kernel()
+        if kernel is not False:
+            return float(
+                kernel(
+                    self._ranges,
+                    self._unit,
+                    self.radius + self.clearance,
+                    self._half_gap,
+                    float(direction[0]),
+                    float(direction[1]),
+                    float(curvature),
+                    float(reach),
+                    _ARC_STEP,
+                    _ARC_SAMPLES,
+                )
+            )
+        return self._free_distance_numpy(self._ranges, direction, curvature, reach)
+
+    def _free_distance_numpy(self, ranges: np.ndarray, direction: np.ndarray, curvature: float, reach: float) -> float:
+        """:meth:`free_distance` in numpy: the specification of :mod:`shields.stop_guard_numba`."""
+        r = np.maximum(ranges, 1e-9)  # a zero reading still has a direction
         px, py = r * self._unit[:, 0], r * self._unit[:, 1]
         width = self.radius + self.clearance + r * self._half_gap
         # In front by direction, not by rounding: a zero reading beside the path does not block it.
-        toward = self._unit @ direction > 1e-12
+        toward = self._unit[:, 0] * direction[0] + self._unit[:, 1] * direction[1] > 1e-12
         if abs(curvature) * min(reach, 2.0 * float(np.max(r))) < 1e-3:
             ahead = px * direction[0] + py * direction[1]
             side = np.abs(px * direction[1] - py * direction[0])
@@ -282,6 +306,15 @@ class StopGuard:
         estimator = getattr(self.inner, "estimator", None)
         delay = estimator.config.command_delay if estimator is not None else 0
         return (2 + delay) * dt
+
+
+def _free_distance_kernel() -> Any:
+    """The compiled free distance, or False for the numpy reference (``KIWI_KERNELS``, no numba)."""
+    if not compiled_kernels():
+        return False
+    from shields.stop_guard_numba import free_distance_kernel
+
+    return free_distance_kernel
 
 
 def _largest_within(u: np.ndarray, need: np.ndarray, room: float) -> float:
