@@ -32,16 +32,19 @@ encoders live; the twist is their least-squares image.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from kiwi_model import mechanics
 from kiwi_model.config import require
 from kiwi_model.spec import RobotSpec
+from shields.numba_dispatch import compiled_kernels
 
 __all__ = ["FEEDBACK_MODES", "EstimatorConfig", "StateEstimator", "kalman_gain"]
+
+_F8 = np.dtype(np.float64)
 
 #: ``closed_loop``: plan from the reading (Nav2's CLOSED_LOOP); ``open_loop``: from
 #: the last setpoint (Nav2's OPEN_LOOP); ``estimator``: the predictor–corrector.
@@ -128,6 +131,12 @@ class StateEstimator:
     start of an episode. Works for one robot (arrays ``(n,)``) or a batch
     (``(N, n)``), whatever the first reading's shape is.
 
+    One robot's float64 readings and setpoints run through compiled kernels
+    (:mod:`shields.estimator_numba`) when :func:`shields.numba_dispatch.compiled_kernels`
+    allows them (read at the first :meth:`predict`); everything else, and
+    ``KIWI_KERNELS=reference``, runs the numpy code here, which is the
+    specification. Both keep the same state and give the same floats.
+
     Args:
         spec: the robot (the least-squares twist of the wheel speeds).
         config: :class:`EstimatorConfig`.
@@ -137,6 +146,10 @@ class StateEstimator:
         self.spec = spec
         self.config = config or EstimatorConfig()
         self.gain = self.config.gain
+        self._band = self.config.deadband if self.config.feedback == "estimator" else 0.0
+        self._one = (spec.n_wheels,)  # the shape the kernels take
+        self._pinv = np.ascontiguousarray(spec.jacobian_pinv, dtype=float)
+        self._kernels: Any = None  # shields.estimator_numba, False for the reference (None: not chosen yet)
         self.reset()
 
     def reset(self, wheel_setpoints: np.ndarray | None = None) -> None:
@@ -147,15 +160,22 @@ class StateEstimator:
                 zeros) [rad/s]. Without it the first reading stands in for them,
                 and its noise becomes part of the first plan.
         """
-        self._sent: deque[np.ndarray] = deque()
+        # The setpoints in flight, oldest first from row _head on (a ring of command_delay + 1 rows).
+        self._ring: np.ndarray | None = None
+        self._head = 0
         self._err: np.ndarray | None = None
         self._last: np.ndarray | None = None
         if wheel_setpoints is not None:
             u = np.array(wheel_setpoints, dtype=float)
             if u.shape[-1:] != (self.spec.n_wheels,) or not np.isfinite(u).all():
                 raise ValueError(f"wheel_setpoints must be finite with shape (..., {self.spec.n_wheels}); got {u!r}")
-            self._last, self._err = u, np.zeros_like(u)
-            self._sent = deque([u.copy()] * (self.config.command_delay + 1))
+            self._start(u)
+
+    def _start(self, u: np.ndarray) -> None:
+        """The drives hold ``u`` (a private copy), and every setpoint in flight is ``u``."""
+        self._last, self._err = u, np.zeros_like(u)
+        self._ring = np.repeat(u[None], self.config.command_delay + 1, axis=0)
+        self._head = 0
 
     def predict(self, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(twist, wheel speeds) the shield should plan from, given this period's encoder reading.
@@ -163,29 +183,69 @@ class StateEstimator:
         A non-finite reading is passed through untouched (the shields stop on it)
         and leaves the estimate as it was.
         """
+        kernels = self._kernels
+        if kernels is None:
+            kernels = self._choose_kernels()
+        z, last = wheel_speeds, self._last
+        if kernels and self._is_one(z) and last is not None and last.shape == self._one:
+            w, q = np.empty(self._one), np.empty(3)
+            r = self.spec.wheel_radius
+            if kernels.predict_one(
+                z, last, self._err, self._ring, self._head, self.gain, self._band, self._pinv, r, w, q
+            ):
+                return q, w
+        return self._predict_reference(wheel_speeds)
+
+    def _predict_reference(self, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict` in numpy, for any leading axes: the specification of the compiled kernel."""
         z = np.asarray(wheel_speeds, dtype=float)
         if not np.isfinite(z).all():
             return mechanics.twist_from_wheel_speeds(self.spec, z), z
         if self._last is None or self._last.shape != z.shape:
             # No setpoint sent yet: the drives hold the reading (the setpoints in flight are it).
-            self._last, self._err = z.copy(), np.zeros_like(z)
-            self._sent = deque([z.copy()] * (self.config.command_delay + 1))
+            self._start(z.copy())
         if self.gain == 0.0:  # open loop: the plan starts where the drives' next ramp starts, whatever z says
             w = self._last + 0.0  # a copy (and the +0.0 the corrector's sum would give)
             return mechanics.twist_from_wheel_speeds(self.spec, w), w
-        reflected = self._sent[0]  # the setpoint the drives were working on when z was read
+        reflected = self._ring[self._head]  # the setpoint the drives were working on when z was read
         err = np.zeros_like(z) if self._err is None else self._err
         self._err = err + self.gain * ((z - reflected) - err)
-        band = self.config.deadband if self.config.feedback == "estimator" else 0.0
+        band = self._band
         shift = self._err if band == 0.0 else np.sign(self._err) * np.maximum(np.abs(self._err) - band, 0.0)
         w = self._last + shift
         return mechanics.twist_from_wheel_speeds(self.spec, w), w
 
     def commit(self, wheel_setpoints: np.ndarray) -> None:
         """Record the setpoints the shield sent this period."""
-        u = np.array(wheel_setpoints, dtype=float)
-        if self._last is None or not np.isfinite(u).all():
+        u, last, kernels = wheel_setpoints, self._last, self._kernels
+        if kernels and self._is_one(u) and last is not None and last.shape == self._one:
+            if kernels.commit_one(u, last, self._ring, self._head):
+                self._head = (self._head + 1) % (self.config.command_delay + 1)
             return
-        self._sent.append(u)
-        self._sent.popleft()
+        self._commit_reference(wheel_setpoints)
+
+    def _commit_reference(self, wheel_setpoints: np.ndarray) -> None:
+        """:meth:`commit` in numpy, for any leading axes: the specification of the compiled kernel."""
+        u = np.array(wheel_setpoints, dtype=float)
+        if self._last is None or self._ring is None or not np.isfinite(u).all():
+            return
+        if u.shape != self._last.shape:  # setpoints for another batch than the state's: the drives hold them
+            self._start(u)
+            return
+        self._ring[self._head] = u  # the newest takes the oldest's row: the next reading reflects the one after it
+        self._head = (self._head + 1) % (self.config.command_delay + 1)
         self._last = u
+
+    def _is_one(self, x: object) -> bool:
+        """Whether ``x`` is one robot's float64 vector, what the kernels take."""
+        return type(x) is np.ndarray and x.shape == self._one and x.dtype is _F8
+
+    def _choose_kernels(self) -> Any:
+        """The compiled kernels' module, or False for the reference (``KIWI_KERNELS=reference``, no numba)."""
+        if compiled_kernels():
+            from shields import estimator_numba
+
+            self._kernels = estimator_numba
+        else:
+            self._kernels = False
+        return self._kernels
