@@ -1,4 +1,4 @@
-"""Cost of the shield pipeline's glue (state estimator and EstimatedShield) beside its core's, and where an env step goes.
+"""Cost of the shield pipeline's glue (state estimator, EstimatedShield) beside its core's; where an env step goes.
 
 Run: ``python benchmarks/bench_pipeline.py [--robot kiwi_tall] [--steps 4000] [--reps 5]``.
 

@@ -22,8 +22,6 @@ allows it.
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
@@ -54,10 +52,10 @@ def _beyond(e: float, band: float) -> float:
 @jit
 def _all_finite(x: np.ndarray) -> bool:
     """np.isfinite(x).all() of a vector."""
+    s = 0.0
     for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
+        s += x[i] * 0.0  # NaN for ±inf and NaN, else ±0
+    return s == 0.0
 
 
 @jit
