@@ -145,12 +145,19 @@ class StateEstimator:
     def __init__(self, spec: RobotSpec, config: EstimatorConfig | None = None) -> None:
         self.spec = spec
         self.config = config or EstimatorConfig()
-        self.gain = self.config.gain
+        self._gain = self.config.gain
         self._band = self.config.deadband if self.config.feedback == "estimator" else 0.0
         self._one = (spec.n_wheels,)  # the shape the kernels take
-        self._pinv = np.ascontiguousarray(spec.jacobian_pinv, dtype=float)
+        # What the kernels read besides the state: K, the deadband, r and J⁺ (3, n) row by row.
+        pinv = np.asarray(spec.jacobian_pinv, dtype=float).ravel()
+        self._params = np.concatenate([[self._gain, self._band, spec.wheel_radius], pinv])
         self._kernels: Any = None  # shields.estimator_numba, False for the reference (None: not chosen yet)
         self.reset()
+
+    @property
+    def gain(self) -> float:
+        """The correction gain K in [0, 1] (:attr:`EstimatorConfig.gain`)."""
+        return self._gain
 
     def reset(self, wheel_setpoints: np.ndarray | None = None) -> None:
         """Forget everything and start over.
@@ -160,22 +167,27 @@ class StateEstimator:
                 zeros) [rad/s]. Without it the first reading stands in for them,
                 and its noise becomes part of the first plan.
         """
-        # The setpoints in flight, oldest first from row _head on (a ring of command_delay + 1 rows).
-        self._ring: np.ndarray | None = None
+        self._state: np.ndarray | None = None  # see _start
         self._head = 0
-        self._err: np.ndarray | None = None
-        self._last: np.ndarray | None = None
+        self._one_state = False  # whether the state is one robot's, what the kernels take
         if wheel_setpoints is not None:
-            u = np.array(wheel_setpoints, dtype=float)
-            if u.shape[-1:] != (self.spec.n_wheels,) or not np.isfinite(u).all():
+            u = np.asarray(wheel_setpoints, dtype=float)
+            if u.shape[-1:] != self._one or not np.isfinite(u).all():
                 raise ValueError(f"wheel_setpoints must be finite with shape (..., {self.spec.n_wheels}); got {u!r}")
             self._start(u)
 
-    def _start(self, u: np.ndarray) -> None:
-        """The drives hold ``u`` (a private copy), and every setpoint in flight is ``u``."""
-        self._last, self._err = u, np.zeros_like(u)
-        self._ring = np.repeat(u[None], self.config.command_delay + 1, axis=0)
-        self._head = 0
+    def _start(self, u: np.ndarray) -> np.ndarray:
+        """The drives hold ``u``, and every setpoint in flight is ``u``: the new state.
+
+        The state is one array (2 + d + 1, ..., n), d the command delay: row 0
+        the newest setpoints sent, row 1 the tracking error ê, then the ring of
+        setpoints in flight, the oldest in its row ``_head``: the one the next
+        reading reflects.
+        """
+        state = np.empty((3 + self.config.command_delay, *u.shape))
+        state[0], state[1], state[2:] = u, 0.0, u
+        self._state, self._head, self._one_state = state, 0, u.shape == self._one
+        return state
 
     def predict(self, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(twist, wheel speeds) the shield should plan from, given this period's encoder reading.
@@ -186,13 +198,11 @@ class StateEstimator:
         kernels = self._kernels
         if kernels is None:
             kernels = self._choose_kernels()
-        z, last = wheel_speeds, self._last
-        if kernels and self._is_one(z) and last is not None and last.shape == self._one:
-            w, q = np.empty(self._one), np.empty(3)
-            r = self.spec.wheel_radius
-            if kernels.predict_one(
-                z, last, self._err, self._ring, self._head, self.gain, self._band, self._pinv, r, w, q
-            ):
+        z, one = wheel_speeds, self._one
+        # One robot's float64 reading on one robot's state: the kernel (it turns down a non-finite reading).
+        if kernels and self._one_state and type(z) is np.ndarray and z.shape == one and z.dtype is _F8:
+            w, q = np.empty(one), np.empty(3)
+            if kernels.predict_one(z, self._state, self._head, self._params, w, q):
                 return q, w
         return self._predict_reference(wheel_speeds)
 
@@ -201,44 +211,42 @@ class StateEstimator:
         z = np.asarray(wheel_speeds, dtype=float)
         if not np.isfinite(z).all():
             return mechanics.twist_from_wheel_speeds(self.spec, z), z
-        if self._last is None or self._last.shape != z.shape:
+        state = self._state
+        if state is None or state.shape[1:] != z.shape:
             # No setpoint sent yet: the drives hold the reading (the setpoints in flight are it).
-            self._start(z.copy())
-        if self.gain == 0.0:  # open loop: the plan starts where the drives' next ramp starts, whatever z says
-            w = self._last + 0.0  # a copy (and the +0.0 the corrector's sum would give)
+            state = self._start(z)
+        last, err, ring = state[0], state[1], state[2:]
+        if self._gain == 0.0:  # open loop: the plan starts where the drives' next ramp starts, whatever z says
+            w = last + 0.0  # a copy (and the +0.0 the corrector's sum would give)
             return mechanics.twist_from_wheel_speeds(self.spec, w), w
-        reflected = self._ring[self._head]  # the setpoint the drives were working on when z was read
-        err = np.zeros_like(z) if self._err is None else self._err
-        self._err = err + self.gain * ((z - reflected) - err)
+        reflected = ring[self._head]  # the setpoint the drives were working on when z was read
+        err[...] = err + self._gain * ((z - reflected) - err)
         band = self._band
-        shift = self._err if band == 0.0 else np.sign(self._err) * np.maximum(np.abs(self._err) - band, 0.0)
-        w = self._last + shift
+        shift = err if band == 0.0 else np.sign(err) * np.maximum(np.abs(err) - band, 0.0)
+        w = last + shift
         return mechanics.twist_from_wheel_speeds(self.spec, w), w
 
     def commit(self, wheel_setpoints: np.ndarray) -> None:
         """Record the setpoints the shield sent this period."""
-        u, last, kernels = wheel_setpoints, self._last, self._kernels
-        if kernels and self._is_one(u) and last is not None and last.shape == self._one:
-            if kernels.commit_one(u, last, self._ring, self._head):
+        u, kernels = wheel_setpoints, self._kernels
+        if kernels and self._one_state and type(u) is np.ndarray and u.shape == self._one and u.dtype is _F8:
+            if kernels.commit_one(u, self._state, self._head):
                 self._head = (self._head + 1) % (self.config.command_delay + 1)
             return
         self._commit_reference(wheel_setpoints)
 
     def _commit_reference(self, wheel_setpoints: np.ndarray) -> None:
         """:meth:`commit` in numpy, for any leading axes: the specification of the compiled kernel."""
-        u = np.array(wheel_setpoints, dtype=float)
-        if self._last is None or self._ring is None or not np.isfinite(u).all():
+        u = np.asarray(wheel_setpoints, dtype=float)
+        state = self._state
+        if state is None or not np.isfinite(u).all():
             return
-        if u.shape != self._last.shape:  # setpoints for another batch than the state's: the drives hold them
+        if state.shape[1:] != u.shape:  # setpoints for another batch than the state's: the drives hold them
             self._start(u)
             return
-        self._ring[self._head] = u  # the newest takes the oldest's row: the next reading reflects the one after it
+        state[0] = u
+        state[2 + self._head] = u  # the newest takes the oldest's row: the next reading reflects the one after it
         self._head = (self._head + 1) % (self.config.command_delay + 1)
-        self._last = u
-
-    def _is_one(self, x: object) -> bool:
-        """Whether ``x`` is one robot's float64 vector, what the kernels take."""
-        return type(x) is np.ndarray and x.shape == self._one and x.dtype is _F8
 
     def _choose_kernels(self) -> Any:
         """The compiled kernels' module, or False for the reference (``KIWI_KERNELS=reference``, no numba)."""

@@ -59,31 +59,16 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 @jit
-def predict_one(
-    z: np.ndarray,
-    last: np.ndarray,
-    err: np.ndarray,
-    ring: np.ndarray,
-    head: int,
-    gain: float,
-    band: float,
-    pinv: np.ndarray,
-    r: float,
-    w: np.ndarray,
-    q: np.ndarray,
-) -> bool:
+def predict_one(z: np.ndarray, state: np.ndarray, head: int, params: np.ndarray, w: np.ndarray, q: np.ndarray) -> bool:
     """StateEstimator.predict for one robot whose state is set: the wheel speeds into ``w`` (n,), the twist into ``q``.
 
     Args:
         z: this period's encoder reading (n,) [rad/s].
-        last: the newest setpoints sent (n,).
-        err: the estimated tracking error (n,), updated in place (not in open loop).
-        ring: the setpoints in flight (d + 1, n); row ``head`` is the one the reading reflects.
-        head: that row's index.
-        gain: the correction gain K (0: open loop).
-        band: the deadband [rad/s] (0: none).
-        pinv: the Jacobian's pseudo-inverse (3, n).
-        r: the wheel radius [m].
+        state: (2 + d + 1, n): the newest setpoints sent, the tracking error
+            (updated in place, but in open loop), then the setpoints in flight.
+        head: the row of those that the reading reflects.
+        params: the gain K (0: open loop), the deadband [rad/s] (0: none), the
+            wheel radius r [m], then the Jacobian's pseudo-inverse (3, n) row by row.
         w: out, the predicted wheel speeds (n,).
         q: out, their twist (3,).
 
@@ -93,33 +78,35 @@ def predict_one(
     n = z.shape[0]
     if not _all_finite(z):
         return False
+    gain, band, r = params[0], params[1], params[2]
     if gain == 0.0:
         for i in range(n):
-            w[i] = last[i] + 0.0
+            w[i] = state[0, i] + 0.0
     else:
         for i in range(n):
-            e = err[i] + gain * ((z[i] - ring[head, i]) - err[i])
-            err[i] = e
-            w[i] = last[i] + (e if band == 0.0 else _beyond(e, band))
+            e = state[1, i] + gain * ((z[i] - state[2 + head, i]) - state[1, i])
+            state[1, i] = e
+            w[i] = state[0, i] + (e if band == 0.0 else _beyond(e, band))
     for j in range(3):
-        acc = (w[0] * r) * pinv[j, 0]
+        row = 3 + j * n
+        acc = (w[0] * r) * params[row]
         for k in range(1, n):
-            acc = acc + (w[k] * r) * pinv[j, k]
+            acc = acc + (w[k] * r) * params[row + k]
         q[j] = acc
     return True
 
 
 @jit
-def commit_one(u: np.ndarray, last: np.ndarray, ring: np.ndarray, head: int) -> bool:
+def commit_one(u: np.ndarray, state: np.ndarray, head: int) -> bool:
     """StateEstimator.commit for one robot whose state is set: ``u`` (n,) becomes the newest setpoint.
 
-    Writes it into ``last`` and into ring row ``head`` (the oldest, which the
-    next reading no longer reflects). Returns False, with nothing written, when
-    ``u`` is not finite; the caller moves ``head`` on otherwise.
+    Writes it into state row 0 and into the ring's row ``head`` (the oldest,
+    which the next reading no longer reflects). Returns False, with nothing
+    written, when ``u`` is not finite; the caller moves ``head`` on otherwise.
     """
     if not _all_finite(u):
         return False
     for i in range(u.shape[0]):
-        last[i] = u[i]
-        ring[head, i] = u[i]
+        state[0, i] = u[i]
+        state[2 + head, i] = u[i]
     return True

@@ -55,11 +55,9 @@ def assert_same_array(a: object, b: object, what: str) -> None:
 
 
 def assert_same_state(got: StateEstimator, ref: StateEstimator) -> None:
-    for name in ("_last", "_err", "_ring"):
-        g, r = getattr(got, name), getattr(ref, name)
-        assert (g is None) == (r is None), name
-        if g is not None:
-            assert_same_array(g, r, name)
+    assert (got._state is None) == (ref._state is None)
+    if got._state is not None:
+        assert_same_array(got._state, ref._state, "state")
     assert got._head == ref._head
 
 
@@ -122,9 +120,9 @@ def drive(spec, cfg: dict, seed: int, steps: int = 400) -> Counter:
             assert_same_array(qf, qr, "twist")
             assert_same_array(wf, wr, "wheel speeds")
             assert_same_state(fast, ref)
-            if ref._err is not None and ref.gain > 0:
+            if ref._state is not None and ref.gain > 0:
                 band = ref._band
-                e = np.abs(ref._err)
+                e = np.abs(ref._state[1])
                 seen["nan error"] += int(np.isnan(e).any())
                 seen["inside band"] += int((e <= band).any()) if band > 0 else 0
                 seen["outside band"] += int((e > band).any()) if band > 0 else 0
@@ -182,7 +180,7 @@ def test_batches_and_one_robot_in_turn(kiwi):
         assert_same_state(fast, ref)
     fast.commit(np.ones((4, 3))), ref.commit(np.ones((4, 3)))  # setpoints of another shape: the drives hold them
     assert_same_state(fast, ref)
-    assert ref._last.shape == (4, 3) and ref._ring.shape == (2, 4, 3)
+    assert ref._state.shape == (4, 4, 3)
 
 
 @pytest.mark.parametrize("shield", ["reserve", "none", "constant-datasheet"])
