@@ -152,6 +152,9 @@ class StateEstimator:
         pinv = np.asarray(spec.jacobian_pinv, dtype=float).ravel()
         self._params = np.concatenate([[self._gain, self._band, spec.wheel_radius], pinv])
         self._kernels: Any = None  # shields.estimator_numba, False for the reference (None: not chosen yet)
+        self._state: np.ndarray | None = None  # see _start
+        self._head = 0
+        self._one_state = False  # whether the state is one robot's, what the kernels take
         self.reset()
 
     @property
@@ -167,12 +170,24 @@ class StateEstimator:
                 zeros) [rad/s]. Without it the first reading stands in for them,
                 and its noise becomes part of the first plan.
         """
-        self._state: np.ndarray | None = None  # see _start
+        u, kernels, one = wheel_setpoints, self._kernels, self._one
+        # One robot's state kept and one robot's float64 setpoints: the kernel rewrites the state in place.
+        if (
+            kernels
+            and self._one_state
+            and type(u) is np.ndarray
+            and u.shape == one
+            and u.dtype is _F8
+            and kernels.start_one(u, self._state)
+        ):
+            self._head = 0
+            return
+        self._state = None
         self._head = 0
-        self._one_state = False  # whether the state is one robot's, what the kernels take
+        self._one_state = False
         if wheel_setpoints is not None:
             u = np.asarray(wheel_setpoints, dtype=float)
-            if u.shape[-1:] != self._one or not np.isfinite(u).all():
+            if u.shape[-1:] != one or not np.isfinite(u).all():
                 raise ValueError(f"wheel_setpoints must be finite with shape (..., {self.spec.n_wheels}); got {u!r}")
             self._start(u)
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["commit_one", "predict_one"]
+__all__ = ["commit_one", "predict_one", "start_one"]
 
 #: The compiler settings of the shields' kernels: cached, no GIL, numpy's float division, no fastmath.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -109,4 +109,20 @@ def commit_one(u: np.ndarray, state: np.ndarray, head: int) -> bool:
     for i in range(u.shape[0]):
         state[0, i] = u[i]
         state[2 + head, i] = u[i]
+    return True
+
+
+@jit
+def start_one(u: np.ndarray, state: np.ndarray) -> bool:
+    """StateEstimator._start for one robot, in place: the drives hold ``u`` (n,), so does every row in flight.
+
+    Returns False, with nothing written, when ``u`` is not finite (the caller refuses it).
+    """
+    if not _all_finite(u):
+        return False
+    for i in range(u.shape[0]):
+        state[0, i] = u[i]
+        state[1, i] = 0.0
+        for k in range(2, state.shape[0]):
+            state[k, i] = u[i]
     return True

@@ -95,7 +95,7 @@ def drive(spec, cfg: dict, seed: int, steps: int = 400) -> Counter:
     fast, ref = pair(spec, cfg)
     n, seen = spec.n_wheels, Counter()
     calls = Counter()
-    predict, commit = estimator_numba.predict_one, estimator_numba.commit_one
+    kernels = estimator_numba.predict_one, estimator_numba.commit_one, estimator_numba.start_one
 
     def counted(fn, key):
         def wrapper(*args):
@@ -105,7 +105,9 @@ def drive(spec, cfg: dict, seed: int, steps: int = 400) -> Counter:
 
         return wrapper
 
-    estimator_numba.predict_one, estimator_numba.commit_one = counted(predict, "predict"), counted(commit, "commit")
+    estimator_numba.predict_one = counted(kernels[0], "predict")
+    estimator_numba.commit_one = counted(kernels[1], "commit")
+    estimator_numba.start_one = counted(kernels[2], "start")
     try:
         u = np.zeros(n)
         for _ in range(steps):
@@ -114,6 +116,12 @@ def drive(spec, cfg: dict, seed: int, steps: int = 400) -> Counter:
                 start = None if rng.integers(2) else rng.normal(size=n)
                 fast.reset(start), ref.reset(start)
                 seen["reset"] += 1
+            elif roll == 1:  # a non-finite start is refused, and the state forgotten, on either path
+                start = np.full(n, np.nan)
+                for e in (fast, ref):
+                    with pytest.raises(ValueError, match="wheel_setpoints must be finite"):
+                        e.reset(start)
+                seen["bad reset"] += 1
             kind = int(rng.integers(0, 16))
             z = _vector(rng, np.asarray(u, dtype=float), kind if kind < 7 else 0)
             (qf, wf), (qr, wr) = fast.predict(z), ref.predict(z)
@@ -133,7 +141,7 @@ def drive(spec, cfg: dict, seed: int, steps: int = 400) -> Counter:
             if not np.isfinite(np.asarray(u, dtype=float)).all():
                 u = np.zeros(n)
     finally:
-        estimator_numba.predict_one, estimator_numba.commit_one = predict, commit
+        estimator_numba.predict_one, estimator_numba.commit_one, estimator_numba.start_one = kernels
     seen.update({f"{k}:{ok}": v for (k, ok), v in calls.items()})
     return seen
 
@@ -143,7 +151,7 @@ def drive(spec, cfg: dict, seed: int, steps: int = 400) -> Counter:
 def test_kernels_are_the_numpy_estimator(spec, cfg):
     seen = drive(spec, cfg, seed=10 * SPECS.index(spec) + CONFIGS.index(cfg))
     # The kernels ran, and also turned down a non-finite reading and a non-finite setpoint.
-    for key in ("predict:True", "predict:False", "commit:True", "commit:False", "reset"):
+    for key in ("predict:True", "predict:False", "commit:True", "commit:False", "start:True", "reset", "bad reset"):
         assert seen[key] > 0, (key, seen)
 
 
