@@ -8,7 +8,7 @@ fresh pipeline per shield and feedback mode (``open_loop``, the env's
 default, and ``estimator`` with one period of delay), resetting it where the
 env reset: µs per ``pipeline.filter``, µs per ``core.filter`` on the very
 states the pipeline handed its core, their difference (the glue), and µs per
-``pipeline.reset``. Part two steps the env per shield: steps/s, resets, and
+``pipeline.reset`` (2,000 in a row). Part two steps the env per shield: steps/s, resets, and
 the shares of the time spent in ``env.reset`` and in the pipeline.
 
 CPU time of this process on one pinned core (as ``kiwi perf``), medians of
@@ -59,9 +59,9 @@ def record(robot: str, steps: int, seed: int) -> list[list[_Step]]:
     return [e for e in episodes if e]
 
 
-def replay(pipe: Any, episodes: list[list[_Step]], dt: float, spy: list[_Step] | None = None) -> tuple[float, float]:
-    """(s in filter, s in reset) for one pass of the pipeline over the episodes."""
-    t_filter = t_reset = 0.0
+def replay(pipe: Any, episodes: list[list[_Step]], dt: float, spy: list[_Step] | None = None) -> float:
+    """Seconds in ``pipe.filter`` for one pass over the episodes (reset, untimed, where the env reset)."""
+    total = 0.0
     zeros = np.zeros(pipe.spec.n_wheels)
     if spy is not None:
         inner = pipe.core.filter
@@ -72,16 +72,26 @@ def replay(pipe: Any, episodes: list[list[_Step]], dt: float, spy: list[_Step] |
 
         pipe.core.filter = core_spy
     for ep in episodes:
-        t0 = clock()
         pipe.reset(zeros)
-        t1 = clock()
+        t0 = clock()
         for q, w, c in ep:
             pipe.filter(q, w, c, dt)
-        t_reset += t1 - t0
-        t_filter += clock() - t1
+        total += clock() - t0
     if spy is not None:
         del pipe.core.filter
-    return t_filter, t_reset
+    return total
+
+
+def reset_us(pipe: Any, calls: int, reps: int) -> float:
+    """Median µs per ``pipe.reset(zeros)`` (what the env calls at every episode start)."""
+    zeros = np.zeros(pipe.spec.n_wheels)
+    runs = []
+    for _ in range(reps):
+        t0 = clock()
+        for _ in range(calls):
+            pipe.reset(zeros)
+        runs.append(clock() - t0)
+    return median(runs) / calls * 1e6
 
 
 def glue_rows(robot: str, episodes: list[list[_Step]], reps: int, dt: float) -> None:
@@ -95,15 +105,15 @@ def glue_rows(robot: str, episodes: list[list[_Step]], reps: int, dt: float) -> 
             seen: list[_Step] = []
             replay(pipe, episodes, dt, seen)  # also loads compiled code
             runs = [replay(pipe, episodes, dt) for _ in range(reps)]
-            core = pipe.core
+            core: Any = pipe.core  # make_pipeline may also return a StopGuard, typed without .core
             core_runs = []
             for _ in range(reps):
                 t0 = clock()
                 for q, w, c in seen[:calls]:
                     core.filter(q, w, c, dt)
                 core_runs.append(clock() - t0)
-            f_us = median([r[0] for r in runs]) / calls * 1e6
-            r_us = median([r[1] for r in runs]) / len(episodes) * 1e6
+            f_us = median(runs) / calls * 1e6
+            r_us = reset_us(pipe, 2000, reps)
             c_us = median(core_runs) / calls * 1e6
             print(f"{shield:20s} {mode:18s} {f_us:9.2f} {c_us:9.2f} {f_us - c_us:9.2f} {r_us:9.2f}")
 
