@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["commit_one", "predict_one", "start_one"]
+__all__ = ["accel_one", "commit_one", "jerk_one", "predict_one", "start_one"]
 
 #: The compiler settings of the shields' kernels: cached, no GIL, numpy's float division, no fastmath.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -126,3 +126,31 @@ def start_one(u: np.ndarray, state: np.ndarray) -> bool:
         for k in range(2, state.shape[0]):
             state[k, i] = u[i]
     return True
+
+
+@jit
+def jerk_one(
+    q: np.ndarray, c: np.ndarray, lam: float, accel: np.ndarray, limit: np.ndarray, dt: float, out: np.ndarray
+) -> bool:
+    """EstimatedShield._jerk_limited for one robot: command ``c`` moved within ``limit`` T of ``accel``, into ``out``.
+
+    ``lam`` is λ(c). Returns False, with nothing written, when ``q`` or ``c``
+    is not finite (the command then goes on as it is).
+    """
+    if not (_all_finite(q) and _all_finite(c)):
+        return False
+    f = 1.0 if lam > 1.0 else lam  # np.minimum(1.0, λ): NaN kept, the second operand on a tie
+    for i in range(3):
+        x = (c[i] * f - q[i]) / dt - accel[i]
+        lo, hi = -limit[i] * dt, limit[i] * dt
+        v = x if x > lo or x != x else lo  # np.clip = minimum(maximum(x, lo), hi), NaN kept
+        s = v if v < hi or v != v else hi
+        out[i] = q[i] + dt * (accel[i] + s)
+    return True
+
+
+@jit
+def accel_one(twist: np.ndarray, q: np.ndarray, dt: float, accel: np.ndarray) -> None:
+    """The acceleration the shield applied, (twist − q) / T, into ``accel`` (3,)."""
+    for i in range(3):
+        accel[i] = (twist[i] - q[i]) / dt

@@ -9,6 +9,8 @@ records the setpoints the core sent. It holds state, so it has ``reset()``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -17,9 +19,17 @@ from kiwi_model.config import ConfigError
 from kiwi_model.spec import RobotSpec
 from shields.base import Shield, ShieldResult
 from shields.estimator import EstimatorConfig, StateEstimator
-from shields.reserve import velocity_reserve
+from shields.numba_dispatch import compiled_kernels
+from shields.reserve import reserve_functions, velocity_reserve
 
 __all__ = ["EstimatedShield"]
+
+_F8 = np.dtype(np.float64)
+
+
+def _is_vec3(x: object) -> bool:
+    """Whether ``x`` is one robot's float64 twist, what the kernels take."""
+    return type(x) is np.ndarray and x.shape == (3,) and x.dtype is _F8
 
 
 class EstimatedShield:
@@ -45,6 +55,9 @@ class EstimatedShield:
         # Clean encoders, no delay, no jerk limit: the prediction is the reading itself (skip the float round trip).
         cfg = self.estimator.config
         self._passthrough = self.estimator.gain == 1.0 and cfg.command_delay == 0 and max_jerk is None
+        # The jerk limit's compiled kernels and λ for one robot (chosen at the first limited step; None: not yet).
+        self._kernels: Any = None
+        self._lam: Callable[[np.ndarray], float] | None = None
 
     def __repr__(self) -> str:
         return f"EstimatedShield({self.core!r}, {self.estimator.config})"
@@ -75,13 +88,43 @@ class EstimatedShield:
             return self.core.filter(twist, wheel_speeds, command, dt)
         z = mechanics.wheel_speeds(self.spec, np.asarray(twist, dtype=float)) if wheel_speeds is None else wheel_speeds
         q, w = self.estimator.predict(z)
-        if self._jerk is not None and np.isfinite(q).all():
-            command = self._jerk_limited(q, np.asarray(command, dtype=float), dt)
+        if self._jerk is not None:
+            command = self._limit_jerk(q, command, dt)
         result = self.core.filter(q, w, command, dt)
         self.estimator.commit(result.wheel_setpoints)
         if self._jerk is not None:
-            self._accel = (result.twist - q) / dt
+            self._remember_accel(result.twist, q, dt)
         return result
+
+    def _limit_jerk(self, q: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:
+        """:meth:`_jerk_limited` where ``q`` is finite, else the command as it is (one robot's twists compiled)."""
+        kernels = self._kernels
+        if kernels is None:
+            kernels = self._choose_kernels()
+        c = command
+        if kernels and _is_vec3(q) and _is_vec3(c) and self._accel.shape == (3,) and self._lam is not None:
+            out = np.empty(3)
+            return out if kernels.jerk_one(q, c, self._lam(c), self._accel, self._jerk, dt, out) else c
+        if np.isfinite(q).all():
+            return self._jerk_limited(q, np.asarray(command, dtype=float), dt)
+        return command
+
+    def _remember_accel(self, twist: np.ndarray, q: np.ndarray, dt: float) -> None:
+        """The acceleration applied this period, (q_next − q) / T, which bounds the next one's change."""
+        if self._kernels and _is_vec3(twist) and _is_vec3(q) and self._accel.shape == (3,):
+            self._kernels.accel_one(twist, q, dt, self._accel)  # in place: _accel is this object's own
+        else:
+            self._accel = (twist - q) / dt
+
+    def _choose_kernels(self) -> Any:
+        """shields.estimator_numba and the compiled λ, or False for the reference (``KIWI_KERNELS``, no numba)."""
+        if compiled_kernels():
+            from shields import estimator_numba
+
+            self._kernels, self._lam = estimator_numba, reserve_functions(self.spec)[0]
+        else:
+            self._kernels = False
+        return self._kernels
 
     def _jerk_limited(self, q: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:
         """The command moved so its acceleration differs from the last one by at most ``max_jerk`` T per axis."""

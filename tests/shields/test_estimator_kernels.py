@@ -213,6 +213,47 @@ def test_the_pipeline_gives_the_same_results_on_either_path(kiwi_tall, shield, m
         assert got.report == ref.report
 
 
+def _jerk_stream(n: int, seed: int, steps: int = 300) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+    """(reading, command, reset first) per step: mostly plain, some non-finite, some resets."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(steps):
+        z = rng.normal(size=n) * rng.choice([0.3, 3.0, 20.0])
+        c = rng.uniform(-1.5, 1.5, 3) * rng.choice([0.1, 1.0, 3.0])
+        if k % 37 == 5:
+            c[k % 3] = np.nan  # the core stops; the limit lets it through
+        if k % 41 == 7:
+            z[0] = np.inf  # a reading the estimator passes through
+        out.append((z, c, k % 53 == 9))
+    return out
+
+
+@pytest.mark.parametrize("spec", SPECS[:5], ids=IDS[:5])
+@pytest.mark.parametrize("max_jerk", [2.0, 40.0])
+def test_the_jerk_limit_gives_the_same_floats_on_either_path(spec, max_jerk, monkeypatch):
+    stream = _jerk_stream(spec.n_wheels, int(max_jerk))
+    runs = {}
+    for kernels in ("numba", "reference"):
+        monkeypatch.setenv("KIWI_KERNELS", kernels)
+        pipe = make_pipeline("reserve", spec, feedback="estimator", encoder_noise=0.2, max_jerk=max_jerk)
+        pipe.reset(np.zeros(spec.n_wheels))
+        steps = []
+        for z, c, reset in stream:
+            if reset:
+                pipe.reset(np.zeros(spec.n_wheels))
+            res = pipe.filter(np.zeros(3), z.copy(), c.copy(), 0.02)
+            steps.append((res, pipe._accel.copy()))
+        assert pipe._kernels is (estimator_numba if kernels == "numba" else False)
+        runs[kernels] = steps
+    seen = Counter()
+    for (fast, a_fast), (ref, a_ref) in zip(runs["numba"], runs["reference"], strict=True):
+        assert_same_array(fast.twist, ref.twist, "twist")
+        assert_same_array(fast.wheel_setpoints, ref.wheel_setpoints, "wheel setpoints")
+        assert_same_array(a_fast, a_ref, "applied acceleration")
+        seen["nan" if np.isnan(a_ref).any() else "limited" if fast.report.intervened else "free"] += 1
+    assert seen["limited"] > 0 and seen["free"] > 0, seen
+
+
 def test_without_numba_the_estimator_runs_its_reference_with_one_warning(kiwi_tall, monkeypatch):
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba now raises ImportError
     monkeypatch.setattr(numba_dispatch, "_numba", None)
