@@ -1,23 +1,27 @@
-"""Compiled kernels (numba) of the state estimator's step for one robot.
+"""Compiled kernels (numba) of the state estimator's step and the pipeline's jerk limit, for one robot.
 
-The specification is :class:`shields.estimator.StateEstimator`'s numpy code
-(``_predict_reference`` and ``_commit_reference``, any leading axes): the
-kernels here run its floats in its order, wheel by wheel, so the prediction
-and the state they leave behind agree bit for bit
-(``tests/shields/test_estimator_kernels.py``). Where numpy has a rule of its
-own the kernels follow it: ``np.sign`` gives +0.0 for either zero and NaN
-for NaN; ``np.maximum(x, 0.0)`` keeps a NaN and returns its second operand
-(+0.0) on a tie; the twist of the wheel speeds is
+The specification is the numpy code they stand in for (any leading axes):
+:class:`shields.estimator.StateEstimator`'s ``_predict_reference``,
+``_commit_reference`` and ``_start``, and
+:class:`shields.pipeline.EstimatedShield`'s ``_jerk_limited`` and its
+applied acceleration. The kernels run its floats in its order, wheel by
+wheel (axis by axis), so the predictions, the limited commands and the state
+they leave behind agree bit for bit (``tests/shields/test_estimator_kernels.py``).
+Where numpy has a rule of its own the kernels follow it: ``np.sign`` gives
++0.0 for either zero and NaN for NaN; ``np.maximum`` and ``np.minimum`` keep
+a NaN and return their second operand on a tie; ``np.clip`` is
+``minimum(maximum(x, lo), hi)``; the twist of the wheel speeds is
 :func:`kiwi_model.mechanics.twist_from_wheel_speeds` (the speeds times r
 first, then the pseudo-inverse's columns added left to right, as
 :func:`kiwi_model.mechanics.matvec` does).
 
-The kernels update the estimator's arrays in place (its tracking error, its
-last setpoints and the ring of setpoints in flight), which no one else
-holds. They compile nothing of :mod:`shields.sigma_numba`, so their cache
-depends on this file alone. This module imports numba: the estimator
-imports it on first use when :func:`shields.numba_dispatch.compiled_kernels`
-allows it.
+The kernels update the estimator's state array (its last setpoints, tracking
+error and setpoints in flight) and the pipeline's last acceleration in
+place; no one else holds them. They compile nothing of
+:mod:`shields.sigma_numba` (the jerk limit takes λ as an argument, from
+:func:`shields.reserve.reserve_functions`), so their cache depends on this
+file alone. This module imports numba: the estimator and the pipeline import
+it on first use when :func:`shields.numba_dispatch.compiled_kernels` allows it.
 """
 
 from __future__ import annotations
