@@ -3,7 +3,8 @@
 One process run measures and prints a table (and writes ``DIR/perf.json``):
 
 * env steps/s of ``KiwiDrive-v0`` with every shield (and each against the
-  reserve shield's) and of ``KiwiDriveObstacles-v0`` (reserve), random
+  reserve shield's) and of ``KiwiDriveObstacles-v0`` (reserve, and its
+  default ``reserve+stop``), random
   actions (sampled before the clock starts), resets included, median of the
   repeats;
 * the same for Gymnasium's ``CartPole-v1`` (a floor: almost no physics) and

@@ -43,7 +43,10 @@ def env_rate(env_id: str, steps: int, repeats: int, seed: int = 0, **make_kw: An
 
 
 def env_rows(cfg: PerfConfig) -> list[Row]:
-    """Steps/s of KiwiDrive-v0 with each shield (and its ratio to the reserve's), KiwiDriveObstacles-v0, CartPole-v1."""
+    """Steps/s of KiwiDrive-v0 with each shield (and its ratio to the reserve's), KiwiDriveObstacles-v0, CartPole-v1.
+
+    KiwiDriveObstacles-v0 runs twice: with the reserve shield and with its default, reserve+stop.
+    """
     rows, rates = [], {}
     for shield in SHIELDS:
         rates[shield] = rate = env_rate(
@@ -68,10 +71,10 @@ def env_rows(cfg: PerfConfig) -> list[Row]:
                 "" if goal else "the QP peer: an OSQP solve every step",
             )
         )
-    rate = env_rate("KiwiDriveObstacles-v0", cfg.env_steps, cfg.repeats, cfg.seed, robot=cfg.robot)
-    rows.append(
-        Row("env.KiwiDriveObstacles-v0.reserve", "env", "KiwiDriveObstacles-v0, shield reserve", rate, "steps/s")
-    )
+    for shield, note in (("reserve", ""), ("reserve+stop", "the env's default shield: the stop guard in front")):
+        rate = env_rate("KiwiDriveObstacles-v0", cfg.env_steps, cfg.repeats, cfg.seed, robot=cfg.robot, shield=shield)
+        key, what = f"env.KiwiDriveObstacles-v0.{shield}", f"KiwiDriveObstacles-v0, shield {shield}"
+        rows.append(Row(key, "env", what, rate, "steps/s", note=note))
     rate = env_rate("CartPole-v1", cfg.env_steps, cfg.repeats, cfg.seed)
     rows.append(Row("env.CartPole-v1", "floor", "CartPole-v1 (Gymnasium, no physics engine)", rate, "steps/s"))
     return rows

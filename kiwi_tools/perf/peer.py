@@ -50,19 +50,30 @@ def peer_rate(peer_python: str | Path | None, steps: int, repeats: int, seed: in
     return float(doc["rate"]), f"{versions}, Python {doc['python']}"
 
 
-#: KiwiDrive-v0 (reserve) and KiwiDriveObstacles-v0 (reserve) against PushT-v0, steps/s ratios.
+#: KiwiDrive-v0 (reserve) and KiwiDriveObstacles-v0 (reserve, reserve+stop) against PushT-v0, steps/s ratios.
 PEER_GOAL, OBSTACLES_PEER_GOAL = 6.0, 4.0
 
 
 def peer_rows(
-    cfg: PerfConfig, peer_python: str | Path | None, ours: float | None, obstacles: float | None = None
+    cfg: PerfConfig,
+    peer_python: str | Path | None,
+    ours: float | None,
+    obstacles: float | None = None,
+    obstacles_default: float | None = None,
 ) -> list[Row]:
-    """The peer's steps/s and the ratios of our reserve envs (open arena, obstacles) to it."""
+    """The peer's steps/s and the ratios of our envs to it (open arena with reserve; obstacles with reserve and
+    with the env's default reserve+stop)."""
     rate, note = peer_rate(peer_python, cfg.env_steps, cfg.repeats, cfg.seed)
     rows = [Row("peer.PushT-v0", "peer", "PushT-v0 (gym-pusht, pymunk, state obs)", rate, "steps/s", note=note)]
     for key, what, value, goal in (
         ("ratio.env_vs_peer", "KiwiDrive-v0 (reserve) / PushT-v0", ours, PEER_GOAL),
         ("ratio.obstacles_vs_peer", "KiwiDriveObstacles-v0 (reserve) / PushT-v0", obstacles, OBSTACLES_PEER_GOAL),
+        (
+            "ratio.obstacles_default_vs_peer",
+            "KiwiDriveObstacles-v0 (reserve+stop, its default) / PushT-v0",
+            obstacles_default,
+            OBSTACLES_PEER_GOAL,
+        ),
     ):
         ratio = value / rate if (rate and value is not None) else None
         note = "" if ratio is not None else (PEER_MISSING if not rate else "the env was not measured")

@@ -48,7 +48,11 @@ def _sections(cfg: PerfConfig, peer_python: str | Path | None, res: PerfResult) 
     return {
         "envs": lambda: env_rows(cfg),
         "peer": lambda: peer_rows(
-            cfg, peer_python, _value(res, "env.KiwiDrive-v0.reserve"), _value(res, "env.KiwiDriveObstacles-v0.reserve")
+            cfg,
+            peer_python,
+            _value(res, "env.KiwiDrive-v0.reserve"),
+            _value(res, "env.KiwiDriveObstacles-v0.reserve"),
+            _value(res, "env.KiwiDriveObstacles-v0.reserve+stop"),
         ),
         "shields": lambda: shield_rows(cfg),
         "qp": lambda: qp_rows(cfg, _value(res, "shield.reserve.1")),

@@ -44,10 +44,12 @@ def test_every_measurement_is_a_row(tiny_result):
     expected += [f"ratio.KiwiDrive-v0.{s}_vs_reserve" for s in perf.SHIELDS[1:]]
     expected += [
         "env.KiwiDriveObstacles-v0.reserve",
+        "env.KiwiDriveObstacles-v0.reserve+stop",
         "env.CartPole-v1",
         "peer.PushT-v0",
         "ratio.env_vs_peer",
         "ratio.obstacles_vs_peer",
+        "ratio.obstacles_default_vs_peer",
         "shield.acceleration_reserve.1",
         "shield.reserve.1",
         "shield.reserve.1.random",
@@ -89,6 +91,7 @@ def test_goals_stand_beside_the_figures(tiny_result):
         "env.KiwiDrive-v0.reserve": "≥ 25,000",
         "ratio.env_vs_peer": "≥ 6",
         "ratio.obstacles_vs_peer": "≥ 4",
+        "ratio.obstacles_default_vs_peer": "≥ 4",
         "ratio.KiwiDrive-v0.none_vs_reserve": "≥ 0.9",
         "shield.reserve.1": "≤ 5",
         "ratio.qp_vs_reserve": "≥ 50",
