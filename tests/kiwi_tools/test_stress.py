@@ -8,9 +8,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
+from kiwi_env.sim import SimConfig, drive_gain_scale
 from kiwi_model import ConfigError, RobotSpec, load_robot
+from kiwi_model.generate import random_robots
 from kiwi_tools.cli import main
 from kiwi_tools.stress import (
     RolloutTask,
@@ -21,6 +25,7 @@ from kiwi_tools.stress import (
     run_stress,
     write_outputs,
 )
+from kiwi_tools.stress.config import SENSING_FAULTS
 from kiwi_tools.stress.results import with_speed_ratios
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -158,10 +163,10 @@ def test_cli_small_run_writes_its_outputs(tmp_path, capsys):
 PROMISE = StressConfig(
     robots=("kiwi", "kiwi_tall", "omni4"), generated=3, shields=("reserve", "constant-safe"), steps=400, workers=2
 )
-OVER_ACTUATED = (
-    "over-actuated (6 wheels, mu_k = mu_s, one wheel carries 5 % of the weight): its independent PI drives carry "
-    "internal forces the model's minimum-norm distribution does not, and the light wheel slides; a known miss "
-    "(measured with `kiwi stress` in docs/reliability.md)"
+ROLLER_DRAG = (
+    "6 kg on 6 wheels, mu_s = mu_k = 0.39, one wheel carries 5 % of the weight: the roller drag the model ignores "
+    "takes ~20 % of that wheel's grip at the speeds it slides at (benchmarks/slip_budget.py), beyond the 20 % "
+    'k_mu keeps; a known miss (docs/model.md, "Shield margins")'
 )
 
 
@@ -177,7 +182,7 @@ def promise():
         "kiwi",
         "kiwi_tall",
         "omni4",
-        pytest.param("rand-0-0", marks=pytest.mark.xfail(strict=True, reason=OVER_ACTUATED)),
+        pytest.param("rand-0-0", marks=pytest.mark.xfail(strict=True, reason=ROLLER_DRAG)),
         "rand-0-1",
         "rand-0-2",
     ],
@@ -194,3 +199,47 @@ def test_reserve_keeps_its_promise_under_aggressive_commands(promise, robot):
             r.switch_every == 15
         ):  # faster than the box that never slides (switching every step: see docs/reliability.md)
             assert r.speed_ratio is not None and r.speed_ratio >= 1.05, where
+
+
+def _free_sliding_steps(spec: RobotSpec, position: int, switch: int, sensing: str, steps: int, **sim: float) -> int:
+    """Steps sliding away from a collision in the PROMISE rollout of ``spec`` (simulator settings ``sim``)."""
+    gain = drive_gain_scale(spec)
+    env = gym.make(
+        "KiwiDrive-v0",
+        robot=spec,
+        shield="reserve",
+        faults=SENSING_FAULTS[sensing],
+        speed_kp=SimConfig.speed_kp * gain,
+        speed_ki=SimConfig.speed_ki * gain,
+        time_limit=1e9,
+        max_episode_steps=steps + 1,
+        **sim,
+    )
+    actions, reset = np.random.SeedSequence([PROMISE.seed, position]).spawn(2)  # as kiwi stress seeds them
+    rng = np.random.default_rng(actions)
+    env.reset(seed=int(reset.generate_state(1)[0]))
+    free, action = 0, np.zeros(3)
+    for k in range(steps):
+        if k % switch == 0:
+            action = rng.integers(0, 2, size=3) * 2.0 - 1.0
+        _, _, terminated, truncated, info = env.step(action)
+        free += bool(info["slipping"].any()) and not info["collided"]
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    return free
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sensing", ["clean", "noisy"])
+def test_rand_0_0_misses_the_promise_only_through_the_roller_drag(sensing):
+    spec = random_robots(0, 1)[0]
+    position = len(PROMISE.robots)  # the first generated robot, after the presets
+    drag = _free_sliding_steps(spec, position, 15, sensing, PROMISE.steps)
+    task = RolloutTask(
+        0, position, spec, "reserve", 15, sensing, PROMISE.steps, PROMISE.seed, {}, drive_gain_scale(spec)
+    )
+    assert drag == run_rollout(task).sliding_free_steps  # the helper drives the rollout kiwi stress drives
+    frictionless = _free_sliding_steps(spec, position, 15, sensing, PROMISE.steps, roller_damping=0.0)
+    assert drag > 0.005 * PROMISE.steps  # the miss the xfail above records ...
+    assert frictionless == 0  # ... is gone with rollers that roll freely, as the model assumes
