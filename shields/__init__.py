@@ -12,6 +12,7 @@ checks a name (and reads a ``nav2:`` file) without building the shield.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -79,16 +80,19 @@ def _reserve(spec: RobotSpec, **params: Any) -> Shield:
     if margins is None and not params:
         return _reserve_shield(spec, None, steps)  # the shield's default margins
     if margins is None or isinstance(margins, dict):
-        default = shield_margins(spec)
-        base = {"k_mu": default.k_mu, "k_n": default.k_n, "k_tau": default.k_tau}
+        base = dataclasses.asdict(shield_margins(spec))
         margins = build(Margins, {**base, **(margins or {}), **params}, "make_shield('reserve')")
     elif not isinstance(margins, Margins):  # it would fail only at the first step, as an AttributeError
         raise ConfigError(
-            "make_shield('reserve')", "margins", f"expected a mapping of k_mu, k_n, k_tau or a Margins, got {margins!r}"
+            "make_shield('reserve')",
+            "margins",
+            f"expected a mapping of k_mu, k_n, k_tau, roller_damping or a Margins, got {margins!r}",
         )
     elif params:
         raise ConfigError(
-            "make_shield('reserve')", next(iter(params)), "give margins either as Margins or as k_mu/k_n/k_tau"
+            "make_shield('reserve')",
+            next(iter(params)),
+            "give margins either as Margins or as k_mu/k_n/k_tau/roller_damping",
         )
     return _reserve_shield(spec, margins, steps)
 
@@ -252,8 +256,9 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
             ``velocity_smoother`` limits as a :class:`ConstantLimitShield`, see :mod:`shields.nav2`),
             each with an optional ``+stop`` or ``+stop-const``.
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
-        **params: shield parameters (``k_mu``, ``k_n``, ``k_tau`` or ``margins`` for
-            ``reserve``, each defaulting to :func:`shield_margins` of the spec;
+        **params: shield parameters (``k_mu``, ``k_n``, ``k_tau``, ``roller_damping``
+            [N s/m] or ``margins`` for ``reserve``, each defaulting to
+            :func:`shield_margins` of the spec;
             ``scale_velocities`` for the constant ones).
 
     Returns:

@@ -41,7 +41,7 @@ from shields.sigma_numba import (
 __all__ = ["box_batch", "box_one", "none_batch", "none_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "d561fd0c2484cf9b013e63dfba28f6e7f716b9252fe9b477ab3ed86d446fe884"
+SIGMA_NUMBA_SHA256 = "e6e08077443bcd8938f293861f212723255a756dfb914783ec1a3b8917429d9a"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/constant_numba.py")
 
 _BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_speed")

@@ -1,13 +1,15 @@
 """The constraint rows behind σ: every limit of MODEL.md as g0 + t g1 <= 0, and the shield's margins.
 
 Rows are [tipover, slip+, slip−, τ_hi, τ_lo] for wheels 0..n−1 in turn; the
-velocity-dependent part g0 is affine in the CoG's velocity acceleration a0
-and the torque envelope, the acceleration part g1 is linear in ξ. Built once
-per (spec, margins) and cached on the spec.
+velocity-dependent part g0 is affine in the CoG's velocity acceleration a0,
+linear in the twist (the traction that balances the rollers' drag) and holds
+the torque envelope; the acceleration part g1 is linear in ξ. Built once per
+(spec, margins) and cached on the spec.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,10 +24,13 @@ __all__ = [
     "GRIP_RECOVERY",
     "LOAD_FLOOR",
     "RECOVERY_MODES",
+    "ROLLER_DAMPING",
     "TORQUE_HEADROOM",
     "Margins",
     "constraint_labels",
     "constraint_values",
+    "roller_drag_accel",
+    "roller_drag_share",
     "shield_margins",
     "tight_scales",
 ]
@@ -42,16 +47,26 @@ class Margins:
         k_n: require N_i >= (1 − k_n) N_i,static instead of N_i >= 0 (0 <= k_n <= 1): a floor
             at a fraction of each wheel's static load (m g / n each for a centred CoG).
         k_tau: scale the motor envelope by k_tau (0 < k_tau <= 1).
+        roller_damping: the viscous resistance c across each wheel's roller axis the
+            shield plans with [N s/m] (>= 0): the slip and torque rows carry the
+            traction that balances it (:func:`roller_drag_share`). 0 is MODEL.md's
+            freely rolling rollers.
     """
 
     k_mu: float = 1.0
     k_n: float = 1.0
     k_tau: float = 1.0
+    roller_damping: float = 0.0  # [N s/m]
 
     def __post_init__(self) -> None:
         require(0 < self.k_mu <= 1, "k_mu", f"must be in (0, 1], got {self.k_mu}")
         require(0 <= self.k_n <= 1, "k_n", f"must be in [0, 1], got {self.k_n}")
         require(0 < self.k_tau <= 1, "k_tau", f"must be in (0, 1], got {self.k_tau}")
+        require(
+            math.isfinite(self.roller_damping) and self.roller_damping >= 0,
+            "roller_damping",
+            f"must be a finite number >= 0 N s/m, got {self.roller_damping}",
+        )
 
 
 _NOMINAL = Margins()
@@ -64,6 +79,9 @@ GRIP_CAP = 0.8
 LOAD_FLOOR = 0.3
 #: Torque headroom left to the speed controllers' tracking error.
 TORQUE_HEADROOM = 0.05
+#: The rollers' viscous resistance the shield plans with by default [N s/m]: the nominal robot's,
+#: and the simulator's default (``SimConfig.roller_damping``). Set a robot's own with ``roller_damping``.
+ROLLER_DAMPING = 0.5
 
 
 def shield_margins(spec: RobotSpec) -> Margins:
@@ -80,11 +98,61 @@ def shield_margins(spec: RobotSpec) -> Margins:
       load, so the drives' transients and load-transfer lag never lift a wheel.
     * k_tau = 0.95: 5 % of the motor envelope is left to the speed controller,
       which needs torque beyond the plan to correct its tracking error.
+    * roller_damping = 0.5 N s/m (:data:`ROLLER_DAMPING`): the rollers'
+      resistance across their axes, which the drives must balance on top of
+      the model's forces, whatever each wheel's load; the nominal robot's, and
+      the simulator's default. A robot with other rollers sets its own through
+      the shield parameter ``roller_damping`` (0: rollers that roll freely).
 
     MODEL.md's λ and σ keep the exact boundary (``Margins()``); these are the shield's.
     """
     ratio = spec.ground.mu_kinetic / spec.ground.mu_static
-    return Margins(k_mu=min(GRIP_CAP, GRIP_RECOVERY * ratio), k_n=1.0 - LOAD_FLOOR, k_tau=1.0 - TORQUE_HEADROOM)
+    return Margins(
+        k_mu=min(GRIP_CAP, GRIP_RECOVERY * ratio),
+        k_n=1.0 - LOAD_FLOOR,
+        k_tau=1.0 - TORQUE_HEADROOM,
+        roller_damping=ROLLER_DAMPING,
+    )
+
+
+def roller_drag_share(spec: RobotSpec, damping: float) -> np.ndarray:
+    """The traction each wheel adds to balance the rollers' drag at twist q: F_drag = D q [N], D of shape (n, 3).
+
+    Each roller resists with −c v⊥,i e_i at its contact point, e_i = ẑ × d_i
+    the roller axis and v⊥,i = B_i (v_G, ω) its ground speed across it, with
+    B_i = (e_i, (p_i − c) × e_i) and (v_G, ω) = S q the CoG's velocity. The
+    drag's wrench on the chassis is −c Bᵀ B S q, so the traction forces that
+    give the planned m a and I_z α besides it are A⁺ (m a, I_z α) + D q with
+    D = A⁺ c Bᵀ B S (A⁺ the minimum-norm solver, as for the model's forces).
+    The normal loads do not change: the drag acts at the floor, as the
+    traction does, and the load transfer follows the chassis' acceleration.
+    """
+    return spec.force_pinv @ -_drag_wrench(spec, damping)
+
+
+def roller_drag_accel(spec: RobotSpec, damping: float) -> np.ndarray:
+    """The body acceleration the rollers' drag alone gives the chassis at twist q, besides −a0(q): K q, K (3, 3).
+
+    With no traction the chassis feels only the drag's wrench W = −c Bᵀ B S q
+    (see :func:`roller_drag_share`): a = W_xy / m and α = W_z / I_z at the
+    CoG, so ξ = (a + α (c_y, −c_x), α) − (a0(q), 0) (MODEL.md's a = a0 + S ξ).
+    """
+    w = _drag_wrench(spec, damping)
+    cx, cy = spec.cog
+    m, i_z = spec.mass, spec.yaw_inertia
+    t = np.array([[1.0 / m, 0.0, cy / i_z], [0.0, 1.0 / m, -cx / i_z], [0.0, 0.0, 1.0 / i_z]])
+    return t @ w
+
+
+def _drag_wrench(spec: RobotSpec, damping: float) -> np.ndarray:
+    """The rollers' drag on the chassis, (force in B, moment about the CoG) = M q with M = −c Bᵀ B S, (3, 3)."""
+    rel = spec.positions - np.asarray(spec.cog)
+    d = spec.directions
+    e = np.column_stack([-d[:, 1], d[:, 0]])  # ẑ × d_i: the roller axis
+    b = np.column_stack([e[:, 0], e[:, 1], rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]])
+    cx, cy = spec.cog
+    s = np.array([[1.0, 0.0, -cy], [0.0, 1.0, cx], [0.0, 0.0, 1.0]])  # the twist at O to the CoG's velocity
+    return -damping * (b.T @ b) @ s
 
 
 #: How the shield leaves a state that violates a limit at zero acceleration (see ReserveShield).
@@ -103,6 +171,7 @@ class _Table:
 
     g0_a0: np.ndarray  # (5n, 2): dependence of g0 on the velocity acceleration a0
     g0_const: np.ndarray  # (5n,)
+    g0_q: np.ndarray  # (5n, 3): dependence of g0 on the twist (the roller drag's traction)
     g1_xi: np.ndarray  # (5n, 3)
     kind: np.ndarray  # (5n,) binding code
     wheel: np.ndarray  # (5n,) wheel index
@@ -144,9 +213,19 @@ def _table(spec: RobotSpec, margins: Margins) -> _Table:
     # Ties (a lifting wheel is also at its slip limit, μ·0) name the more severe
     # constraint: a relative nudge that only orders near-equal rows.
     tie_break = 1.0 + 1e-9 * np.repeat([0.0, 1.0, 1.0, 2.0, 2.0], n)
-    table = _Table(g0_a0, g0_const, g1_xi, kind, wheel, tie_break)
+    drag = roller_drag_share(spec, margins.roller_damping)
+    r = spec.wheel_radius
+    # F + D q on the slip rows, τ + r D q on the torque rows; the loads do not change.
+    g0_q = np.vstack([np.zeros((n, 3)), drag, -drag, r * drag, -(r * drag)])
+    table = _Table(g0_a0, g0_const, g0_q, g1_xi, kind, wheel, tie_break)
     cache[margins] = table
     return table
+
+
+def _overflow_size(tab: _Table) -> float:
+    """The sum of |inputs| (twist, command, wheel speeds, a0, ξ) below which no row of ``tab`` can overflow."""
+    coef = max(1.0, float(np.max(np.abs(tab.g0_a0))), float(np.max(np.abs(tab.g1_xi))), float(np.max(np.abs(tab.g0_q))))
+    return 1e100 / coef
 
 
 def constraint_values(
@@ -159,14 +238,15 @@ def constraint_values(
     """Every limit as g0 + t g1 <= 0 for a scale t on ξ, each of shape (..., 5n).
 
     Rows are [tipover, slip+, slip−, τ_hi, τ_lo] for wheels 0..n−1 in turn.
-    The torque envelope is taken at ``wheel_speeds`` (default: those of ``q``).
+    The torque envelope is taken at ``wheel_speeds`` (default: those of ``q``);
+    the roller drag's traction (``margins.roller_damping``) at the twist ``q``.
     """
     tab = _table(spec, margins or _NOMINAL)
     q = np.asarray(q, dtype=float)
     w = mechanics.wheel_speeds(spec, q) if wheel_speeds is None else np.asarray(wheel_speeds, dtype=float)
     lo, hi = mechanics.torque_bounds(spec, w, (margins or _NOMINAL).k_tau)
     zeros = np.zeros_like(hi)
-    g0 = mechanics.matvec(tab.g0_a0, mechanics.velocity_accel(spec, q)) + tab.g0_const
+    g0 = mechanics.matvec(tab.g0_a0, mechanics.velocity_accel(spec, q)) + tab.g0_const + mechanics.matvec(tab.g0_q, q)
     g0 = g0 + np.concatenate([zeros, zeros, zeros, -hi, lo], axis=-1)
     g1 = mechanics.matvec(tab.g1_xi, xi)
     return g0, g1

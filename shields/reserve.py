@@ -36,6 +36,7 @@ from shields.constraints import (
     _table,
     constraint_labels,
     constraint_values,
+    roller_drag_accel,
     shield_margins,
     tight_scales,
 )
@@ -147,16 +148,21 @@ def reserve_functions(
     return lam, sigma
 
 
-def coasting_accel(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
-    """The body acceleration that needs no traction at twist q: the CoG keeps its world velocity, ω its value.
+def coasting_accel(spec: RobotSpec, q: np.ndarray, roller_damping: float = 0.0) -> np.ndarray:
+    """The body acceleration that needs no traction at twist q, shape (..., 3).
 
-    With a = a0(q) + S ξ = 0 and α = 0: ξ = (ω v_y + ω² c_x, −ω v_x + ω² c_y, 0), shape (..., 3).
-    Every wheel then carries F_i = 0 and its static load, so the slip and tipover
-    rows hold whatever the twist (the motors only turn their wheels' inertia).
+    With rollers that roll freely (``roller_damping`` 0, MODEL.md) the CoG keeps
+    its world velocity and ω its value: a = a0(q) + S ξ = 0 and α = 0, so
+    ξ = (ω v_y + ω² c_x, −ω v_x + ω² c_y, 0). Every wheel then carries F_i = 0
+    and its static load, so the slip and tipover rows hold whatever the twist
+    (the motors only turn their wheels' inertia). With roller drag c [N s/m]
+    the chassis also slows under the drag alone (:func:`shields.constraints.roller_drag_accel`):
+    F_i stays 0, and the loads shift by that small deceleration's load transfer.
     """
     q = np.asarray(q, dtype=float)
     a0 = mechanics.velocity_accel(spec, q)
-    return np.concatenate([-a0, np.zeros_like(a0[..., :1])], axis=-1)
+    coast = np.concatenate([-a0, np.zeros_like(a0[..., :1])], axis=-1)
+    return coast + mechanics.matvec(roller_drag_accel(spec, roller_damping), q)
 
 
 class ReserveShield:
@@ -185,7 +191,7 @@ class ReserveShield:
 
     Args:
         spec: the robot.
-        margins: optional :class:`Margins` (k_mu, k_n, k_tau); default
+        margins: optional :class:`Margins` (k_mu, k_n, k_tau, roller_damping); default
             :func:`shield_margins` (derived from the spec). ``Margins()`` is the
             exact model boundary.
         end_hold: also hold q_next with no acceleration (default; ``False`` checks
@@ -349,7 +355,7 @@ class ReserveShield:
             g0, g1 = constraint_values(self.spec, q, -q / dt, self.margins, w)
             r = np.where(g0 <= 0, _ratios(g0, g1), np.inf)
             return q * (1.0 - np.minimum(1.0, np.min(r, axis=-1)))[..., None]
-        coast = coasting_accel(self.spec, q)
+        coast = coasting_accel(self.spec, q, self.margins.roller_damping)
         g0, g1 = constraint_values(self.spec, q, coast, self.margins, w)
         base = g0 + g1  # each row at the coasting acceleration
         _, toward_rest = constraint_values(self.spec, q, -q / dt - coast, self.margins, w)

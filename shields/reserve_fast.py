@@ -18,7 +18,7 @@ import numpy as np
 
 from kiwi_model.spec import RobotSpec
 from shields.base import ShieldResult, result_for_one
-from shields.constraints import _END_BISECTIONS, _OUTSIDE, _WHEEL_SPEED, Margins, _table
+from shields.constraints import _END_BISECTIONS, _OUTSIDE, _WHEEL_SPEED, Margins, _overflow_size, _table
 
 __all__: list[str] = []
 
@@ -55,6 +55,9 @@ class _ScalarReserve:
                 float(tab.g1_xi[k, 1]),
                 float(tab.g1_xi[k, 2]),
                 float(tab.tie_break[k]),
+                float(tab.g0_q[k, 0]),
+                float(tab.g0_q[k, 1]),
+                float(tab.g0_q[k, 2]),
             )
             for k in range(5 * n)
         )
@@ -66,10 +69,10 @@ class _ScalarReserve:
         self.r1_max = float(np.max(np.abs(tab.g0_a0[:, 1])))
         self.rc_max = float(np.max(np.abs(tab.g0_const)))
         self.d_max = float(np.max(np.abs(tab.g1_xi)))
+        self.p_max = float(np.max(np.abs(tab.g0_q)))
         # Below this (sum of |inputs|, and of |a0| + |ξ|) no row can overflow, so every
         # row is finite and the loop needs no per-row isfinite checks.
-        coef = max(1.0, float(np.max(np.abs(tab.g0_a0))), float(np.max(np.abs(tab.g1_xi))))
-        self.big = 1e100 / coef
+        self.big = _overflow_size(tab)
 
     def _speeds(self, q0: float, q1: float, q2: float) -> list[float]:
         r = self.r
@@ -123,8 +126,10 @@ class _ScalarReserve:
         sigma = best = math.inf
         worst = -math.inf
         k_best = 0
-        for k, ((r0, r1, rc, d0, d1, d2, tie), e) in enumerate(zip(self.rows, self._envelope(w), strict=True)):
-            a = a0x * r0 + a0y * r1 + rc + e
+        for k, ((r0, r1, rc, d0, d1, d2, tie, p0, p1, p2), e) in enumerate(
+            zip(self.rows, self._envelope(w), strict=True)
+        ):
+            a = a0x * r0 + a0y * r1 + rc + (q0 * p0 + q1 * p1 + q2 * p2) + e
             if a > worst:
                 worst = a
             b = x0 * d0 + x1 * d1 + x2 * d2
@@ -218,8 +223,8 @@ class _ScalarReserve:
         rows = self.rows
         worst, k_worst = -math.inf, 0
         for k in rows_to_check:
-            r0, r1, rc, d0, d1, d2, _ = rows[k]
-            base = a0x * r0 + a0y * r1 + rc + env[k]
+            r0, r1, rc, d0, d1, d2, _, p0, p1, p2 = rows[k]
+            base = a0x * r0 + a0y * r1 + rc + (e0 * p0 + e1 * p1 + e2 * p2) + env[k]
             v = base + s * (x0 * d0 + x1 * d1 + x2 * d2)
             if self.hold and base > v:  # the twist must also be held with no acceleration
                 v = base
@@ -256,13 +261,13 @@ class _ScalarReserve:
         rows, split = self.rows, 3 * self.n
         env: list[float] | None = None
         for k in order:
-            r0, r1, rc, d0, d1, d2, _ = rows[k]
+            r0, r1, rc, d0, d1, d2, _, p0, p1, p2 = rows[k]
             if k < split:
-                base = a0x * r0 + a0y * r1 + rc
+                base = a0x * r0 + a0y * r1 + rc + (e0 * p0 + e1 * p1 + e2 * p2)
             else:
                 if env is None:
                     env = self._envelope(self._speeds(e0, e1, e2))
-                base = a0x * r0 + a0y * r1 + rc + env[k]
+                base = a0x * r0 + a0y * r1 + rc + (e0 * p0 + e1 * p1 + e2 * p2) + env[k]
             if (self.hold and base > 0) or base + s * (x0 * d0 + x1 * d1 + x2 * d2) > 0:
                 return k
         return -1
@@ -284,7 +289,8 @@ class _ScalarReserve:
 
         Along the bisection q_e(s) = q + s u is linear in s, so the velocity
         terms a0(q_e) are quadratics in s and each slip or tipover row is
-        exactly c0 + c1 s + c2 s²; a torque row adds its envelope term, which
+        exactly c0 + c1 s + c2 s² (the roller drag's term, linear in the twist,
+        adds to c0 and c1); a torque row adds its envelope term, which
         is at most −k_τ min(τ_p, τ_s (1 − M/Ω_0)) with M the wheel's largest
         |ω| over the interval (at an end: ω is linear in s). A row whose bound
         stays below −1e-7 × (the size of every term and product in it), eight
@@ -319,12 +325,13 @@ class _ScalarReserve:
             + self.rc_max
             + kt * (tau_p + tau_s * (1.0 + w_top / w0))
             + s_hi * self.d_max * (abs(x0) + abs(x1) + abs(x2))
+            + self.p_max * (m0 + m1 + m2)
         )
         slack = 1e-7 * size + 1e-12
         live = []
-        for k, ((r0, r1, rc, d0, d1, d2, _), e) in enumerate(zip(self.rows, bound, strict=True)):
-            c0 = r0 * ax0 + r1 * ay0 + rc + e
-            c1_hold = r0 * ax1 + r1 * ay1
+        for k, ((r0, r1, rc, d0, d1, d2, _, p0, p1, p2), e) in enumerate(zip(self.rows, bound, strict=True)):
+            c0 = r0 * ax0 + r1 * ay0 + rc + (p0 * q0 + p1 * q1 + p2 * q2) + e
+            c1_hold = r0 * ax1 + r1 * ay1 + (p0 * u0 + p1 * u1 + p2 * u2)
             c2 = r0 * ax2 + r1 * ay2
             # The row with s ξ applied, and held with none: both must stay below 0.
             for c1 in (

@@ -29,6 +29,7 @@ from shields.sigma_numba import (
     _CX,
     _CY,
     _D_MAX,
+    _DRIFT,
     _EMPTY,
     _G0C,
     _G0X,
@@ -38,6 +39,7 @@ from shields.sigma_numba import (
     _KIND,
     _KTAU,
     _N,
+    _Q_MAX,
     _R,
     _R0_MAX,
     _R1_MAX,
@@ -51,6 +53,7 @@ from shields.sigma_numba import (
     _batch_inputs,
     _batch_result,
     _detail,
+    _drag,
     _envelope,
     _finish,
     _g0,
@@ -71,7 +74,7 @@ from shields.sigma_numba import (
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "d561fd0c2484cf9b013e63dfba28f6e7f716b9252fe9b477ab3ed86d446fe884"
+SIGMA_NUMBA_SHA256 = "e6e08077443bcd8938f293861f212723255a756dfb914783ec1a3b8917429d9a"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
@@ -165,12 +168,14 @@ def _live_rows(
         + model[_RC_MAX]
         + kt * (tau_p + tau_s * (1.0 + w_top / w0))
         + s_hi * model[_D_MAX] * (abs(x[0]) + abs(x[1]) + abs(x[2]))
+        + model[_Q_MAX] * (m0 + m1 + m2)
     )
     slack = 1e-7 * size + 1e-12
     count = 0
     for k in range(5 * n):
-        c0 = tab[_G0X, k] * ax0 + tab[_G0Y, k] * ay0 + tab[_G0C, k] + (0.0 if k < 3 * n else env[(k - 3 * n) % n])
-        c1_hold = tab[_G0X, k] * ax1 + tab[_G0Y, k] * ay1
+        c0 = tab[_G0X, k] * ax0 + tab[_G0Y, k] * ay0 + tab[_G0C, k] + _drag(tab, k, q0, q1, q2)
+        c0 = c0 + (0.0 if k < 3 * n else env[(k - 3 * n) % n])
+        c1_hold = tab[_G0X, k] * ax1 + tab[_G0Y, k] * ay1 + _drag(tab, k, u0, u1, u2)
         c2 = tab[_G0X, k] * ax2 + tab[_G0Y, k] * ay2
         # The row with s ξ applied, and held with none: both must stay below 0.
         if _quadratic_top(c0, c1_hold + g1[k], c2, s_hi) + slack >= 0 or (
@@ -211,7 +216,7 @@ def _end_violated(
         k = first if j < 0 else live[j]
         if j >= 0 and k == first:
             continue
-        base = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k]
+        base = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + _drag(tab, k, e0, e1, e2)
         if k < 3 * n:
             base = base + 0.0
         else:
@@ -296,9 +301,11 @@ def _brake(
             r_min = _np_min_acc(r_min, r)
         f = _np_min(1.0, r_min)
         return q0 * (1.0 - f), q1 * (1.0 - f), q2 * (1.0 - f)
-    c0 = -(-q2 * q1 - q2 * q2 * model[_CX])  # the coasting acceleration −a0(q), α = 0
-    c1 = -(q2 * q0 - q2 * q2 * model[_CY])
-    c2 = 0.0
+    # The coasting acceleration: −a0(q), α = 0, plus the roller drag's own K q (coasting_accel).
+    k = _DRIFT
+    c0 = -(-q2 * q1 - q2 * q2 * model[_CX]) + (q0 * model[k] + q1 * model[k + 1] + q2 * model[k + 2])
+    c1 = -(q2 * q0 - q2 * q2 * model[_CY]) + (q0 * model[k + 3] + q1 * model[k + 4] + q2 * model[k + 5])
+    c2 = 0.0 + (q0 * model[k + 6] + q1 * model[k + 7] + q2 * model[k + 8])
     t0, t1, t2 = -q0 / dt - c0, -q1 / dt - c1, -q2 / dt - c2  # toward rest, from coasting
     for k in range(m):
         base = g0[k] + _g1(tab, k, c0, c1, c2)

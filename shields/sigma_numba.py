@@ -37,7 +37,7 @@ import numpy as np
 
 from kiwi_model.spec import RobotSpec
 from shields.base import ShieldReport, ShieldResult
-from shields.constraints import _NOMINAL, Margins, _table
+from shields.constraints import _NOMINAL, Margins, _overflow_size, _table, roller_drag_accel
 
 __all__ = [
     "Packed",
@@ -77,21 +77,23 @@ _DBL_MAX = float(np.finfo(np.float64).max)
 _INF = math.inf
 
 # Columns of the packed row table, and slots of the packed model vector.
-_G0X, _G0Y, _G0C, _G1X, _G1Y, _G1Z, _TIE, _KIND, _WHEEL = range(9)
-_N, _R, _WMAX, _TAU_P, _TAU_S, _W0, _KTAU, _CX, _CY, _R0_MAX, _R1_MAX, _RC_MAX, _D_MAX, _BIG = range(14)
-_JAC = 14  # then 3n entries of the Jacobian (row-major), then 3n of its pseudo-inverse (3, n)
+_G0X, _G0Y, _G0C, _G1X, _G1Y, _G1Z, _TIE, _KIND, _WHEEL, _G0QX, _G0QY, _G0QZ = range(12)
+_N, _R, _WMAX, _TAU_P, _TAU_S, _W0, _KTAU, _CX, _CY, _R0_MAX, _R1_MAX, _RC_MAX, _D_MAX, _BIG, _Q_MAX = range(15)
+_DRIFT = 15  # 9 entries: the roller drag's acceleration K (3, 3), row-major (constraints.roller_drag_accel)
+_JAC = 24  # then 3n entries of the Jacobian (row-major), then 3n of its pseudo-inverse (3, n)
 
 
 class Packed(NamedTuple):
     """One (spec, margins) as the kernels read it: two float arrays (few arguments keep a call cheap).
 
     Attributes:
-        tab: (9, 5n): the rows of :func:`shields.constraints._table`, one line per column:
-            g0_a0 (2), g0_const, g1_xi (3), tie_break, kind, wheel.
-        model: (14 + 6n,) n, r, Ω_max, τ_p, τ_s, Ω_0, k_τ, c_x, c_y; the largest
-            |coefficients| of the rows and the input size below which no row can overflow
-            (as :class:`shields.reserve_fast._ScalarReserve` has them); the Jacobian J (n, 3)
-            and its pseudo-inverse (3, n), both row-major.
+        tab: (12, 5n): the rows of :func:`shields.constraints._table`, one line per column:
+            g0_a0 (2), g0_const, g1_xi (3), tie_break, kind, wheel, g0_q (3).
+        model: (24 + 6n,) n, r, Ω_max, τ_p, τ_s, Ω_0, k_τ, c_x, c_y; the largest
+            |coefficients| of the rows, the input size below which no row can overflow
+            and the largest |g0_q| (as :class:`shields.reserve_fast._ScalarReserve` has them);
+            the roller drag's acceleration K (3, 3); the Jacobian J (n, 3) and its
+            pseudo-inverse (3, n), all row-major.
         n: the wheel count.
     """
 
@@ -108,15 +110,15 @@ def pack(spec: RobotSpec, margins: Margins | None = None) -> Packed:
     if packed is not None:
         return packed
     t = _table(spec, margins)
-    tab = np.vstack([t.g0_a0.T, t.g0_const, t.g1_xi.T, t.tie_break, t.kind, t.wheel]).astype(float)
+    tab = np.vstack([t.g0_a0.T, t.g0_const, t.g1_xi.T, t.tie_break, t.kind, t.wheel, t.g0_q.T]).astype(float)
     mot = spec.motor
     head = [spec.n_wheels, spec.wheel_radius, mot.max_speed, mot.peak_torque, mot.stall_torque, mot.no_load_speed]
-    coef = max(1.0, float(np.max(np.abs(t.g0_a0))), float(np.max(np.abs(t.g1_xi))))
     sizes = [np.max(np.abs(t.g0_a0[:, 0])), np.max(np.abs(t.g0_a0[:, 1])), np.max(np.abs(t.g0_const))]
-    sizes += [np.max(np.abs(t.g1_xi)), 1e100 / coef]
+    sizes += [np.max(np.abs(t.g1_xi)), _overflow_size(t), np.max(np.abs(t.g0_q))]
     model = np.concatenate(
         [
             np.array([*head, margins.k_tau, spec.cog[0], spec.cog[1], *sizes], dtype=float),
+            np.asarray(roller_drag_accel(spec, margins.roller_damping), dtype=float).ravel(),
             np.asarray(spec.jacobian, dtype=float).ravel(),
             np.asarray(spec.jacobian_pinv, dtype=float).ravel(),
         ]
@@ -223,19 +225,25 @@ def _envelope(model: np.ndarray, wi: float) -> tuple[float, float]:
 
 
 @jit
+def _drag(tab: np.ndarray, k: int, q0: float, q1: float, q2: float) -> float:
+    """constraint_values' roller-drag term of row k at twist q: matvec(g0_q, q)."""
+    return q0 * tab[_G0QX, k] + q1 * tab[_G0QY, k] + q2 * tab[_G0QZ, k]
+
+
+@jit
 def _g0(tab: np.ndarray, model: np.ndarray, q0: float, q1: float, q2: float, w: np.ndarray, out: np.ndarray) -> None:
-    """constraint_values' g0 (velocity and envelope part) of every row at twist q and wheel speeds w."""
+    """constraint_values' g0 (velocity, roller drag and envelope part) of every row at twist q and wheel speeds w."""
     n = int(model[_N])
     a0x = -q2 * q1 - q2 * q2 * model[_CX]
     a0y = q2 * q0 - q2 * q2 * model[_CY]
     for k in range(3 * n):  # + 0.0: the reference adds the zeros of its concatenate (−0.0 becomes +0.0)
-        out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + 0.0
+        out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + _drag(tab, k, q0, q1, q2) + 0.0
     for i in range(n):
         neg_hi, lo = _envelope(model, w[i])
         k = 3 * n + i
-        out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + neg_hi
+        out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + _drag(tab, k, q0, q1, q2) + neg_hi
         k += n
-        out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + lo
+        out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + _drag(tab, k, q0, q1, q2) + lo
 
 
 @jit

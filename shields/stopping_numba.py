@@ -20,7 +20,7 @@ from shields.sigma_numba import Packed, _detail, _speeds, _work, check_helpers, 
 __all__ = ["braking_arrays"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "d561fd0c2484cf9b013e63dfba28f6e7f716b9252fe9b477ab3ed86d446fe884"
+SIGMA_NUMBA_SHA256 = "e6e08077443bcd8938f293861f212723255a756dfb914783ec1a3b8917429d9a"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stopping_numba.py")
 
 
