@@ -163,11 +163,6 @@ def test_cli_small_run_writes_its_outputs(tmp_path, capsys):
 PROMISE = StressConfig(
     robots=("kiwi", "kiwi_tall", "omni4"), generated=3, shields=("reserve", "constant-safe"), steps=400, workers=2
 )
-ROLLER_DRAG = (
-    "6 kg on 6 wheels, mu_s = mu_k = 0.39, one wheel carries 5 % of the weight: the roller drag the model ignores "
-    "takes ~20 % of that wheel's grip at the speeds it slides at (benchmarks/slip_budget.py), beyond the 20 % "
-    'k_mu keeps; a known miss (docs/model.md, "Shield margins")'
-)
 
 
 @pytest.fixture(scope="module")
@@ -182,7 +177,7 @@ def promise():
         "kiwi",
         "kiwi_tall",
         "omni4",
-        pytest.param("rand-0-0", marks=pytest.mark.xfail(strict=True, reason=ROLLER_DRAG)),
+        "rand-0-0",
         "rand-0-1",
         "rand-0-2",
     ],
@@ -201,19 +196,21 @@ def test_reserve_keeps_its_promise_under_aggressive_commands(promise, robot):
             assert r.speed_ratio is not None and r.speed_ratio >= 1.05, where
 
 
-def _free_sliding_steps(spec: RobotSpec, position: int, switch: int, sensing: str, steps: int, **sim: float) -> int:
-    """Steps sliding away from a collision in the PROMISE rollout of ``spec`` (simulator settings ``sim``)."""
+def _free_sliding_steps(
+    spec: RobotSpec, position: int, switch: int, sensing: str, steps: int, shield_params: dict | None = None
+) -> int:
+    """Steps sliding away from a collision in the PROMISE rollout of ``spec`` (reserve with ``shield_params``)."""
     gain = drive_gain_scale(spec)
     env = gym.make(
         "KiwiDrive-v0",
         robot=spec,
         shield="reserve",
+        shield_params=shield_params or {},
         faults=SENSING_FAULTS[sensing],
         speed_kp=SimConfig.speed_kp * gain,
         speed_ki=SimConfig.speed_ki * gain,
         time_limit=1e9,
         max_episode_steps=steps + 1,
-        **sim,
     )
     actions, reset = np.random.SeedSequence([PROMISE.seed, position]).spawn(2)  # as kiwi stress seeds them
     rng = np.random.default_rng(actions)
@@ -232,14 +229,14 @@ def _free_sliding_steps(spec: RobotSpec, position: int, switch: int, sensing: st
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sensing", ["clean", "noisy"])
-def test_rand_0_0_misses_the_promise_only_through_the_roller_drag(sensing):
+def test_rand_0_0_keeps_the_promise_through_the_roller_drag_in_the_rows(sensing):
+    """rand-0-0 (6 wheels, μ_s = μ_k, one wheel with 5 % of the weight): the drag takes ~20 % of that wheel's grip."""
     spec = random_robots(0, 1)[0]
     position = len(PROMISE.robots)  # the first generated robot, after the presets
-    drag = _free_sliding_steps(spec, position, 15, sensing, PROMISE.steps)
+    planned = _free_sliding_steps(spec, position, 15, sensing, PROMISE.steps)
     task = RolloutTask(
         0, position, spec, "reserve", 15, sensing, PROMISE.steps, PROMISE.seed, {}, drive_gain_scale(spec)
     )
-    assert drag == run_rollout(task).sliding_free_steps  # the helper drives the rollout kiwi stress drives
-    frictionless = _free_sliding_steps(spec, position, 15, sensing, PROMISE.steps, roller_damping=0.0)
-    assert drag > 0.005 * PROMISE.steps  # the miss the xfail above records ...
-    assert frictionless == 0  # ... is gone with rollers that roll freely, as the model assumes
+    assert planned == run_rollout(task).sliding_free_steps  # the helper drives the rollout kiwi stress drives
+    ignored = _free_sliding_steps(spec, position, 15, sensing, PROMISE.steps, {"roller_damping": 0.0})
+    assert planned <= 0.005 * PROMISE.steps < ignored  # the shield that plans without the drag misses

@@ -214,7 +214,7 @@ def test_sigma_kernels_are_acceleration_reserve(spec):
     rng = np.random.default_rng(7)
     q, w, qc = draw_cases(spec, rng, 400)
     xi = (qc - q) / 0.02
-    for margins in (None, Margins(k_mu=0.8, k_n=0.7, k_tau=0.95)):
+    for margins in (None, Margins(k_mu=0.8, k_n=0.7, k_tau=0.95, roller_damping=0.5)):
         packed = sigma_numba.pack(spec, margins)
         for wheels in (None, w):
             ref = np.asarray(acceleration_reserve(spec, q, xi, margins, wheels))
@@ -228,7 +228,7 @@ def test_sigma_kernels_are_acceleration_reserve(spec):
 def test_reserve_functions_give_the_references_floats(spec, monkeypatch):
     """The one-robot λ and σ the planners call every step: compiled and reference, the same floats."""
     q, _, qc = draw_cases(spec, np.random.default_rng(10), 200)
-    margins = Margins(k_mu=0.8, k_n=0.7, k_tau=0.95)
+    margins = Margins(k_mu=0.8, k_n=0.7, k_tau=0.95, roller_damping=0.5)
     monkeypatch.setenv("KIWI_KERNELS", "numba")
     lam_c, sigma_c = reserve_functions(spec, margins)
     monkeypatch.setenv("KIWI_KERNELS", "reference")
@@ -246,7 +246,7 @@ def test_reserve_functions_give_the_references_floats(spec, monkeypatch):
 def test_braking_profile_kernel_is_the_numpy_profile(spec, monkeypatch):
     q, _, _ = draw_cases(spec, np.random.default_rng(11), 200)
     q[:3] = 0.0  # at rest: σ = inf, nothing to brake
-    for margins in (None, Margins(k_mu=0.8, k_n=0.7, k_tau=0.95)):
+    for margins in (None, Margins(k_mu=0.8, k_n=0.7, k_tau=0.95, roller_damping=0.5)):
         for keep_spin in (False, True):
             ref = _braking_profile_numpy(spec, q, margins, keep_spin)
             monkeypatch.setenv("KIWI_KERNELS", "numba")
