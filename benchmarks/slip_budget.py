@@ -87,6 +87,7 @@ def rollout(spec: RobotSpec, args: argparse.Namespace) -> list[dict[str, Any]]:
         "KiwiDrive-v0",
         robot=spec,
         shield="reserve",
+        shield_params={} if args.shield_roller_damping is None else {"roller_damping": args.shield_roller_damping},
         faults=SENSING_FAULTS[args.sensing],
         speed_kp=SimConfig.speed_kp * gain,
         speed_ki=SimConfig.speed_ki * gain,
@@ -153,7 +154,10 @@ def main() -> None:
     p.add_argument("--sensing", default="clean", choices=sorted(SENSING_FAULTS))
     p.add_argument("--steps", type=int, default=1500)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--roller-damping", type=float, default=SimConfig.roller_damping, help="[N s/m]")
+    p.add_argument("--roller-damping", type=float, default=SimConfig.roller_damping, help="the simulator's [N s/m]")
+    p.add_argument(
+        "--shield-roller-damping", type=float, default=None, help="the shield's [N s/m] (default: its own, 0.5)"
+    )
     args = p.parse_args()
     spec = robot(args.robot)
     exposure, wheel = drag_exposure(spec, args.roller_damping)
