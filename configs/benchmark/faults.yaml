@@ -28,10 +28,11 @@ faults:
     encoder_noise: 0.3
   delay_only:
     command_delay: 1
-# Reserve-shield margins (k_mu, k_n, k_tau; 1 = the model's exact boundary), each a run of
+# Reserve-shield margins (k_mu, k_n, k_tau; 1 = the model's exact boundary; roller_damping
+# [N s/m], the shield's default 0.5 unless given, 0 = MODEL.md's free rollers), each a run of
 # the `reserve` shield under every fault. Chosen from a sweep (docs/reliability.md, "Faults"):
 margins:
-  exact: {k_mu: 1.0, k_n: 1.0, k_tau: 1.0}    # the model boundary: slips even with no fault (mu_k < mu_s)
+  exact: {k_mu: 1.0, k_n: 1.0, k_tau: 1.0, roller_damping: 0.0}  # the model boundary: slips even with no fault
   default: {}                                  # the shield's defaults (shields.shield_margins of the spec)
   tip75: {k_mu: 0.9, k_n: 0.75, k_tau: 1.0}   # payload: CoG height x1.3 cuts the tipover limit to 1/1.3 = 0.77
   mu80: {k_mu: 0.8, k_n: 1.0, k_tau: 1.0}     # grip margin only: slip binds before tipover on kiwi_tall
