@@ -49,7 +49,7 @@ ENV_SETTING_ROWS = [
     ),
     pytest.param(
         {"shield_params": {"margins": 3}},
-        "margins: expected a mapping of k_mu, k_n, k_tau or a Margins, got 3",
+        "margins: expected a mapping of k_mu, k_n, k_tau, roller_damping or a Margins, got 3",
         id="env-shield-margins-not-mapping",
     ),
     pytest.param(
