@@ -256,9 +256,8 @@ def make_shield(name: str, spec: RobotSpec | str, **params: Any) -> Shield:
             ``velocity_smoother`` limits as a :class:`ConstantLimitShield`, see :mod:`shields.nav2`),
             each with an optional ``+stop`` or ``+stop-const``.
         spec: a :class:`RobotSpec`, a preset name or a YAML path.
-        **params: shield parameters (``k_mu``, ``k_n``, ``k_tau``, ``roller_damping``
-            [N s/m] or ``margins`` for ``reserve``, each defaulting to
-            :func:`shield_margins` of the spec;
+        **params: shield parameters (``k_mu``, ``k_n``, ``k_tau`` or ``margins`` for
+            ``reserve``, each defaulting to :func:`shield_margins` of the spec;
             ``scale_velocities`` for the constant ones).
 
     Returns:
