@@ -160,21 +160,13 @@ class StopGuard:
         if kernel is None:
             kernel = self.__dict__["_free_kernel"] = _free_distance_kernel()
         if kernel is not False:
-            return float(
-                kernel(
-                    self._ranges,
-                    self._unit,
-                    self.radius + self.clearance,
-                    self._half_gap,
-                    float(direction[0]),
-                    float(direction[1]),
-                    float(curvature),
-                    float(reach),
-                    _ARC_STEP,
-                    _ARC_SAMPLES,
-                )
-            )
+            return float(kernel(*self._kernel_inputs(self._ranges, direction, curvature, reach)))
         return self._free_distance_numpy(self._ranges, direction, curvature, reach)
+
+    def _kernel_inputs(self, ranges: np.ndarray, direction: np.ndarray, curvature: float, reach: float) -> tuple:
+        """The arguments of :func:`shields.stop_guard_numba.free_distance_kernel` for these readings and this path."""
+        d0, d1, k, s = float(direction[0]), float(direction[1]), float(curvature), float(reach)
+        return (ranges, self._unit, self.radius + self.clearance, self._half_gap, d0, d1, k, s, _ARC_STEP, _ARC_SAMPLES)
 
     def _free_distance_numpy(self, ranges: np.ndarray, direction: np.ndarray, curvature: float, reach: float) -> float:
         """:meth:`free_distance` in numpy: the specification of :mod:`shields.stop_guard_numba`."""

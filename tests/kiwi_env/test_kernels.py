@@ -14,7 +14,6 @@ import dataclasses
 import subprocess
 import sys
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -164,37 +163,13 @@ def test_solve_table_grows(monkeypatch):
 
 
 # ------------------------------------------------------------------ the envs, bit for bit
-def _rollout(env_id: str, shield: str, steps: int, kernels: str, monkeypatch) -> list:
-    monkeypatch.setenv("KIWI_KERNELS", kernels)
-    env = gym.make(env_id, shield=shield)
-    assert (env.unwrapped.sim._kernels is not None) == (kernels == "numba")
-    obs, info = env.reset(seed=4)
-    env.action_space.seed(4)
-    out = [(obs.tobytes(), _bits(info))]
-    for _ in range(steps):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        out.append((obs.tobytes(), reward, terminated, truncated, _bits(info)))
-        if terminated or truncated:
-            obs, info = env.reset()
-            out.append((obs.tobytes(), _bits(info)))
-    env.close()
-    return out
-
-
-def _bits(info: dict) -> list:
-    """An info dict as exact values (arrays as bytes, floats by repr, which round-trips)."""
-    return [(k, v.tobytes() if isinstance(v, np.ndarray) else repr(v)) for k, v in info.items()]
-
-
 @pytest.mark.parametrize(
     ("env_id", "shield"),
     [("KiwiDrive-v0", "reserve"), ("KiwiDrive-v0", "none"), ("KiwiDriveObstacles-v0", "reserve")],
 )
-def test_env_rollouts_bit_identical(env_id, shield, monkeypatch):
+def test_env_rollouts_bit_identical(env_id, shield, exact_rollout):
     """Observations, rewards, terminations and infos of a random-action rollout, both paths."""
-    a = _rollout(env_id, shield, 2000, "numba", monkeypatch)
-    b = _rollout(env_id, shield, 2000, "reference", monkeypatch)
-    assert a == b
+    assert exact_rollout(env_id, shield, 4, 2000, "numba") == exact_rollout(env_id, shield, 4, 2000, "reference")
 
 
 # ------------------------------------------------------------------ choosing the kernels

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pymunk
 import pytest
@@ -166,30 +165,8 @@ def test_scene_follows_the_obstacles(monkeypatch):
 
 
 # ------------------------------------------------------------------ the obstacle env, both paths
-def _rollout(shield: str, seed: int, steps: int, kernels: str, monkeypatch) -> list:
-    monkeypatch.setenv("KIWI_KERNELS", kernels)
-    env = gym.make("KiwiDriveObstacles-v0", shield=shield)
-    assert (env.unwrapped.sim._kernels is not None) == (kernels == "numba")
-    obs, info = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    out = [(obs.tobytes(), _bits(info))]
-    for _ in range(steps):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        out.append((obs.tobytes(), repr(reward), terminated, truncated, _bits(info)))
-        if terminated or truncated:
-            obs, info = env.reset()
-            out.append((obs.tobytes(), _bits(info)))
-    env.close()
-    return out
-
-
-def _bits(info: dict) -> list:
-    return [(k, v.tobytes() if isinstance(v, np.ndarray) else repr(v)) for k, v in info.items()]
-
-
 @pytest.mark.parametrize(("shield", "seed"), [("reserve+stop", 0), ("reserve+stop", 1), ("reserve", 2), ("none", 3)])
-def test_obstacle_env_rollouts_bit_identical(shield, seed, monkeypatch):
+def test_obstacle_env_rollouts_bit_identical(shield, seed, exact_rollout):
     """Observations (the rays among them), rewards and infos of random-action rollouts, compiled and reference."""
-    compiled = _rollout(shield, seed, 1200, "numba", monkeypatch)
-    reference = _rollout(shield, seed, 1200, "reference", monkeypatch)
-    assert compiled == reference
+    compiled = exact_rollout("KiwiDriveObstacles-v0", shield, seed, 1200, "numba")
+    assert compiled == exact_rollout("KiwiDriveObstacles-v0", shield, seed, 1200, "reference")

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from shields import make_shield
-from shields.stop_guard import _ARC_SAMPLES, _ARC_STEP
 
 pytest.importorskip("numba")
 from shields.stop_guard_numba import free_distance_kernel
@@ -40,18 +39,7 @@ def test_kernel_gives_the_numpy_floats_on_every_branch(robot):
         reach = float(rng.choice([math.inf, rng.uniform(0.0, 0.3), rng.uniform(0.0, 6.0)]))
         guard.sense(ranges)
         ref = guard._free_distance_numpy(guard._ranges, direction, curvature, reach)
-        got = free_distance_kernel(
-            guard._ranges,
-            guard._unit,
-            guard.radius + guard.clearance,
-            guard._half_gap,
-            float(direction[0]),
-            float(direction[1]),
-            curvature,
-            reach,
-            _ARC_STEP,
-            _ARC_SAMPLES,
-        )
+        got = free_distance_kernel(*guard._kernel_inputs(guard._ranges, direction, curvature, reach))
         assert got == ref or (math.isnan(got) and math.isnan(ref)), (ranges, direction, curvature, reach)
         straight = abs(curvature) * min(reach, 2.0 * float(np.max(np.maximum(guard._ranges, 1e-9)))) < 1e-3
         end = " free" if math.isinf(ref) else " zero" if ref == 0 else ""
