@@ -306,7 +306,9 @@ class ConstantLimitShield:
         speeding_up = (q * target >= 0) & (np.abs(target) >= np.abs(q))
         allowed = np.where(speeding_up, self._amax, self._dmax) * dt
         if self.scale_velocities:
-            with np.errstate(divide="ignore", invalid="ignore"):
+            # allowed / |dv| is only taken where |dv| > allowed (np.where evaluates both sides: a subnormal
+            # |dv| elsewhere overflows harmlessly)
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 eta = np.min(np.where(np.abs(dv) > allowed, allowed / np.abs(dv), 1.0), axis=-1, keepdims=True)
             dv = dv * eta
         else:
