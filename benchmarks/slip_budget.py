@@ -47,16 +47,6 @@ def robot(name: str) -> RobotSpec:
     return load_robot(name)
 
 
-def drag_share_matrix(spec: RobotSpec, damping: float) -> np.ndarray:
-    """(n, 3): each wheel's traction that balances the roller drag, per unit twist at O [N per m/s]."""
-    rel = spec.positions - np.asarray(spec.cog)
-    e = np.column_stack([-spec.directions[:, 1], spec.directions[:, 0]])  # roller axes ẑ × d
-    rows = np.column_stack([e[:, 0], e[:, 1], rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]])
-    cx, cy = spec.cog
-    to_cog = np.array([[1.0, 0.0, -cy], [0.0, 1.0, cx], [0.0, 0.0, 1.0]])  # twist at O -> CoG velocity
-    return np.linalg.pinv(spec.force_matrix) @ (damping * rows.T @ rows @ to_cog)
-
-
 def velocity_vertices(spec: RobotSpec) -> np.ndarray:
     """The vertices of the velocity polytope |J q| <= r Ω_max (every 3 active wheels, every sign)."""
     jac, top = spec.jacobian, spec.wheel_radius * spec.motor.max_speed
@@ -74,7 +64,7 @@ def velocity_vertices(spec: RobotSpec) -> np.ndarray:
 
 def drag_exposure(spec: RobotSpec, damping: float) -> tuple[float, int]:
     """(largest drag share of μ_s N_i,static on the velocity limit, its wheel)."""
-    share = np.abs(velocity_vertices(spec) @ drag_share_matrix(spec, damping).T)  # (vertices, n)
+    share = np.abs(velocity_vertices(spec) @ mechanics.roller_drag_share(spec, damping).T)  # (vertices, n)
     grip = spec.ground.mu_static * mechanics.linear_maps(spec).load_const
     worst = np.max(share / grip, axis=0)
     return float(np.max(worst)), int(np.argmax(worst))
@@ -129,7 +119,7 @@ def split(spec: RobotSpec, steps: list[dict[str, Any]], damping: float) -> np.nd
     """
     force = spec.force_matrix
     null = np.eye(spec.n_wheels) - np.linalg.pinv(force) @ force
-    drag = drag_share_matrix(spec, damping)
+    drag = mechanics.roller_drag_share(spec, damping)
     rows = []
     for s in steps:
         rep = s["report"]

@@ -240,12 +240,8 @@ class Simulator(SubstepKernels, SimWorld):
         n, r, dt = spec.n_wheels, spec.wheel_radius, cfg.sim_dt
         self._n = n
         A = spec.force_matrix  # columns (d_x, d_y, (p − c) × d): contact speed = A_iᵀ u
-        rel = spec.positions - np.asarray(spec.cog)
-        e = np.column_stack([-spec.directions[:, 1], spec.directions[:, 0]])  # roller axes ẑ × d
         self._A = tuple((float(A[0, i]), float(A[1, i]), float(A[2, i])) for i in range(n))
-        self._B = tuple(
-            (float(e[i, 0]), float(e[i, 1]), float(rel[i, 0] * e[i, 1] - rel[i, 1] * e[i, 0])) for i in range(n)
-        )
+        self._B = tuple(tuple(float(v) for v in row) for row in mechanics.roller_map(spec))  # across the rollers
         self._inv_m, self._inv_I = 1.0 / spec.mass, 1.0 / spec.yaw_inertia
         self._W = mechanics.mobility(spec)  # contact-speed change per unit impulse (chassis part)
         self._Wrows = tuple(tuple(float(v) for v in row) for row in self._W)

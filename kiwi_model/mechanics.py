@@ -30,6 +30,10 @@ __all__ = [
     "matvec",
     "mobility",
     "reflected_inertia",
+    "roller_drag_accel",
+    "roller_drag_share",
+    "roller_drag_wrench",
+    "roller_map",
     "torque_bounds",
     "twist_from_wheel_speeds",
     "velocity_accel",
@@ -231,3 +235,53 @@ def reflected_inertia(spec: RobotSpec) -> float:
     eig = np.linalg.eigvalsh(mobility(spec))
     mu_min = float(np.min(eig[eig > 1e-9 * eig.max()]))
     return spec.wheel_inertia + spec.wheel_radius**2 / mu_min
+
+
+def roller_map(spec: RobotSpec) -> np.ndarray:
+    """B, shape (n, 3): each contact's ground speed across its roller axis per unit CoG velocity (v_G, ω).
+
+    Row i is (e_i, (p_i − c) × e_i) with e_i = ẑ × d_i the roller axis (MODEL.md:
+    across it the wheel rolls freely; the simulator adds a small viscous drag).
+    """
+    rel = spec.positions - np.asarray(spec.cog)
+    d = spec.directions
+    e = np.column_stack([-d[:, 1], d[:, 0]])  # ẑ × d_i: the roller axis
+    return np.column_stack([e[:, 0], e[:, 1], rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]])
+
+
+def roller_drag_wrench(spec: RobotSpec, damping: float) -> np.ndarray:
+    """M, shape (3, 3): the rollers' drag on the chassis (force in body axes, moment about the CoG) = M q.
+
+    Each roller resists with −c v⊥,i e_i, v⊥,i = B_i (v_G, ω) (:func:`roller_map`) and
+    (v_G, ω) = S q the CoG's velocity (S: the kinematics of a = a0 + S ξ, one row more),
+    so M = −c Bᵀ B S.
+    """
+    b = roller_map(spec)
+    s = np.vstack([linear_maps(spec).accel_xi, [0.0, 0.0, 1.0]])  # the twist at O to the CoG's velocity
+    return -damping * (b.T @ b) @ s
+
+
+def roller_drag_share(spec: RobotSpec, damping: float) -> np.ndarray:
+    """D, shape (n, 3): the traction each wheel adds to balance the rollers' drag at twist q, F_drag = D q [N].
+
+    The traction forces that give the planned m a and I_z α besides the drag's
+    wrench M q (:func:`roller_drag_wrench`) are A⁺ (m a, I_z α) + D q with
+    D = −A⁺ M (A⁺ the minimum-norm solver, as for the model's forces). The normal
+    loads do not change: the drag acts at the floor, as the traction does, and
+    the load transfer follows the chassis' acceleration.
+    """
+    return spec.force_pinv @ -roller_drag_wrench(spec, damping)
+
+
+def roller_drag_accel(spec: RobotSpec, damping: float) -> np.ndarray:
+    """K, shape (3, 3): the body acceleration the rollers' drag alone gives the chassis at twist q, besides −a0(q).
+
+    With no traction the chassis feels only the drag's wrench W = M q: a = W_xy / m
+    and α = W_z / I_z at the CoG, so ξ = (a + α (c_y, −c_x), α) − (a0(q), 0)
+    (MODEL.md's a = a0 + S ξ).
+    """
+    w = roller_drag_wrench(spec, damping)
+    cx, cy = spec.cog
+    m, i_z = spec.mass, spec.yaw_inertia
+    t = np.array([[1.0 / m, 0.0, cy / i_z], [0.0, 1.0 / m, -cx / i_z], [0.0, 0.0, 1.0 / i_z]])
+    return t @ w

@@ -16,6 +16,7 @@ import numpy as np
 
 from kiwi_model import mechanics
 from kiwi_model.config import require
+from kiwi_model.mechanics import roller_drag_accel, roller_drag_share  # re-exported: the shield's drag rows
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES
 
@@ -113,46 +114,6 @@ def shield_margins(spec: RobotSpec) -> Margins:
         k_tau=1.0 - TORQUE_HEADROOM,
         roller_damping=ROLLER_DAMPING,
     )
-
-
-def roller_drag_share(spec: RobotSpec, damping: float) -> np.ndarray:
-    """The traction each wheel adds to balance the rollers' drag at twist q: F_drag = D q [N], D of shape (n, 3).
-
-    Each roller resists with −c v⊥,i e_i at its contact point, e_i = ẑ × d_i
-    the roller axis and v⊥,i = B_i (v_G, ω) its ground speed across it, with
-    B_i = (e_i, (p_i − c) × e_i) and (v_G, ω) = S q the CoG's velocity. The
-    drag's wrench on the chassis is −c Bᵀ B S q, so the traction forces that
-    give the planned m a and I_z α besides it are A⁺ (m a, I_z α) + D q with
-    D = A⁺ c Bᵀ B S (A⁺ the minimum-norm solver, as for the model's forces).
-    The normal loads do not change: the drag acts at the floor, as the
-    traction does, and the load transfer follows the chassis' acceleration.
-    """
-    return spec.force_pinv @ -_drag_wrench(spec, damping)
-
-
-def roller_drag_accel(spec: RobotSpec, damping: float) -> np.ndarray:
-    """The body acceleration the rollers' drag alone gives the chassis at twist q, besides −a0(q): K q, K (3, 3).
-
-    With no traction the chassis feels only the drag's wrench W = −c Bᵀ B S q
-    (see :func:`roller_drag_share`): a = W_xy / m and α = W_z / I_z at the
-    CoG, so ξ = (a + α (c_y, −c_x), α) − (a0(q), 0) (MODEL.md's a = a0 + S ξ).
-    """
-    w = _drag_wrench(spec, damping)
-    cx, cy = spec.cog
-    m, i_z = spec.mass, spec.yaw_inertia
-    t = np.array([[1.0 / m, 0.0, cy / i_z], [0.0, 1.0 / m, -cx / i_z], [0.0, 0.0, 1.0 / i_z]])
-    return t @ w
-
-
-def _drag_wrench(spec: RobotSpec, damping: float) -> np.ndarray:
-    """The rollers' drag on the chassis, (force in B, moment about the CoG) = M q with M = −c Bᵀ B S, (3, 3)."""
-    rel = spec.positions - np.asarray(spec.cog)
-    d = spec.directions
-    e = np.column_stack([-d[:, 1], d[:, 0]])  # ẑ × d_i: the roller axis
-    b = np.column_stack([e[:, 0], e[:, 1], rel[:, 0] * e[:, 1] - rel[:, 1] * e[:, 0]])
-    cx, cy = spec.cog
-    s = np.array([[1.0, 0.0, -cy], [0.0, 1.0, cx], [0.0, 0.0, 1.0]])  # the twist at O to the CoG's velocity
-    return -damping * (b.T @ b) @ s
 
 
 #: How the shield leaves a state that violates a limit at zero acceleration (see ReserveShield).

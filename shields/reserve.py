@@ -36,7 +36,6 @@ from shields.constraints import (
     _table,
     constraint_labels,
     constraint_values,
-    roller_drag_accel,
     shield_margins,
     tight_scales,
 )
@@ -157,13 +156,13 @@ def coasting_accel(spec: RobotSpec, q: np.ndarray, roller_damping: float = 0.0) 
     ξ = (ω v_y + ω² c_x, −ω v_x + ω² c_y, 0). Every wheel then carries F_i = 0
     and its static load, so the slip and tipover rows hold whatever the twist
     (the motors only turn their wheels' inertia). With roller drag c [N s/m]
-    the chassis also slows under the drag alone (:func:`shields.constraints.roller_drag_accel`):
+    the chassis also slows under the drag alone (:func:`kiwi_model.mechanics.roller_drag_accel`):
     F_i stays 0, and the loads shift by that small deceleration's load transfer.
     """
     q = np.asarray(q, dtype=float)
     a0 = mechanics.velocity_accel(spec, q)
     coast = np.concatenate([-a0, np.zeros_like(a0[..., :1])], axis=-1)
-    return coast + mechanics.matvec(roller_drag_accel(spec, roller_damping), q)
+    return coast + mechanics.matvec(mechanics.roller_drag_accel(spec, roller_damping), q)
 
 
 class ReserveShield:
