@@ -41,15 +41,28 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
 from agents.jsonio import json_safe, write_text
 from kiwi_model.config import ConfigError
 
-__all__ = ["LOCK_NAME", "RunFolder", "add_run_arguments", "config_hash", "deferred_sigint", "resume_hint", "stopped"]
+__all__ = [
+    "LOCK_NAME",
+    "RunFolder",
+    "add_run_arguments",
+    "config_hash",
+    "deferred_sigint",
+    "resume_hint",
+    "stopped",
+    "streamed",
+]
+
+_T = TypeVar("_T")
+_W = TypeVar("_W")
 
 #: Seconds between two fsyncs of a stream (every line is flushed at once).
 SYNC_EVERY = 1.0
@@ -287,3 +300,37 @@ def stopped(folder: RunFolder, exc: BaseException) -> int:
         file=sys.stderr,
     )
     return 130 if isinstance(exc, KeyboardInterrupt) else 1
+
+
+def streamed(
+    session: AbstractContextManager[Any],
+    opening: Callable[[], RunFolder],
+    run: Callable[[RunFolder], _T],
+    write: Callable[[_T], _W],
+    source: str,
+    first: str,
+    stop_on: tuple[type[BaseException], ...] = (),
+) -> tuple[_T, _W] | int:
+    """A command's run into its folder: ``run`` streams its tasks, ``write`` writes the outputs as one set.
+
+    ``session`` (the executor's backend) is entered before the folder is opened,
+    so a cluster that cannot be reached writes nothing. Ctrl-C, or one of
+    ``stop_on``, during the run ends it with :func:`stopped`'s line; Ctrl-C
+    before the folder is open says, after ``source`` (the command), that no
+    ``first`` (the task's name) ran. Returns
+    (``run``'s result, ``write``'s), or the exit code.
+    """
+    stops: tuple[type[BaseException], ...] = (KeyboardInterrupt, *stop_on)
+    try:
+        with session, opening() as folder:
+            try:
+                result = run(folder)
+                with deferred_sigint():  # the outputs are written as one set
+                    written = write(result)
+                    folder.finish()
+            except stops as exc:
+                return stopped(folder, exc)
+    except KeyboardInterrupt:  # while the backend started or the config was checked
+        print(f"{source}: interrupted before any {first} ran", file=sys.stderr)
+        return 130
+    return result, written

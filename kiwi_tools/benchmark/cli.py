@@ -40,7 +40,6 @@ to an ``--out`` (``.lock``); Ctrl-C stops it, says what is saved, exit 130.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -52,7 +51,7 @@ from kiwi_tools.benchmark.outputs import write_outputs
 from kiwi_tools.benchmark.results import format_table
 from kiwi_tools.benchmark.runner import STREAM, open_folder, run_benchmark
 from kiwi_tools.executor import WorkerLostError, backend_session, check_backend
-from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, stopped
+from kiwi_tools.runfolder import add_run_arguments, streamed
 from shields import SHIELD_NAMES
 
 __all__ = ["add_parser"]
@@ -105,20 +104,20 @@ def _main(args: argparse.Namespace) -> int:
     out = check_writable(Path(args.out), "--out", "kiwi benchmark")  # before any episode runs
     t0 = time.perf_counter()
     session = backend_session(args.backend, args.address, args.workers, "kiwi benchmark")
-    try:
-        with session, open_folder(cfg, out, args.resume) as folder:  # Ray first: a bad --address writes nothing
-            try:
-                records, rows = run_benchmark(
-                    cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
-                )
-                with deferred_sigint():  # results, summary and figures are written as one set
-                    write_outputs(out, cfg, records, rows)
-                    folder.finish()
-            except (KeyboardInterrupt, WorkerLostError) as exc:
-                return stopped(folder, exc)
-    except KeyboardInterrupt:  # while Ray started or the config was checked
-        print("kiwi benchmark: interrupted before any episode ran", file=sys.stderr)
-        return 130
+    outcome = streamed(
+        session,
+        lambda: open_folder(cfg, out, args.resume),
+        lambda folder: run_benchmark(
+            cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
+        ),
+        lambda res: write_outputs(out, cfg, *res),  # results, summary and figures
+        "kiwi benchmark",
+        "episode",
+        (WorkerLostError,),
+    )
+    if isinstance(outcome, int):
+        return outcome
+    (records, rows), _ = outcome
     print(format_table(rows))
     print(f"\n{len(records)} episodes in {time.perf_counter() - t0:.1f} s; results in {out}/")
     return 0

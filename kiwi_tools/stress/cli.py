@@ -31,7 +31,6 @@ at a time writes to a ``--out``; Ctrl-C says what is saved, exit 130.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -40,7 +39,7 @@ from typing import Any
 from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError, FieldError, build, parse_yaml
 from kiwi_tools.executor import WorkerLostError, backend_session, check_backend
-from kiwi_tools.runfolder import add_run_arguments, deferred_sigint, stopped
+from kiwi_tools.runfolder import add_run_arguments, streamed
 from kiwi_tools.stress.config import DEFAULT_SHIELDS, ENVS, PRESETS, SENSING_FAULTS, StressConfig
 from kiwi_tools.stress.outputs import write_outputs
 from kiwi_tools.stress.results import format_table
@@ -174,18 +173,18 @@ def _main(args: argparse.Namespace) -> int:
     out = check_writable(Path(args.out), "--out", "kiwi stress")  # before any rollout runs
     t0 = time.perf_counter()
     session = backend_session(args.backend, args.address, cfg.workers, "kiwi stress")
-    try:
-        with session, open_folder(cfg, out, args.resume) as folder:  # Ray first: a bad --address writes nothing
-            try:
-                result = run_stress(cfg, backend=args.backend, address=args.address, folder=folder)
-                with deferred_sigint():  # results and figure are written as one set
-                    paths = write_outputs(out, result)
-                    folder.finish()
-            except (KeyboardInterrupt, WorkerLostError) as exc:
-                return stopped(folder, exc)
-    except KeyboardInterrupt:  # while Ray started or the config was checked
-        print("kiwi stress: interrupted before any rollout ran", file=sys.stderr)
-        return 130
+    outcome = streamed(
+        session,
+        lambda: open_folder(cfg, out, args.resume),
+        lambda folder: run_stress(cfg, backend=args.backend, address=args.address, folder=folder),
+        lambda res: write_outputs(out, res),  # results and figure
+        "kiwi stress",
+        "rollout",
+        (WorkerLostError,),
+    )
+    if isinstance(outcome, int):
+        return outcome
+    result, paths = outcome
     print(format_table(result))
     print(f"\n{len(result.rows)} rollouts in {time.perf_counter() - t0:.1f} s; wrote {', '.join(map(str, paths))}")
     return 0
