@@ -38,4 +38,4 @@ run:
   seed: 1
   sb3_zip: model.zip
   weights: policy.safetensors
-  weights_sha256: 41bab5c2a07eb31788c80c9d90b7335da22c8bd19e428574a0ff9878ef4434e1
+  weights_sha256: 5e304c0a304ae7d84329fdc10ab0896af6cebb1bc672027613d5096a82facda8
