@@ -8,11 +8,15 @@ the deterministic action is the action head's output clipped to the space;
 :class:`DeterministicActor` runs those same modules on the same tensors, so
 the floats are the same (it checks that against ``predict`` on random
 observations when it is built, and otherwise, or for any other policy,
-calls ``predict``).
+calls ``predict``). It calls each module's ``forward`` in turn, under
+``torch.inference_mode``, instead of ``module(x)``: the hook machinery of
+``nn.Module.__call__`` costs more than a 64-unit layer's arithmetic (a
+policy with hooks registered takes ``predict``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -35,7 +39,8 @@ class DeterministicActor:
 
     def __init__(self, policy: Any) -> None:
         self.policy = getattr(policy, "policy", policy)
-        self.lean = _supports_lean(self.policy)
+        self._layers = _actor_layers(self.policy) if _supports_lean(self.policy) else None
+        self.lean = self._layers is not None
         if self.lean:
             self.policy.set_training_mode(False)
             space = self.policy.observation_space
@@ -56,18 +61,38 @@ class DeterministicActor:
 
     def _lean(self, obs: np.ndarray) -> np.ndarray:
         import torch
-        from stable_baselines3.common.policies import BasePolicy
 
         p = self.policy
-        x = np.array(obs)
+        x = np.asarray(obs, dtype=np.float32)  # preprocess_obs's .float() for a Box space: the same rounding
         single = x.shape == p.observation_space.shape
-        x = x.reshape((-1, *p.observation_space.shape))
-        with torch.no_grad():
-            features = BasePolicy.extract_features(p, torch.as_tensor(x, device=p.device), p.pi_features_extractor)
-            mean = p.action_net(p.mlp_extractor.forward_actor(features))
-        actions = mean.cpu().numpy().reshape((-1, *p.action_space.shape))
-        actions = np.clip(actions, p.action_space.low, p.action_space.high)
+        with torch.inference_mode():
+            t = torch.from_numpy(x.reshape((-1, *p.observation_space.shape)))
+            for forward in self._layers or ():
+                t = forward(t)
+            actions = t.numpy().reshape((-1, *p.action_space.shape))
+        actions = np.minimum(np.maximum(actions, p.action_space.low), p.action_space.high)  # np.clip's floats
         return actions.squeeze(axis=0) if single else actions
+
+
+def _actor_layers(policy: Any) -> list[Callable[..., Any]] | None:
+    """The forward functions ``predict``'s mean action runs through, in order; None if not plain modules.
+
+    Features extractor, the actor half of SB3's ``MlpExtractor`` (a Sequential,
+    flattened), the action head. Anything else (a custom extractor
+    class for the MLP, hooks on a module, a non-CPU device) returns None.
+    """
+    import torch
+    from stable_baselines3.common.torch_layers import MlpExtractor
+
+    if type(policy.mlp_extractor) is not MlpExtractor or str(policy.device) != "cpu":
+        return None
+    modules = [policy.pi_features_extractor]
+    for part in (policy.mlp_extractor.policy_net, policy.action_net):
+        modules += list(part) if isinstance(part, torch.nn.Sequential) else [part]
+    hooked = any(m._forward_hooks or m._forward_pre_hooks for top in modules for m in top.modules())
+    if hooked or torch.nn.modules.module._global_forward_hooks or torch.nn.modules.module._global_forward_pre_hooks:
+        return None
+    return [m.forward for m in modules]
 
 
 def _supports_lean(policy: Any) -> bool:
