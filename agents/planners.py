@@ -92,6 +92,7 @@ class GotoPlanner:
         self.heading_gain = heading_gain
         self.turn = turn
         self.axis_max = axis_maxima(spec)
+        self._axis_max_f = tuple(self.axis_max.tolist())
         self.box: LimitBox | None = None
         shield = getattr(shield, "core", shield)  # the shield core behind its state estimator
         if isinstance(shield, ConstantLimitShield):
@@ -185,8 +186,9 @@ class GotoPlanner:
         if self._heading0 is None:
             self._heading0 = heading
         err = math.atan2(math.sin(heading - self._heading0), math.cos(heading - self._heading0))
-        cmd = np.array([v_body[0], v_body[1], -self.heading_gain * err])
-        return np.clip(cmd / self.axis_max, -1.0, 1.0).astype(np.float32)
+        m0, m1, m2 = self._axis_max_f
+        cmd = (float(v_body[0]) / m0, float(v_body[1]) / m1, -self.heading_gain * err / m2)
+        return np.array([min(max(c, -1.0), 1.0) for c in cmd], dtype=np.float32)  # np.clip's floats, NaN kept
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The action for this observation."""
@@ -221,6 +223,7 @@ class PathPlanner(GotoPlanner):
         self.lookahead = lookahead
         self.inflate_margin = inflate_margin
         self.path: np.ndarray | None = None
+        self._segments: _PathSegments | None = None  # of self.path, built at its first use
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> PathPlanner:
@@ -242,31 +245,32 @@ class PathPlanner(GotoPlanner):
 
     def _remaining(self, pos: np.ndarray) -> tuple[float, np.ndarray, float]:
         """(distance left along the path, lookahead point, sharpest turn ahead [rad])."""
-        path = self.path
+        path, segs = self.path, self._segments
         if path is None:
             raise RuntimeError("PathPlanner has no path: call its reset() after env.reset()")
-        seg = path[1:] - path[:-1]
-        lens = np.hypot(seg[:, 0], seg[:, 1])
+        if segs is None or segs.path is not path:
+            segs = self._segments = _PathSegments(path)
+        seg, lens = segs.seg, segs.lens
         rel = pos - path[:-1]
-        t = np.clip(np.einsum("ij,ij->i", rel, seg) / np.maximum(lens**2, 1e-12), 0.0, 1.0)
+        t = np.clip(np.einsum("ij,ij->i", rel, seg) / segs.lens_sq, 0.0, 1.0)
         proj = path[:-1] + t[:, None] * seg
         k = int(np.argmin(np.hypot(*(proj - pos).T)))
-        left = float(lens[k] * (1 - t[k]) + lens[k + 1 :].sum())
-        # Walk forward `lookahead` metres from the projection.
+        left = float(lens[k] * (1 - t[k]) + segs.beyond[k])
+        # Walk forward `lookahead` metres from the projection; past the first step each
+        # step is a whole segment, whose length is lens[j] (the same subtraction and hypot).
         s, point, j = self.lookahead, path[-1], k
         cur = proj[k]
-        while j < len(seg):
-            step = float(np.hypot(*(path[j + 1] - cur)))
+        step = float(np.hypot(*(path[j + 1] - cur)))
+        while True:
             if step >= s:
                 point = cur + (path[j + 1] - cur) * (s / max(step, 1e-12))
                 break
             s -= step
-            cur = path[j + 1]
             j += 1
-        turn = 0.0
-        for i in range(k, min(k + 8, len(seg) - 1)):
-            a, b = seg[i], seg[i + 1]
-            turn = max(turn, abs(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b)))
+            if j >= len(seg):
+                break
+            cur, step = path[j], segs.lens_f[j]
+        turn = max((0.0, *segs.turns[k : min(k + 8, len(seg) - 1)]))
         return left, point, turn
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -287,6 +291,26 @@ class PathPlanner(GotoPlanner):
         return self._action(v * u_body, heading)
 
     act = __call__
+
+
+class _PathSegments:
+    """What :meth:`PathPlanner._remaining` needs of a path that does not change within an episode.
+
+    Each value is the same float the step would compute (the same numpy
+    expression on the same rows): segments, lengths, the length left beyond
+    each segment, and the turn between consecutive segments.
+    """
+
+    def __init__(self, path: np.ndarray) -> None:
+        self.path = path
+        self.seg = path[1:] - path[:-1]
+        self.lens = np.hypot(self.seg[:, 0], self.seg[:, 1])
+        self.lens_f = self.lens.tolist()
+        self.lens_sq = np.maximum(self.lens**2, 1e-12)
+        self.beyond = [float(self.lens[k + 1 :].sum()) for k in range(len(self.seg))]
+        self.turns = [
+            abs(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b)) for a, b in zip(self.seg[:-1], self.seg[1:], strict=True)
+        ]
 
 
 def make_planner(name: str, env: Any) -> GotoPlanner:
