@@ -38,8 +38,16 @@ PANELS: tuple[tuple[str, str], ...] = (
 )
 
 
+#: The env a run trained in when its folder does not say (curves.json alone).
+DEFAULT_ENV = "KiwiDrive-v0"
+
+
 def load_curves(paths: Sequence[str | Path]) -> dict[str, list[dict[str, Any]]]:
-    """``{shield: [curves.json content, ...]}`` from run folders or curves.json paths."""
+    """``{shield: [curves.json content, ...]}`` from run folders or curves.json paths.
+
+    A run trained in another env than KiwiDrive-v0 (its folder's safety_record.json
+    says which) is keyed ``"SHIELD, ENV"``, apart from the open-arena runs.
+    """
     runs: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for p in paths:
         f = Path(p)
@@ -48,7 +56,10 @@ def load_curves(paths: Sequence[str | Path]) -> dict[str, list[dict[str, Any]]]:
             raise FileNotFoundError(f"{f}: no curves.json (is it a kiwi train output folder?)")
         data = json.loads(f.read_text())
         data["path"] = str(f)
-        runs[data["shield"]].append(data)
+        record = f.parent / "safety_record.json"
+        data["env"] = json.loads(record.read_text()).get("env", DEFAULT_ENV) if record.is_file() else DEFAULT_ENV
+        key = data["shield"] if data["env"] == DEFAULT_ENV else f"{data['shield']}, {data['env']}"
+        runs[key].append(data)
     return dict(runs)
 
 
@@ -134,7 +145,8 @@ def plot_curves(
             ax.set_yscale("symlog", linthresh=10)
     axes[0].legend(loc="lower right")
     robots = sorted({r["robot"] for rs in runs.values() for r in rs})
-    fig.suptitle(title or f"PPO on KiwiDrive-v0 ({', '.join(robots)}) through each shield")
+    envs = sorted({r.get("env", DEFAULT_ENV) for rs in runs.values() for r in rs}, key=lambda e: e != DEFAULT_ENV)
+    fig.suptitle(title or f"PPO on {', '.join(envs)} ({', '.join(robots)}) through each shield")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out, dpi=110)
@@ -164,7 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"s{r['seed']}: {r['points'][-1]['success_rate']:.0%} / {_fmt(r['points'][-1]['time_to_goal_mean'])} s"
             for r in rs
         )
-        print(f"{shield:14s} final eval success / time-to-goal: {finals}")
+        print(f"{shield:36s} final eval success / time-to-goal: {finals}")
     print(f"wrote {out}")
     return 0
 
