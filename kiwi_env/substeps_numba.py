@@ -76,7 +76,7 @@ def offsets(n: int, nsub: int) -> tuple[int, int, int, int, int, int, int, int, 
 
 def sizes(n: int, nsub: int) -> tuple[int, int]:
     """Lengths of ``kf`` and ``ki`` for ``n`` wheels and ``nsub`` substeps."""
-    return offsets.py_func(n, nsub)[-1] + _WORK_ROWS * n, 5 * n + 1
+    return offsets.py_func(n, nsub)[-1] + _WORK_ROWS * n, 5 * n + 3 + 2 * _MAX_MODE_ITERS
 
 
 def pack_constants(sim: Any, kf: np.ndarray) -> None:
@@ -121,6 +121,50 @@ def _sum(init: float, c: np.ndarray, x: np.ndarray) -> float:
     for i in range(x.shape[0]):
         acc += c[i] * x[i]
     return acc
+
+
+@njit(cache=True, nogil=True)
+def _side_key(side: np.ndarray) -> int:
+    """The motors' saturation sides (-1, 0, 1 each) as one number, Σ (side_i + 1) 3^i."""
+    key = 0
+    mult = 1
+    for i in range(side.shape[0]):
+        key += (side[i] + 1) * mult
+        mult *= 3
+    return key
+
+
+@njit(cache=True, nogil=True)
+def _skip_cycle(code: np.ndarray, side: np.ndarray, hist_code: np.ndarray, hist_side: np.ndarray, t: int) -> int:
+    """After the ``t``-th mode iteration: record its modes, and on a repeat jump to the last iteration's start.
+
+    An iteration's outcome depends only on the wheel modes and motor sides it
+    starts from (every other input is fixed within the substep), and it changes
+    them whenever it does not stop. So modes seen before mean a cycle that runs
+    to the iteration cap: the modes the last iteration starts from are found
+    along the cycle, written back, and the returned count makes the caller run
+    only that iteration, with the same floats the full run ends with.
+    """
+    n = code.shape[0]
+    ck = 0
+    mult = 1
+    for i in range(n):
+        ck += code[i] * mult
+        mult *= 5
+    sk = _side_key(side)
+    for j in range(t):
+        if hist_code[j] == ck and hist_side[j] == sk:
+            last = _MAX_MODE_ITERS - 1
+            at = j + (last - j) % (t - j)
+            ck, sk = hist_code[at], hist_side[at]
+            for i in range(n):
+                code[i] = ck % 5
+                side[i] = sk % 3 - 1
+                ck //= 5
+                sk //= 3
+            return last
+    hist_code[t], hist_side[t] = ck, sk
+    return t
 
 
 @njit(cache=True, nogil=True)
@@ -176,7 +220,11 @@ def resolve(
         side[i] = side_state[i]
         c = codes[i]
         code[i] = c if c >= 2 else (0 if side[i] == 0 else 1)
-    for _ in range(_MAX_MODE_ITERS):
+    hist_code, hist_side = ki[5 * n + 1 : 5 * n + 2 + _MAX_MODE_ITERS], ki[5 * n + 2 + _MAX_MODE_ITERS :]
+    hist_side[0] = _side_key(side)
+    t = 0
+    while t < _MAX_MODE_ITERS:
+        t += 1
         key = 0
         mult = 1
         for i in range(n):
@@ -205,6 +253,8 @@ def resolve(
                 break
         if slot < 0:
             return False, key
+        if t == 1:
+            hist_code[0] = key
         fx, fy = gx, gy
         for i in range(n):
             P[i] = _sum(0.0, tab[slot, i], rhs)
@@ -252,6 +302,8 @@ def resolve(
             changed = True
         if not changed:
             break
+        if t < _MAX_MODE_ITERS:
+            t = _skip_cycle(code, side, hist_code, hist_side, t)
     tipped = False
     for i in range(n):
         wn = wfree[i] - r * P[i] / jeff[i]

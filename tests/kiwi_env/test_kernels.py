@@ -19,7 +19,7 @@ import pytest
 
 import kiwi_env  # noqa: F401  (registers the envs)
 from kiwi_env.sim import BoxObstacle, CircleObstacle, SimConfig, Simulator
-from kiwi_env.substeps import compiled_kernels
+from kiwi_env.substeps import _MAX_MODE_ITERS, compiled_kernels
 from kiwi_model.generate import random_robots
 from kiwi_model.spec import RobotSpec, load_robot
 
@@ -160,6 +160,45 @@ def test_solve_table_grows(monkeypatch):
     used = int((sim._k_keys >= 0).sum())
     assert used > first and len(sim._k_keys) > first
     assert len(sim._solves) >= used  # every kernel solve came from the Python solver's cache
+
+
+class _CountedSolves(dict):
+    """The mode-solve cache, counting lookups: ``_resolve`` looks one up per mode iteration."""
+
+    lookups = 0
+
+    def get(self, key, default=None):
+        self.lookups += 1
+        return super().get(key, default)
+
+
+def test_mode_cycles_to_the_cap_agree(monkeypatch):
+    """Mode iterations that cycle up to the cap (the kernel skips along the cycle): the same floats.
+
+    kiwi_tall under setpoints beyond its motors slides, saturates and tips; some of
+    its substeps' mode iterations never settle. The reference counts them.
+    """
+    spec = load_robot("kiwi_tall")
+    reference = _sim(spec, "reference", monkeypatch)
+    solves = reference._solves = _CountedSolves(reference._solves)
+    solver, resolve = reference._solver, reference._resolve
+    per_call = []
+
+    def counted_solver(key):
+        solves.lookups -= 1  # the solver looks the key up once more itself
+        return solver(key)
+
+    def counted_resolve(*args):
+        before = solves.lookups
+        out = resolve(*args)
+        per_call.append(solves.lookups - before)
+        return out
+
+    reference._solver, reference._resolve = counted_solver, counted_resolve
+    expected, _ = _drive(reference, 600, 4)
+    compiled, _ = _drive(_sim(spec, "numba", monkeypatch), 600, 4)
+    _assert_same_reports(compiled, expected)
+    assert per_call.count(_MAX_MODE_ITERS) > 50 and max(per_call) == _MAX_MODE_ITERS
 
 
 # ------------------------------------------------------------------ the envs, bit for bit
