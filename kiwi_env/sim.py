@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import operator
 import struct
 from collections.abc import Sequence
 from types import ModuleType
@@ -285,7 +286,7 @@ class Simulator(SubstepKernels, SimWorld):
         twist: Sequence[float] = (0.0, 0.0, 0.0),
         obstacles: Sequence[Obstacle] | None = None,
     ) -> StepReport:
-        """Rebuild the world from scratch with the robot at ``pose`` moving at ``twist``.
+        """Start afresh with the robot at ``pose`` moving at ``twist`` (a world that steps as one built anew).
 
         The wheels spin to match the twist, and the speed controllers start holding
         it (their integrators preloaded with the model's steady torques), so a
@@ -309,58 +310,48 @@ class Simulator(SubstepKernels, SimWorld):
             self._payload_changed = False
         self._peak = (self._spec.motor.peak_torque,) * self._n
         self._renew_world()
-        body = self._body
-        body.position = pose_t[:2]
-        body.angle = pose_t[2]
-        self._set_twist(q)
-        w, integ, loads, forces = self._cruise(q)
-        self._w = w.tolist()
-        self._set_prev = tuple(self._w)
+        self._place(pose_t, q)
+        w, integ, tail, tipped = self._cruise(q)
+        n = self._n
+        self._w = list(w)
+        self._set_prev = w
         self._integ = list(integ)
-        self._sat_side = [0] * self._n
+        self._sat_side = [0] * n
         self._dw_prev = 0.0
         self._contacts = 0
         self._touching = False
-        self._codes = [0] * self._n
-        self._was_sliding = [False] * self._n
+        self._codes = [0] * n
+        self._was_sliding = [False] * n
         self._odom = list(pose_t)
         self._steps = 0
-        self._q_last = self._twist_tuple()
         self._hit = None
-        return StepReport(
-            time=0.0,
-            pose=self.pose,
-            twist=np.array(self._twist_tuple()),
-            wheel_speeds=w.copy(),
-            sliding=np.zeros(self._n, dtype=bool),
-            saturated=np.zeros(self._n, dtype=bool),
-            loads=loads.copy(),
-            forces=forces.copy(),
-            torques=np.array(self._integ),
-            min_load=loads.copy(),
-            tipped=bool(np.any(loads < 0)),
-            collided=False,
-            collided_with=None,
-            odom_pose=np.array(self._odom),
-            odom_twist=np.array(self._odom_twist()),
-            accel=np.zeros(3),
-        )
+        x, y, th, vx, vy, wz = self._chassis()
+        self._q_last = (vx, vy, wz)
+        # pose, twist, no acceleration, then ω, loads, forces, torques, smallest loads, odometry pose and twist.
+        flat = np.array([x, y, th, vx, vy, wz, 0.0, 0.0, 0.0, *tail[: 5 * n], *pose_t, *tail[5 * n :]])
+        return self._report(flat, np.zeros((2, n), dtype=bool), tipped)
 
-    def _cruise(self, q: tuple[float, float, float]) -> tuple[np.ndarray, tuple[float, ...], np.ndarray, np.ndarray]:
-        """Wheel speeds, integrator preloads, loads and forces of a steady cruise at twist ``q``.
+    def _cruise(self, q: tuple[float, float, float]) -> tuple[tuple[float, ...], tuple[float, ...], list[float], bool]:
+        """Wheel speeds, integrator preloads, the report's numbers and tipped, of a steady cruise at twist ``q``.
 
-        The model's answers for this spec, kept for a few twists (an env resets at rest
-        every episode); the key is the twist's bytes, so a -0.0 is not a 0.0.
+        The report's numbers are ω, loads, forces, torques (the preloads), smallest
+        loads (the loads) and the odometry twist. The model's answers for this spec,
+        kept for a few twists (an env resets at rest every episode); the key is the
+        twist's bytes, so a -0.0 is not a 0.0.
         """
         key = struct.pack("3d", *q)
         hit = self._cruises.get(key)
         if hit is None:
             qa, zero = np.array(q), np.zeros(3)
-            w = mechanics.wheel_speeds(self._spec, qa)
+            speeds = mechanics.wheel_speeds(self._spec, qa)
             torque0 = mechanics.wheel_torques(self._spec, qa, zero)
-            lo, hi = mechanics.torque_bounds(self._spec, w)
+            lo, hi = mechanics.torque_bounds(self._spec, speeds)
             integ = tuple(float(v) for v in np.clip(torque0, lo, hi))
-            hit = (w, integ, mechanics.wheel_loads(self._spec, qa, zero), mechanics.wheel_forces(self._spec, qa, zero))
+            w = tuple(speeds.tolist())
+            loads = mechanics.wheel_loads(self._spec, qa, zero).tolist()
+            forces = mechanics.wheel_forces(self._spec, qa, zero).tolist()
+            odom_twist = [sum(map(operator.mul, row, w)) for row in self._odo]  # as _odom_twist sums it
+            hit = (w, integ, [*w, *loads, *forces, *integ, *loads, *odom_twist], any(v < 0 for v in loads))
             if len(self._cruises) < 8:
                 self._cruises[key] = hit
         return hit
@@ -386,15 +377,6 @@ class Simulator(SubstepKernels, SimWorld):
         cx, cy = self._cog
         return (p.x, p.y, th, c * v.x + s * v.y + w * cy, -s * v.x + c * v.y - w * cx, w)
 
-    def _set_twist(self, q: Sequence[float]) -> None:
-        vx, vy, w = q
-        cx, cy = self._spec.cog
-        ux, uy = vx - w * cy, vy + w * cx  # v_CoG = v_O + ω ẑ × c, body axes
-        th = self._body.angle
-        c, s = math.cos(th), math.sin(th)
-        self._body.velocity = (c * ux - s * uy, s * ux + c * uy)
-        self._body.angular_velocity = w
-
     def step(self, wheel_setpoints: np.ndarray) -> StepReport:
         """Advance one control period with new wheel-speed setpoints [rad/s].
 
@@ -415,6 +397,10 @@ class Simulator(SubstepKernels, SimWorld):
         self._q_last = (vx, vy, w)
         inv_t = 1.0 / self.config.control_dt
         flat[:9] = (x, y, th, vx, vy, w, (vx - q0[0]) * inv_t, (vy - q0[1]) * inv_t, (w - q0[2]) * inv_t)
+        return self._report(flat, flags, tipped)
+
+    def _report(self, flat: np.ndarray, flags: np.ndarray, tipped: bool) -> StepReport:
+        """The :class:`StepReport` of ``flat`` (the step's floats in the report's order) as views, and the flags."""
         n = self._n
         if n == 3:  # ten rows of three: the views in one call
             pose, twist, accel, wheels, loads, forces, torques, min_load, odom, odom_twist = flat.reshape(10, 3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import pymunk
 
@@ -12,6 +13,7 @@ from kiwi_model.spec import RobotSpec
 
 __all__ = ["SimWorld"]
 
+_cp = pymunk.cp  # pymunk's raw Chipmunk functions: a reset sets the chassis state without the property wrappers
 _ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
 _ROBOT_CATEGORY = 0b10
 _SCENERY = pymunk.ShapeFilter(categories=0b01)
@@ -89,23 +91,68 @@ class SimWorld:
         self._body, self._chassis_shape = body, chassis
 
     def _renew_world(self) -> None:
-        """The world of a reset: only a new robot where the walls and obstacles are those last built.
+        """The world of a reset: the same robot put back as new where the walls and obstacles are those last built.
 
-        Building the walls is most of a reset's cost, and an episode of an
-        unshielded robot under random actions lasts a few steps. The old
-        chassis leaves the space with its contacts (removing a shape drops
-        its cached arbiters, so no contact impulse is carried over), the new
-        one starts with no state of its own, and the static shapes stand as
-        they were built, so the space steps as a rebuilt one does
-        (``tests/kiwi_env/test_sim_reset.py`` compares both, step for step).
-        The obstacles changed by :meth:`set_obstacles` or a reset's own
+        Building the walls is most of a reset's cost, and building a robot most of
+        the rest, while an episode of an unshielded robot under random actions lasts
+        a few steps. So the static shapes stand as they were built, and the chassis
+        body and shape are taken out of the space, given exactly the state a new
+        body has, and put back (:meth:`_renew_robot`): the space then steps as a
+        rebuilt one does (``tests/kiwi_env/test_sim_reset.py`` compares both, step
+        for step). The obstacles changed by :meth:`set_obstacles` or a reset's own
         obstacles rebuild it all.
         """
         if self.__dict__.get("_scenery") != (self.config, self._obstacles):
             self._build_space()
             return
-        self._space.remove(self._body, self._chassis_shape)
-        self._add_robot()
+        self._renew_robot()
+
+    def _renew_robot(self) -> None:
+        """The chassis out of the space, reset to the state of a new body, and back in (raw Chipmunk calls).
+
+        Removing the shape drops its cached contacts (no contact impulse is carried
+        over); adding it again gives it a new id and a new leaf in the broad phase,
+        as a new shape gets. In between the body gets what ``cpBodyNew`` and
+        :meth:`_add_robot` give one: the solver's bias velocities cleared (an
+        update of zero duration), no velocity, force or torque, the spec's mass,
+        moment and centre of gravity, its origin at (0, 0) at angle 0. So the
+        shape's bounding box as it enters the broad phase is a new shape's, and
+        :meth:`_place` then sets the pose from the state a new body has.
+        """
+        space, body, shape = self._space._space, self._body._body, self._chassis_shape._shape
+        spec = self._spec
+        _cp.cpSpaceRemoveShape(space, shape)
+        _cp.cpSpaceRemoveBody(space, body)
+        _cp.cpBodyUpdatePosition(body, 0.0)  # zeroes the bias velocities a contact left
+        _cp.cpBodySetVelocity(body, (0.0, 0.0))
+        _cp.cpBodySetAngularVelocity(body, 0.0)
+        _cp.cpBodySetForce(body, (0.0, 0.0))
+        _cp.cpBodySetTorque(body, 0.0)
+        _cp.cpBodySetMass(body, spec.mass)
+        _cp.cpBodySetMoment(body, spec.yaw_inertia)
+        _cp.cpBodySetCenterOfGravity(body, tuple(spec.cog))
+        _cp.cpBodySetAngle(body, 0.0)
+        _cp.cpBodySetPosition(body, (0.0, 0.0))  # the origin at (0, 0), so the shape's box is a new one's
+        _cp.cpSpaceAddBody(space, body)
+        _cp.cpSpaceAddShape(space, shape)
+
+    def _place(self, pose: tuple[float, float, float], twist: tuple[float, float, float]) -> None:
+        """The chassis' origin O at ``pose`` (x, y, θ) moving at ``twist`` (body frame), as reset sets them."""
+        body = self._body._body
+        _cp.cpBodySetPosition(body, pose[:2])
+        _cp.cpBodySetAngle(body, pose[2])
+        self._set_twist(twist)
+
+    def _set_twist(self, q: Sequence[float]) -> None:
+        """The chassis' velocity and yaw rate for the twist ``q`` of O (body frame)."""
+        vx, vy, w = q
+        cx, cy = self._spec.cog
+        ux, uy = vx - w * cy, vy + w * cx  # v_CoG = v_O + ω ẑ × c, body axes
+        body = self._body._body
+        th = _cp.cpBodyGetAngle(body)
+        c, s = math.cos(th), math.sin(th)
+        _cp.cpBodySetVelocity(body, (c * ux - s * uy, s * ux + c * uy))
+        _cp.cpBodySetAngularVelocity(body, w)
 
     def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: str) -> None:
         self._contacts += 1  # the chassis state must be re-read: pymunk changed it
