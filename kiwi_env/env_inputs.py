@@ -22,6 +22,7 @@ __all__ = [
     "clip01",
     "draw_scenario",
     "largest_goal_distance",
+    "uniform",
 ]
 
 
@@ -123,6 +124,16 @@ def largest_goal_distance(arena_size: tuple[float, float], margin: float) -> flo
     return math.hypot(arena_size[0] - 2 * margin, arena_size[1] - 2 * margin)
 
 
+def uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    """``float(rng.uniform(lo, hi))`` for finite ``lo <= hi``, the same number, at a quarter of the cost.
+
+    ``Generator.uniform`` is ``lo + (hi - lo) * u`` with ``u`` the generator's next
+    double, which is what ``Generator.random`` returns; its argument handling costs
+    three times the draw, and a reset makes a dozen draws.
+    """
+    return lo + (hi - lo) * rng.random()
+
+
 def draw_scenario(
     rng: np.random.Generator,
     given: tuple[tuple[float, ...] | None, tuple[float, ...] | None],
@@ -136,7 +147,8 @@ def draw_scenario(
     The distance is drawn from ``goal_distance`` up to :func:`largest_goal_distance`
     (the env refuses a minimum beyond it), the direction uniformly, redrawn until
     the goal is inside the walls; a start that leaves no goal that far within 1000
-    draws gets one towards the farthest corner, never a shorter one.
+    draws gets one towards the farthest corner, never a shorter one. Every draw
+    is ``rng.uniform(lo, hi)``'s number, through :func:`uniform`.
 
     Raises:
         ValueError: a given ``start`` from which no goal ``goal_distance[0]`` away lies inside the walls.
@@ -147,13 +159,13 @@ def draw_scenario(
     if start is not None:
         sx, sy, sth = start
     else:
-        sx, sy = float(rng.uniform(-bx, bx)), float(rng.uniform(-by, by))
-        sth = float(rng.uniform(-math.pi, math.pi))
+        sx, sy = uniform(rng, -bx, bx), uniform(rng, -by, by)
+        sth = uniform(rng, -math.pi, math.pi)
     if goal is not None:
         return Scenario((sx, sy, sth), (goal[0], goal[1]))
     lo, hi = goal_distance[0], min(goal_distance[1], largest_goal_distance(arena_size, margin))
     for _ in range(1000):
-        d, a = float(rng.uniform(lo, hi)), float(rng.uniform(-math.pi, math.pi))
+        d, a = uniform(rng, lo, hi), uniform(rng, -math.pi, math.pi)
         gx, gy = sx + d * math.cos(a), sy + d * math.sin(a)
         if abs(gx) <= bx and abs(gy) <= by:
             return Scenario((sx, sy, sth), (gx, gy))
@@ -168,7 +180,7 @@ def draw_scenario(
             f"(the farthest point is {far:.3g} m away); move the start or give a goal"
         )
     # A drawn start too near the centre for a goal distance near the diagonal: the move lies on a diagonal.
-    d = float(rng.uniform(lo, hi))
+    d = uniform(rng, lo, hi)
     ux, uy = math.copysign(2 * bx, cx), math.copysign(2 * by, cy)
     ux, uy = ux / math.hypot(ux, uy), uy / math.hypot(ux, uy)
     return Scenario((-d / 2 * ux, -d / 2 * uy, sth), (d / 2 * ux, d / 2 * uy))
