@@ -20,6 +20,7 @@ __all__ = [
     "check_shield_params",
     "checked_action",
     "clip01",
+    "clip_float32",
     "draw_scenario",
     "largest_goal_distance",
     "uniform",
@@ -212,6 +213,21 @@ def checked_action(action: np.ndarray) -> list[float]:
     if not all(map(math.isfinite, values)):
         raise ValueError(f"action must be finite, got {values} (NaN or inf)")
     return [1.0 if v > 1.0 else (-1.0 if v < -1.0 else v) for v in values]
+
+
+def clip_float32(values: list[float], low: list[float], high: list[float]) -> np.ndarray:
+    """``np.array(values).clip(low, high).astype(np.float32)``, the same bits, without three array passes.
+
+    numpy's clip takes the bound unless the value is strictly inside it and keeps
+    a NaN (``max(x, lo)`` is ``x if isnan(x) or x > lo else lo``), so a value equal
+    to a bound, a signed zero too, becomes the bound; the float32 rounding is the
+    same cast.
+    """
+    out = []
+    for v, lo, hi in zip(values, low, high, strict=True):
+        u = lo if lo >= v else v
+        out.append(hi if hi <= u else u)
+    return np.array(out, dtype=np.float32)
 
 
 def clip01(x: float, top: float = 10.0) -> float:

@@ -30,6 +30,7 @@ from kiwi_env.env_inputs import (
     checked_action,
     checked_point,
     clip01,
+    clip_float32,
     draw_scenario,
 )
 from kiwi_env.layout import Obstacle, random_layout
@@ -173,6 +174,7 @@ class KiwiDriveEnv(gym.Env):
             self._ray_angles = np.linspace(0.0, 2 * math.pi, self.cfg.n_rays, endpoint=False)
         lo, hi = self._obs_bounds()
         self.observation_space: spaces.Box = spaces.Box(lo, hi, dtype=np.float32)
+        self._obs_box = (self.observation_space.low.tolist(), self.observation_space.high.tolist())
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.obstacles: tuple[Obstacle, ...] = ()
         self._pending: list[np.ndarray] = []
@@ -238,8 +240,8 @@ class KiwiDriveEnv(gym.Env):
         )
         super().reset(seed=seed)
         start, goal = self._draw_scenario(options)
-        self.goal = np.asarray(goal, dtype=float)
-        self._goal_xy = (float(self.goal[0]), float(self.goal[1]))
+        self._goal_xy = (float(goal[0]), float(goal[1]))
+        self.goal = np.array(self._goal_xy)
         if self._with_obstacles:
             obs_opt = options.get("obstacles")
             self.obstacles = tuple(obs_opt) if obs_opt is not None else self._draw_obstacles(start, goal)
@@ -317,7 +319,7 @@ class KiwiDriveEnv(gym.Env):
         if f.weak_wheel >= 0:
             self.sim.set_motor_scale(f.weak_wheel, f.weak_torque_scale)
         self._payload_added = False
-        self._pending = [np.zeros(self.spec_robot.n_wheels)] * f.command_delay
+        self._pending = [np.zeros(self.spec_robot.n_wheels)] * f.command_delay if f.command_delay else []
         self._sense()
 
     def _sense(self) -> None:
@@ -383,8 +385,7 @@ class KiwiDriveEnv(gym.Env):
             rr = self.cfg.ray_range
             self._rays = self.sim.ray_cast(self._ray_angles, rr)
             values += [v / rr for v in self._rays.tolist()]
-        # ndarray.clip is np.clip's clip ufunc without np.clip's Python layers.
-        return np.array(values).clip(self.observation_space.low, self.observation_space.high).astype(np.float32)
+        return clip_float32(values, *self._obs_box)
 
     def _info(self, result: Any, success: bool, distance: float) -> dict[str, Any]:
         rep = self._current()

@@ -15,7 +15,10 @@ handles a contact by finishing the period in Python). It never writes its
 inputs, so the caller can run it again.
 
 The kernels allocate nothing (that keeps both the call and the compile
-short): they work in two arrays the caller keeps, laid out by :func:`offsets`.
+short): they work in two arrays the caller keeps, laid out by :func:`offsets`,
+and read and write them by index, never through slices (a slice is a view
+with two atomic reference counts, several times the cost of a substep's
+arithmetic; the mode iteration ran at a third of its speed through them).
 
 * ``kf`` (float64): the constants of the robot and the drives (the ``C_*``
   scalars, then the rows of Aᵀ (3, n) and Lᵀ (2, n), ``Nc`` (n), the
@@ -106,36 +109,55 @@ def pack_constants(sim: Any, kf: np.ndarray) -> None:
 
 
 @njit(cache=True, nogil=True)
-def _terms(c: np.ndarray, x: np.ndarray) -> float:
-    """Σ c_i x_i written out, ``c0 x0 + c1 x1 + ...`` (the unrolled loop's sums)."""
-    acc = c[0] * x[0]
-    for i in range(1, x.shape[0]):
-        acc += c[i] * x[i]
+def _terms(c: np.ndarray, oc: int, x: np.ndarray, ox: int, n: int) -> float:
+    """Σ c_i x_i over ``c[oc:oc + n]``, ``x[ox:ox + n]`` written out, ``c0 x0 + c1 x1 + ...`` (the unrolled sums)."""
+    acc = c[oc] * x[ox]
+    for i in range(1, n):
+        acc += c[oc + i] * x[ox + i]
     return acc
 
 
 @njit(cache=True, nogil=True)
-def _sum(init: float, c: np.ndarray, x: np.ndarray) -> float:
+def _sum(init: float, c: np.ndarray, oc: int, x: np.ndarray, ox: int, n: int) -> float:
     """``init`` + Σ c_i x_i, left to right (``sum(map(mul, c, x))`` is ``init`` = 0.0)."""
     acc = init
-    for i in range(x.shape[0]):
-        acc += c[i] * x[i]
+    for i in range(n):
+        acc += c[oc + i] * x[ox + i]
     return acc
 
 
 @njit(cache=True, nogil=True)
-def _side_key(side: np.ndarray) -> int:
-    """The motors' saturation sides (-1, 0, 1 each) as one number, Σ (side_i + 1) 3^i."""
+def _row_terms(tab: np.ndarray, slot: int, i: int, x: np.ndarray, ox: int, n: int) -> float:
+    """:func:`_terms` of row ``i`` of the mode solve ``tab[slot]``."""
+    acc = tab[slot, i, 0] * x[ox]
+    for j in range(1, n):
+        acc += tab[slot, i, j] * x[ox + j]
+    return acc
+
+
+@njit(cache=True, nogil=True)
+def _row_sum(tab: np.ndarray, slot: int, i: int, x: np.ndarray, ox: int, n: int) -> float:
+    """:func:`_sum` from 0.0 of row ``i`` of the mode solve ``tab[slot]``."""
+    acc = 0.0
+    for j in range(n):
+        acc += tab[slot, i, j] * x[ox + j]
+    return acc
+
+
+@njit(cache=True, nogil=True)
+def _mode_key(ki: np.ndarray, o: int, n: int, base: int) -> int:
+    """``ki[o:o + n]`` as one number in ``base``: Σ code_i 5^i for the modes, Σ (side_i + 1) 3^i for the sides."""
     key = 0
     mult = 1
-    for i in range(side.shape[0]):
-        key += (side[i] + 1) * mult
-        mult *= 3
+    shift = 1 if base == 3 else 0
+    for i in range(n):
+        key += (ki[o + i] + shift) * mult
+        mult *= base
     return key
 
 
 @njit(cache=True, nogil=True)
-def _skip_cycle(code: np.ndarray, side: np.ndarray, hist_code: np.ndarray, hist_side: np.ndarray, t: int) -> int:
+def _skip_cycle(ki: np.ndarray, n: int, t: int) -> int:
     """After the ``t``-th mode iteration: record its modes, and on a repeat jump to the last iteration's start.
 
     An iteration's outcome depends only on the wheel modes and motor sides it
@@ -145,25 +167,21 @@ def _skip_cycle(code: np.ndarray, side: np.ndarray, hist_code: np.ndarray, hist_
     along the cycle, written back, and the returned count makes the caller run
     only that iteration, with the same floats the full run ends with.
     """
-    n = code.shape[0]
-    ck = 0
-    mult = 1
-    for i in range(n):
-        ck += code[i] * mult
-        mult *= 5
-    sk = _side_key(side)
+    o_code, o_side = 3 * n + 1, 4 * n + 1
+    o_hc, o_hs = 5 * n + 1, 5 * n + 2 + _MAX_MODE_ITERS
+    ck, sk = _mode_key(ki, o_code, n, 5), _mode_key(ki, o_side, n, 3)
     for j in range(t):
-        if hist_code[j] == ck and hist_side[j] == sk:
+        if ki[o_hc + j] == ck and ki[o_hs + j] == sk:
             last = _MAX_MODE_ITERS - 1
             at = j + (last - j) % (t - j)
-            ck, sk = hist_code[at], hist_side[at]
+            ck, sk = ki[o_hc + at], ki[o_hs + at]
             for i in range(n):
-                code[i] = ck % 5
-                side[i] = sk % 3 - 1
+                ki[o_code + i] = ck % 5
+                ki[o_side + i] = sk % 3 - 1
                 ck //= 5
                 sk //= 3
             return last
-    hist_code[t], hist_side[t] = ck, sk
+    ki[o_hc + t], ki[o_hs + t] = ck, sk
     return t
 
 
@@ -173,75 +191,66 @@ def resolve(
     ki: np.ndarray,
     keys: np.ndarray,
     tab: np.ndarray,
-    sets: np.ndarray,
-    s: np.ndarray,
+    flags: np.ndarray,
     gx: float,
     gy: float,
-    w: np.ndarray,
-    integ: np.ndarray,
-    side_state: np.ndarray,
-    codes: np.ndarray,
-    was: np.ndarray,
-    sliding: np.ndarray,
-    saturated: np.ndarray,
-    peak: np.ndarray,
-    P: np.ndarray,
-    N: np.ndarray,
-    tau: np.ndarray,
 ) -> tuple[bool, int]:
     """``SubstepKernels._resolve``: one substep's wheel modes by active-set iteration.
 
-    Updates the wheel state (``w``, ``integ``, ``side_state``, ``codes``, ``was``,
-    ``sliding``, ``saturated``) and writes ``P``, ``N``, ``tau``; returns
+    Reads the substep's ramped setpoints and contact speeds from the period's
+    scratch, updates the wheel state (ω, the integrators, the saturation sides,
+    the modes, the slid flags; ``flags``) and writes P, N and τ there; returns
     (tipped, missing): ``missing`` is the key of a mode combination the table
-    lacks (the wheel state is then left as it was) or -1.
+    lacks (the wheel state is then left as it was) or -1. Every array is read
+    and written by index: a slice is a view with two atomic reference counts,
+    which cost more than the arithmetic here.
     """
-    n = w.shape[0]
-    off = offsets(n, int(kf[C_NSUB]))
-    o_a, o_l, o_nc, o_w, o_work = off[0], off[1], off[2], off[4], off[9]
-    Ax, Ay = kf[o_a : o_a + n], kf[o_a + n : o_a + 2 * n]
-    Lx, Ly, Nc = kf[o_l : o_l + n], kf[o_l + n : o_l + 2 * n], kf[o_nc : o_nc + n]
+    n = int(kf[C_N])
+    o_a, o_l, o_nc, _, o_w, _, o_in, o_out, _, o_work = offsets(n, int(kf[C_NSUB]))
+    o_ay, o_ly = o_a + n, o_l + n
+    o_P, o_N, o_tau = o_work, o_work + n, o_work + 2 * n
+    o_sets, o_s, o_peak = o_work + 10 * n, o_work + 11 * n, o_in + 4 * n + 4
+    o_integ = o_out + n
+    o = o_work + _WORK_PERIOD * n
+    o_lo, o_hi, o_wfree, o_jeff, o_rhs = o, o + n, o + 2 * n, o + 3 * n, o + 4 * n
+    o_code, o_side, o_hc, o_hs = 3 * n + 1, 4 * n + 1, 5 * n + 1, 5 * n + 2 + _MAX_MODE_ITERS
     dt, r, kp, kidt = kf[C_DT], kf[C_R], kf[C_KP], kf[C_KIDT]
     jw, j_unsat, inv_mdt, inv_m = kf[C_JW], kf[C_J_UNSAT], kf[C_INV_MDT], kf[C_INV_M]
     mu_k, mu_s, tau_s, inv_w0 = kf[C_MU_K], kf[C_MU_S], kf[C_TAU_S], kf[C_INV_W0]
-    o = o_work + _WORK_PERIOD * n
-    lo, hi = kf[o : o + n], kf[o + n : o + 2 * n]
-    wfree, jeff, rhs = kf[o + 2 * n : o + 3 * n], kf[o + 3 * n : o + 4 * n], kf[o + 4 * n : o + 5 * n]
-    code, side = ki[3 * n + 1 : 4 * n + 1], ki[4 * n + 1 : 5 * n + 1]
     for i in range(n):
-        wi, pk = w[i], peak[i]
+        wi, pk = kf[o_out + i], kf[o_peak + i]
         line = tau_s * (1.0 - abs(wi) * inv_w0)
         if line > pk:
             line = pk
         if wi >= 0:
-            hi[i], lo[i] = line, -pk
+            kf[o_hi + i], kf[o_lo + i] = line, -pk
         else:
-            hi[i], lo[i] = pk, -line
-        side[i] = side_state[i]
-        c = codes[i]
-        code[i] = c if c >= 2 else (0 if side[i] == 0 else 1)
-    hist_code, hist_side = ki[5 * n + 1 : 5 * n + 2 + _MAX_MODE_ITERS], ki[5 * n + 2 + _MAX_MODE_ITERS :]
-    hist_side[0] = _side_key(side)
+            kf[o_hi + i], kf[o_lo + i] = pk, -line
+        ki[o_side + i] = ki[i]
+        c = ki[n + i]
+        ki[o_code + i] = c if c >= 2 else (0 if ki[o_side + i] == 0 else 1)
+    ki[o_hs] = _mode_key(ki, o_side, n, 3)
     t = 0
     while t < _MAX_MODE_ITERS:
         t += 1
         key = 0
         mult = 1
         for i in range(n):
-            c, sd = code[i], side[i]
+            c, sd = ki[o_code + i], ki[o_side + i]
+            wi = kf[o_out + i]
             if sd == 0:
-                wfree[i] = (jw * w[i] + dt * (kp * sets[i] + integ[i])) / j_unsat
-                jeff[i] = j_unsat
+                kf[o_wfree + i] = (jw * wi + dt * (kp * kf[o_sets + i] + kf[o_integ + i])) / j_unsat
+                kf[o_jeff + i] = j_unsat
             else:
-                wfree[i] = w[i] + (hi[i] if sd > 0 else lo[i]) * dt / jw
-                jeff[i] = jw
+                kf[o_wfree + i] = wi + (kf[o_hi + i] if sd > 0 else kf[o_lo + i]) * dt / jw
+                kf[o_jeff + i] = jw
             if c <= 1:
-                rhs[i] = r * wfree[i] - s[i]
+                kf[o_rhs + i] = r * kf[o_wfree + i] - kf[o_s + i]
             elif c <= 3:
                 mu = mu_k if c == 2 else -mu_k
-                rhs[i] = mu * (dt * Nc[i] + (Lx[i] * gx + Ly[i] * gy) * inv_m)
+                kf[o_rhs + i] = mu * (dt * kf[o_nc + i] + (kf[o_l + i] * gx + kf[o_ly + i] * gy) * inv_m)
             else:
-                rhs[i] = 0.0
+                kf[o_rhs + i] = 0.0
             key += c * mult
             mult *= 5
         slot = -1
@@ -254,76 +263,82 @@ def resolve(
         if slot < 0:
             return False, key
         if t == 1:
-            hist_code[0] = key
+            ki[o_hc] = key
         fx, fy = gx, gy
         for i in range(n):
-            P[i] = _sum(0.0, tab[slot, i], rhs)
-            fx += Ax[i] * P[i]
-            fy += Ay[i] * P[i]
+            p = _row_sum(tab, slot, i, kf, o_rhs, n)
+            kf[o_P + i] = p
+            fx += kf[o_a + i] * p
+            fy += kf[o_ay + i] * p
         ax, ay = fx * inv_mdt, fy * inv_mdt
         changed = False
         worst, worst_i = 1.0, -1
         for i in range(n):
-            Ni = Nc[i] + Lx[i] * ax + Ly[i] * ay
-            N[i] = Ni
-            c = code[i]
+            Ni = kf[o_nc + i] + kf[o_l + i] * ax + kf[o_ly + i] * ay
+            kf[o_N + i] = Ni
+            p = kf[o_P + i]
+            c = ki[o_code + i]
             if c <= 1:
                 # Still sliding from the last substep: kinetic friction must stop it.
-                cap = (mu_k if was[i] else mu_s) * Ni * dt
-                if abs(P[i]) > cap:
-                    ratio = abs(P[i]) / cap if cap > 0.0 else _INF
+                cap = (mu_k if ki[2 * n + i] != 0 else mu_s) * Ni * dt
+                if abs(p) > cap:
+                    ratio = abs(p) / cap if cap > 0.0 else _INF
                     if ratio > worst or worst_i < 0:
                         worst, worst_i = ratio, i
             elif c <= 3:
                 if Ni < 0.0:
-                    code[i] = 4
+                    ki[o_code + i] = 4
                     changed = True
                 else:
-                    slip = r * (wfree[i] - r * P[i] / jeff[i]) - s[i] - _sum(0.0, kf[o_w + n * i : o_w + n * i + n], P)
+                    slip = (
+                        r * (kf[o_wfree + i] - r * p / kf[o_jeff + i])
+                        - kf[o_s + i]
+                        - _sum(0.0, kf, o_w + n * i, kf, o_P, n)
+                    )
                     if (slip < 0.0) if c == 2 else (slip > 0.0):
-                        code[i] = 0 if side[i] == 0 else 1
+                        ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
                         changed = True
             elif Ni > 0.0:
-                code[i] = 0 if side[i] == 0 else 1
+                ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
                 changed = True
-            want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + integ[i]
-            sd = side[i]
+            want = kp * (kf[o_sets + i] - (kf[o_wfree + i] - r * p / kf[o_jeff + i])) + kf[o_integ + i]
+            sd = ki[o_side + i]
             if sd == 0:
-                if want > hi[i] or want < lo[i]:
-                    side[i] = 1 if want > hi[i] else -1
+                if want > kf[o_hi + i] or want < kf[o_lo + i]:
+                    ki[o_side + i] = 1 if want > kf[o_hi + i] else -1
                     changed = True
-            elif (want <= hi[i]) if sd > 0 else (want >= lo[i]):
-                side[i] = 0
+            elif (want <= kf[o_hi + i]) if sd > 0 else (want >= kf[o_lo + i]):
+                ki[o_side + i] = 0
                 changed = True
-            if code[i] <= 1:
-                code[i] = 0 if side[i] == 0 else 1
+            if ki[o_code + i] <= 1:
+                ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
         if worst_i >= 0:
-            code[worst_i] = 4 if N[worst_i] <= 0.0 else (2 if P[worst_i] > 0 else 3)
+            ki[o_code + worst_i] = 4 if kf[o_N + worst_i] <= 0.0 else (2 if kf[o_P + worst_i] > 0 else 3)
             changed = True
         if not changed:
             break
         if t < _MAX_MODE_ITERS:
-            t = _skip_cycle(code, side, hist_code, hist_side, t)
+            t = _skip_cycle(ki, n, t)
     tipped = False
     for i in range(n):
-        wn = wfree[i] - r * P[i] / jeff[i]
-        sd = side[i]
+        wn = kf[o_wfree + i] - r * kf[o_P + i] / kf[o_jeff + i]
+        sd = ki[o_side + i]
         if sd == 0:
-            e = sets[i] - wn
-            tau[i] = kp * e + integ[i]
-            ii = integ[i] + kidt * e
-            pk = peak[i]
-            integ[i] = pk if ii > pk else (-pk if ii < -pk else ii)
+            e = kf[o_sets + i] - wn
+            kf[o_tau + i] = kp * e + kf[o_integ + i]
+            ii = kf[o_integ + i] + kidt * e
+            pk = kf[o_peak + i]
+            kf[o_integ + i] = pk if ii > pk else (-pk if ii < -pk else ii)
         else:
-            tau[i] = hi[i] if sd > 0 else lo[i]
-            saturated[i] = True
-        w[i] = wn
-        side_state[i] = sd
-        codes[i] = code[i]
-        was[i] = 1 if code[i] >= 2 else 0
-        if was[i]:
-            sliding[i] = True
-        if N[i] < 0.0:
+            kf[o_tau + i] = kf[o_hi + i] if sd > 0 else kf[o_lo + i]
+            flags[1, i] = True
+        kf[o_out + i] = wn
+        ki[i] = sd
+        ki[n + i] = ki[o_code + i]
+        ki[2 * n + i] = 1 if ki[o_code + i] >= 2 else 0
+        if ki[2 * n + i]:
+            flags[0, i] = True
+        if kf[o_N + i] < 0.0:
             tipped = True
     return tipped, -1
 
@@ -345,13 +360,13 @@ def period(
     wheels), else ``_simulate``'s: they differ in how a few sums associate, in a
     division by dt against a product with 1/dt, and in how a NaN falls through
     the fast path's checks. The key returned is a mode combination missing from the table.
+    Arrays are read and written by index, as in :func:`resolve`.
     """
     n = int(kf[C_N])
     nsub = int(kf[C_NSUB])
     o_a, o_l, o_nc, o_odo, _, g, o_in, o_out, o_vel, o_work = offsets(n, nsub)
-    Ax, Ay, Ak = kf[o_a : o_a + n], kf[o_a + n : o_a + 2 * n], kf[o_a + 2 * n : o_a + 3 * n]
-    Lx, Ly, Nc = kf[o_l : o_l + n], kf[o_l + n : o_l + 2 * n], kf[o_nc : o_nc + n]
-    odo0, odo1, odo2 = kf[o_odo : o_odo + n], kf[o_odo + n : o_odo + 2 * n], kf[o_odo + 2 * n : o_odo + 3 * n]
+    o_ay, o_ak, o_ly = o_a + n, o_a + 2 * n, o_l + n
+    o_odo1, o_odo2 = o_odo + n, o_odo + 2 * n
     dt, inv_m, inv_I, r = kf[C_DT], kf[C_INV_M], kf[C_INV_I], kf[C_R]
     jw, kp, kidt = kf[C_JW], kf[C_KP], kf[C_KIDT]
     tau_s, inv_w0, inv_ju, r_ju = kf[C_TAU_S], kf[C_INV_W0], kf[C_INV_JU], kf[C_R_JU]
@@ -364,30 +379,24 @@ def period(
         kf[o_out + j] = kf[o_in + j]
     for j in range(3 * n):  # saturation sides, wheel modes, slid flags
         ki[j] = int(kf[o_in + 5 * n + 8 + j])
-    w, integ = kf[o_out : o_out + n], kf[o_out + n : o_out + 2 * n]
-    odom = kf[o_out + 2 * n : o_out + 2 * n + 3]
-    sat_side, codes, was = ki[0:n], ki[n : 2 * n], ki[2 * n : 3 * n]
-    sliding, saturated = flags[0], flags[1]
+    o_w, o_integ, o_odom = o_out, o_out + n, o_out + 2 * n  # ω, integrators, odometry pose
+    # ki: saturation sides at 0, wheel modes at n, slid flags at 2n.
     for i in range(n):
-        sliding[i] = saturated[i] = False
+        flags[0, i] = flags[1, i] = False
     o = o_work
-    P, N, tau = kf[o : o + n], kf[o + n : o + 2 * n], kf[o + 2 * n : o + 3 * n]
-    Pf, Nf, tauf = kf[o + 3 * n : o + 4 * n], kf[o + 4 * n : o + 5 * n], kf[o + 5 * n : o + 6 * n]
-    wfree, rhs, wn = kf[o + 6 * n : o + 7 * n], kf[o + 7 * n : o + 8 * n], kf[o + 8 * n : o + 9 * n]
-    err, sets, s = kf[o + 9 * n : o + 10 * n], kf[o + 10 * n : o + 11 * n], kf[o + 11 * n : o + 12 * n]
-    ds, min_load = kf[o + 12 * n : o + 13 * n], kf[o + 13 * n : o + 14 * n]
+    o_P, o_N, o_tau, o_Pf, o_Nf, o_tauf = o, o + n, o + 2 * n, o + 3 * n, o + 4 * n, o + 5 * n
+    o_wfree, o_rhs, o_wn, o_err = o + 6 * n, o + 7 * n, o + 8 * n, o + 9 * n
+    o_sets, o_s, o_ds, o_min = o + 10 * n, o + 11 * n, o + 12 * n, o + 13 * n
     dw_prev = kf[o_in + 2 * n + 3]
-    s0 = kf[o_in + 2 * n + 4 : o_in + 3 * n + 4]
-    target = kf[o_in + 3 * n + 4 : o_in + 4 * n + 4]
-    peak = kf[o_in + 4 * n + 4 : o_in + 5 * n + 4]
+    o_s0, o_target, o_peak = o_in + 2 * n + 4, o_in + 3 * n + 4, o_in + 4 * n + 4
     c = o_in + 5 * n + 4
     vxw, vyw, wz, th = kf[c], kf[c + 1], kf[c + 2], kf[c + 3]
     for i in range(n):
-        ds[i] = target[i] - s0[i]
-        min_load[i] = _INF
-        P[i] = N[i] = tau[i] = 0.0
+        kf[o_ds + i] = kf[o_target + i] - kf[o_s0 + i]
+        kf[o_min + i] = _INF
+        kf[o_P + i] = kf[o_N + i] = kf[o_tau + i] = 0.0
     tipped = False
-    Pv, Nv, tv = P, N, tau
+    o_v = o_P  # where the substep's P, N and τ are: the resolved ones, or the fast path's (at o_Pf)
     for k in range(limit):
         th_end = th + (wz + dw_prev) * dt
         ct, st = math.cos(th_end), math.sin(th_end)
@@ -405,35 +414,39 @@ def period(
         frac = (k + 1) / nsub
         fast = True
         for i in range(n):
-            sets[i] = s0[i] + ds[i] * frac
-            s[i] = Ax[i] * ux + Ay[i] * uy + Ak[i] * wz
-            if was[i] != 0 or sat_side[i] != 0:
+            kf[o_sets + i] = kf[o_s0 + i] + kf[o_ds + i] * frac
+            kf[o_s + i] = kf[o_a + i] * ux + kf[o_ay + i] * uy + kf[o_ak + i] * wz
+            if ki[2 * n + i] != 0 or ki[i] != 0:
                 fast = False
         if fast:
             for i in range(n):
-                wfree[i] = (jw * w[i] + dt * (kp * sets[i] + integ[i])) * inv_ju
-                rhs[i] = r * wfree[i] - s[i]
+                kf[o_wfree + i] = (jw * kf[o_w + i] + dt * (kp * kf[o_sets + i] + kf[o_integ + i])) * inv_ju
+                kf[o_rhs + i] = r * kf[o_wfree + i] - kf[o_s + i]
             for i in range(n):
-                Pf[i] = _terms(tab[0, i], rhs) if unrolled else _sum(0.0, tab[0, i], rhs)
+                kf[o_Pf + i] = _row_terms(tab, 0, i, kf, o_rhs, n) if unrolled else _row_sum(tab, 0, i, kf, o_rhs, n)
             if unrolled:
-                ax = _sum(gx, Ax, Pf) * inv_mdt
-                ay = _sum(gy, Ay, Pf) * inv_mdt
+                ax = _sum(gx, kf, o_a, kf, o_Pf, n) * inv_mdt
+                ay = _sum(gy, kf, o_ay, kf, o_Pf, n) * inv_mdt
             else:
-                ax = (gx + _sum(0.0, Ax, Pf)) * inv_mdt
-                ay = (gy + _sum(0.0, Ay, Pf)) * inv_mdt
+                ax = (gx + _sum(0.0, kf, o_a, kf, o_Pf, n)) * inv_mdt
+                ay = (gy + _sum(0.0, kf, o_ay, kf, o_Pf, n)) * inv_mdt
             for i in range(n):
-                Nf[i] = Nc[i] + Lx[i] * ax + Ly[i] * ay
+                Ni = kf[o_nc + i] + kf[o_l + i] * ax + kf[o_ly + i] * ay
+                kf[o_Nf + i] = Ni
+                p = kf[o_Pf + i]
                 # The unrolled loop asks "within μ_s N dt?" (a NaN is not), the generic "beyond it?".
-                if not (abs(Pf[i]) <= mus_dt * Nf[i]) if unrolled else abs(Pf[i]) > mus_dt * Nf[i]:
+                if not (abs(p) <= mus_dt * Ni) if unrolled else abs(p) > mus_dt * Ni:
                     fast = False
                     break
         if fast:
             for i in range(n):
-                wn[i] = wfree[i] - r_ju * Pf[i]
-                err[i] = sets[i] - wn[i]
-                tauf[i] = kp * err[i] + integ[i]
+                wn = kf[o_wfree + i] - r_ju * kf[o_Pf + i]
+                kf[o_wn + i] = wn
+                e = kf[o_sets + i] - wn
+                kf[o_err + i] = e
+                kf[o_tauf + i] = kp * e + kf[o_integ + i]
             for i in range(n):
-                t, wi, pk = tauf[i], w[i], peak[i]
+                t, wi, pk = kf[o_tauf + i], kf[o_w + i], kf[o_peak + i]
                 line = tau_s * (1.0 - abs(wi) * inv_w0)
                 if unrolled:  # "inside the envelope?" (a NaN is not)
                     out = not (-pk <= t <= pk and ((t > 0) != (wi >= 0) or abs(t) <= line))
@@ -444,30 +457,28 @@ def period(
                     break
         if fast:
             for i in range(n):
-                pk = peak[i]
-                ii = integ[i] + kidt * err[i]
-                integ[i] = pk if ii > pk else (-pk if ii < -pk else ii)
-                w[i] = wn[i]
-            Pv, Nv, tv = Pf, Nf, tauf
+                pk = kf[o_peak + i]
+                ii = kf[o_integ + i] + kidt * kf[o_err + i]
+                kf[o_integ + i] = pk if ii > pk else (-pk if ii < -pk else ii)
+                kf[o_w + i] = kf[o_wn + i]
+            o_v = o_Pf
         else:
-            tip, missing = resolve(
-                kf, ki, keys, tab, sets, s, gx, gy, w, integ, sat_side, codes, was, sliding, saturated, peak, P, N, tau
-            )
+            tip, missing = resolve(kf, ki, keys, tab, flags, gx, gy)
             if missing >= 0:
                 return missing
             tipped = tipped or tip
-            Pv, Nv, tv = P, N, tau
+            o_v = o_P
         for i in range(n):
-            if Nv[i] < min_load[i]:
-                min_load[i] = Nv[i]
+            if kf[o_v + n + i] < kf[o_min + i]:
+                kf[o_min + i] = kf[o_v + n + i]
         if unrolled:
-            dw_prev = _terms(Ak, Pv) * inv_I
-            ux += _terms(Ax, Pv) * inv_m
-            uy += _terms(Ay, Pv) * inv_m
+            dw_prev = _terms(kf, o_ak, kf, o_v, n) * inv_I
+            ux += _terms(kf, o_a, kf, o_v, n) * inv_m
+            uy += _terms(kf, o_ay, kf, o_v, n) * inv_m
         else:
-            fx = _sum(0.0, Ax, Pv)
-            fy = _sum(0.0, Ay, Pv)
-            dw_prev = _sum(0.0, Ak, Pv) * inv_I
+            fx = _sum(0.0, kf, o_a, kf, o_v, n)
+            fy = _sum(0.0, kf, o_ay, kf, o_v, n)
+            dw_prev = _sum(0.0, kf, o_ak, kf, o_v, n) * inv_I
             ux += fx * inv_m
             uy += fy * inv_m
         wz += dw_prev
@@ -477,26 +488,30 @@ def period(
         kf[v], kf[v + 1], kf[v + 2] = vxw, vyw, wz
         th += wz * dt
         if unrolled:
-            ovx, ovy, ow = _terms(odo0, w), _terms(odo1, w), _terms(odo2, w)
-            hm = odom[2] + ow * half_dt
+            ovx, ovy, ow = _terms(kf, o_odo, kf, o_w, n), _terms(kf, o_odo1, kf, o_w, n), _terms(kf, o_odo2, kf, o_w, n)
+            hm = kf[o_odom + 2] + ow * half_dt
         else:
-            ovx, ovy, ow = _sum(0.0, odo0, w), _sum(0.0, odo1, w), _sum(0.0, odo2, w)
-            hm = odom[2] + 0.5 * ow * dt
+            ovx = _sum(0.0, kf, o_odo, kf, o_w, n)
+            ovy = _sum(0.0, kf, o_odo1, kf, o_w, n)
+            ow = _sum(0.0, kf, o_odo2, kf, o_w, n)
+            hm = kf[o_odom + 2] + 0.5 * ow * dt
         ch, sh = math.cos(hm), math.sin(hm)
-        odom[0] += (ch * ovx - sh * ovy) * dt
-        odom[1] += (sh * ovx + ch * ovy) * dt
-        odom[2] += ow * dt
+        kf[o_odom] += (ch * ovx - sh * ovy) * dt
+        kf[o_odom + 1] += (sh * ovx + ch * ovy) * dt
+        kf[o_odom + 2] += ow * dt
     kf[o_out + 2 * n + 3] = dw_prev
     ki[3 * n] = 1 if tipped else 0
     inv_dt = kf[C_INV_DT]
     t = 9 + 5 * n
     for i in range(n):
-        rep[9 + i] = w[i]
-        rep[9 + n + i] = Nv[i]
-        rep[9 + 2 * n + i] = Pv[i] * inv_dt if unrolled else Pv[i] / dt
-        rep[9 + 3 * n + i] = tv[i]
-        rep[9 + 4 * n + i] = min_load[i]
-    rep[t], rep[t + 1], rep[t + 2] = odom[0], odom[1], odom[2]
+        rep[9 + i] = kf[o_w + i]
+        rep[9 + n + i] = kf[o_v + n + i]
+        rep[9 + 2 * n + i] = kf[o_v + i] * inv_dt if unrolled else kf[o_v + i] / dt
+        rep[9 + 3 * n + i] = kf[o_v + 2 * n + i]
+        rep[9 + 4 * n + i] = kf[o_min + i]
+    rep[t], rep[t + 1], rep[t + 2] = kf[o_odom], kf[o_odom + 1], kf[o_odom + 2]
     # The odometry twist as Simulator._odom_twist sums it.
-    rep[t + 3], rep[t + 4], rep[t + 5] = _sum(0.0, odo0, w), _sum(0.0, odo1, w), _sum(0.0, odo2, w)
+    rep[t + 3] = _sum(0.0, kf, o_odo, kf, o_w, n)
+    rep[t + 4] = _sum(0.0, kf, o_odo1, kf, o_w, n)
+    rep[t + 5] = _sum(0.0, kf, o_odo2, kf, o_w, n)
     return OK

@@ -1,4 +1,4 @@
-"""The env's edge helpers: the reset's draws are ``rng.uniform``'s numbers."""
+"""The env's edge helpers: the reset's draws are ``rng.uniform``'s numbers, the observation numpy's clip."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from kiwi_env.env_inputs import draw_scenario, uniform
+from kiwi_env.env_inputs import clip_float32, draw_scenario, uniform
 
 
 def test_uniform_is_the_generators_uniform():
@@ -42,3 +42,17 @@ def test_draw_scenario_draws_what_uniform_draws(goal_distance, arena):
         start, goal = draw_scenario(a, (None, None), goal_distance, arena, 0.45)
         assert (start, goal) == _draw_with_uniform(b, goal_distance, arena, 0.45)
     assert a.random() == b.random()
+
+
+@pytest.mark.parametrize("size", [13, 15, 39, 64])
+def test_clip_float32_is_numpys_clip_then_float32(size):
+    """Signed zeros, NaN, infinities and values on the bounds included, at observation sizes."""
+    rng = np.random.default_rng(size)
+    low = np.where(np.arange(size) % 3 == 0, 0.0, -2.0).astype(np.float32)
+    high = np.where(np.arange(size) % 2 == 0, 1.0, 2.0).astype(np.float32)
+    special = [0.0, -0.0, 1.0, -1.0, 2.0, -2.0, math.nan, math.inf, -math.inf, 5e-324, -5e-324, 1.0000001]
+    for _ in range(3000):
+        values = [float(rng.choice(special)) if rng.random() < 0.5 else float(rng.normal() * 2) for _ in range(size)]
+        expected = np.array(values).clip(low, high).astype(np.float32)
+        got = clip_float32(values, low.tolist(), high.tolist())
+        assert got.dtype == np.float32 and got.tobytes() == expected.tobytes()
