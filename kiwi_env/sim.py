@@ -298,8 +298,8 @@ class Simulator(SubstepKernels, SimWorld):
             obstacles: new static obstacles, as :meth:`set_obstacles` would set them
                 (None keeps the current ones); the world is rebuilt with them only once.
         """
-        pose_t = tuple(float(v) for v in pose)
-        q = tuple(float(v) for v in twist)
+        pose_t = tuple(map(float, pose))
+        q = tuple(map(float, twist))
         if len(pose_t) != 3 or len(q) != 3 or not all(map(math.isfinite, pose_t + q)):
             raise ValueError(f"pose and twist must be 3 finite numbers each, got {pose!r} and {twist!r}")
         if obstacles is not None:
