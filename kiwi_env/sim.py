@@ -45,6 +45,7 @@ from kiwi_env.layout import BoxObstacle, CircleObstacle, Obstacle
 from kiwi_env.rays import FALLBACK, RayScene, query_ranges
 from kiwi_env.sim_types import GripPatch, SimConfig, StepReport, _as_patch, load_sim_config
 from kiwi_env.sim_world import _ROBOT_CATEGORY, SimWorld
+from kiwi_env.substep_state import shared_solves
 from kiwi_env.substeps import SubstepKernels, compiled_kernels
 from kiwi_model import mechanics
 from kiwi_model.config import build
@@ -249,7 +250,6 @@ class Simulator(SubstepKernels, SimWorld):
         jw = spec.wheel_inertia
         self._jw = max(jw, 1e-9)  # J_w = 0 is allowed: keep a tiny inertia so the solve stays finite
         self._j_unsat = jw + cfg.speed_kp * dt  # implicit P: Kp dt joins the wheel's inertia
-        self._solves: dict[tuple, tuple] = {}
         self._cruises: dict[bytes, tuple] = {}  # reset's start states, per twist (see _cruise)
         mp = mechanics.linear_maps(spec)
         self._Nc = tuple(float(v) for v in mp.load_const)
@@ -272,6 +272,7 @@ class Simulator(SubstepKernels, SimWorld):
         damp = self._damp * dt
         # Generalised roller impulse on the chassis (x, y, yaw) per unit CoG velocity: −c dt B Bᵀ.
         self._G = tuple(tuple(float(v) for v in row) for row in -damp * B.T @ B) if damp else None
+        self._solves = shared_solves(self)  # after everything a solve reads
         self._inv_roll = self._solver(((0,) * n, (self._mu_k,) * n))
         self._mus_nominal = ((self._mu_k,) * n, (self._mu_s,) * n)
         self._line = (spec.motor.stall_torque, 1.0 / spec.motor.no_load_speed)

@@ -21,6 +21,22 @@ import pymunk
 _cp = pymunk.cp  # pymunk's raw Chipmunk functions (no Vec2d wrapper per call), as in the kernels
 
 
+#: Mode solves by the numbers that define them: every simulator of one robot and drive shares them.
+_SOLVES: dict[tuple, dict[tuple, tuple[tuple[float, ...], ...]]] = {}
+
+
+def shared_solves(sim: SubstepState) -> dict[tuple, tuple[tuple[float, ...], ...]]:
+    """The mode-solve cache of every simulator whose impulse systems are ``sim``'s (after ``_prepare``).
+
+    :meth:`SubstepState._solver` builds a solve from the chassis mobility, the
+    drive directions, the load map, the wheel radius and inertias and the mass;
+    simulators that agree on all of them (an env's episodes, a vector of envs,
+    a benchmark's workers' episodes) solve each combination of wheel modes once.
+    """
+    key = (sim._Wrows, sim._A, sim._L, sim._r, sim._spec.mass, sim._j_unsat, sim._jw)
+    return _SOLVES.setdefault(key, {})
+
+
 class SubstepState:
     """Base of :class:`kiwi_env.substeps.SubstepKernels`: the state the kernels read, the mode solves, the grip."""
 

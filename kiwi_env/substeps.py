@@ -211,6 +211,10 @@ class SubstepKernels(SubstepState):
         self._k_tab = np.zeros((8, n, n))
         self._k_keys[0] = 0  # all rolling: the fast path's solve, first in the table
         self._k_tab[0] = self._inv_roll
+        mus = self._mus_nominal[0]
+        for codes, m in list(self._solves):  # what simulators of this robot solved before
+            if m == mus and any(codes):
+                self._add_solve(sum(c * 5**i for i, c in enumerate(codes)))
         # No substeps: numba compiles or loads the kernel now, when the simulator is built, not in a first step.
         self._run_kernel(0, np.empty(15 + 5 * n), np.empty((2, n), dtype=bool))
 

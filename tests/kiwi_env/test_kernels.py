@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import kiwi_env  # noqa: F401  (registers the envs)
+from kiwi_env import substep_state
 from kiwi_env.sim import BoxObstacle, CircleObstacle, SimConfig, Simulator
 from kiwi_env.substeps import _MAX_MODE_ITERS, compiled_kernels
 from kiwi_model.generate import random_robots
@@ -151,6 +152,7 @@ def test_grip_patches_take_the_python_loop_and_agree(monkeypatch):
 
 def test_solve_table_grows(monkeypatch):
     """More wheel-mode combinations than the table first holds: it grows, results stay identical."""
+    monkeypatch.setattr(substep_state, "_SOLVES", {})  # no solves from other simulators of this robot
     spec = next(s for s in random_robots(11, 8) if s.n_wheels == 6)
     sim = _sim(spec, "numba", monkeypatch)
     first = len(sim._k_keys)
@@ -160,6 +162,21 @@ def test_solve_table_grows(monkeypatch):
     used = int((sim._k_keys >= 0).sum())
     assert used > first and len(sim._k_keys) > first
     assert len(sim._solves) >= used  # every kernel solve came from the Python solver's cache
+
+
+def test_a_new_simulator_starts_with_the_solves_of_the_last(monkeypatch):
+    """Simulators of one robot share their mode solves: the second's table holds the first's (and those the
+    Python loop solved), the same floats."""
+    monkeypatch.setattr(substep_state, "_SOLVES", {})
+    spec = load_robot("kiwi_tall")
+    first = _sim(spec, "numba", monkeypatch)
+    reports, _ = _drive(first, 300, 6)
+    second = _sim(spec, "numba", monkeypatch)
+    assert second._solves is first._solves
+    learnt = set(first._k_keys[first._k_keys >= 0].tolist())
+    assert len(learnt) > 20 and learnt <= set(second._k_keys[second._k_keys >= 0].tolist())
+    again, _ = _drive(second, 300, 6)
+    _assert_same_reports(again, reports)
 
 
 class _CountedSolves(dict):
