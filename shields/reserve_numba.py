@@ -68,20 +68,21 @@ from shields.sigma_numba import (
     _speeds,
     _work,
     check_helpers,
+    helper,
     jit,
 )
 
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "e6e08077443bcd8938f293861f212723255a756dfb914783ec1a3b8917429d9a"
+SIGMA_NUMBA_SHA256 = "ac01d01b2d19264b0c05088b0ac25d7de5d9c77ca1adb48d80897ee7ed3bea2f"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
 
 
 # ---------------------------------------------------------------- the end of the period
-@jit
+@helper
 def _end_values(
     tab: np.ndarray,
     model: np.ndarray,
@@ -107,7 +108,7 @@ def _end_values(
     return violated
 
 
-@jit
+@helper
 def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
     """The largest value of c0 + c1 s + c2 s² over s in [0, s_hi] (shields.reserve_fast's)."""
     top = c0 + s_hi * (c1 + s_hi * c2)
@@ -121,7 +122,7 @@ def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
     return top
 
 
-@jit
+@helper
 def _live_rows(
     tab: np.ndarray,
     model: np.ndarray,
@@ -186,7 +187,7 @@ def _live_rows(
     return count
 
 
-@jit
+@helper
 def _end_violated(
     tab: np.ndarray,
     model: np.ndarray,
@@ -233,7 +234,7 @@ def _end_violated(
     return -1
 
 
-@jit
+@helper
 def _end_scale(
     tab: np.ndarray,
     model: np.ndarray,
@@ -278,7 +279,7 @@ def _end_scale(
     return lo, end_row
 
 
-@jit
+@helper
 def _brake(
     tab: np.ndarray,
     model: np.ndarray,
@@ -315,7 +316,7 @@ def _brake(
     return q0 + dt * (c0 + f * t0), q1 + dt * (c1 + f * t1), q2 + dt * (c2 + f * t2)
 
 
-@jit
+@helper
 def _pull_in(
     tab: np.ndarray,
     model: np.ndarray,
@@ -348,7 +349,7 @@ def _pull_in(
 
 
 # ---------------------------------------------------------------- the reserve shield step
-@jit
+@helper
 def _reserve_row(
     tab: np.ndarray,
     model: np.ndarray,

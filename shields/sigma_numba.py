@@ -42,6 +42,7 @@ from shields.constraints import _NOMINAL, Margins, _overflow_size, _table, rolle
 __all__ = [
     "Packed",
     "check_helpers",
+    "helper",
     "helpers_sha256",
     "jit",
     "lam_one",
@@ -52,6 +53,10 @@ __all__ = [
 
 #: The compiler settings of every shield kernel: cached, no GIL, numpy's float division, no fastmath.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+#: The same settings for the helpers, which allocate no array: compiled without numba's reference
+#: counting (NRT), which would count every array argument in and out with an atomic operation
+#: (half the time of a batch). Only the kernels that allocate their work buffers need it.
+helper = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
 
 def helpers_sha256() -> str:
@@ -129,7 +134,7 @@ def pack(spec: RobotSpec, margins: Margins | None = None) -> Packed:
 
 
 # ---------------------------------------------------------------- numpy's rules, one value at a time
-@jit
+@helper
 def _np_max(a: float, b: float) -> float:
     """np.maximum(a, b): NaN if either is, the second on a tie."""
     if a != a:
@@ -139,7 +144,7 @@ def _np_max(a: float, b: float) -> float:
     return a if a > b else b
 
 
-@jit
+@helper
 def _np_min(a: float, b: float) -> float:
     """np.minimum(a, b): NaN if either is, the second on a tie."""
     if a != a:
@@ -149,7 +154,7 @@ def _np_min(a: float, b: float) -> float:
     return a if a < b else b
 
 
-@jit
+@helper
 def _np_min_acc(acc: float, v: float) -> float:
     """One step of np.min's reduction: NaN once any value is NaN."""
     if acc != acc:
@@ -159,7 +164,7 @@ def _np_min_acc(acc: float, v: float) -> float:
     return v if v < acc else acc
 
 
-@jit
+@helper
 def _np_max_acc(acc: float, v: float) -> float:
     """One step of np.max's reduction: NaN once any value is NaN."""
     if acc != acc:
@@ -169,7 +174,7 @@ def _np_max_acc(acc: float, v: float) -> float:
     return v if v > acc else acc
 
 
-@jit
+@helper
 def _ratio(g0: float, g1: float) -> float:
     """One entry of shields.constraints._ratios: max(−g0/g1, 0) where g1 > 0, else +inf."""
     if g1 > 0:
@@ -177,7 +182,7 @@ def _ratio(g0: float, g1: float) -> float:
     return _INF
 
 
-@jit
+@helper
 def _argmax(g: np.ndarray, m: int) -> int:
     """np.argmax over g[:m]: the first NaN, else the first maximum."""
     best = g[0]
@@ -194,7 +199,7 @@ def _argmax(g: np.ndarray, m: int) -> int:
 
 
 # ---------------------------------------------------------------- the model's pieces
-@jit
+@helper
 def _speeds(model: np.ndarray, q0: float, q1: float, q2: float, out: np.ndarray) -> None:
     """mechanics.wheel_speeds: ω_i = J_i q / r."""
     n, r = int(model[_N]), model[_R]
@@ -203,7 +208,7 @@ def _speeds(model: np.ndarray, q0: float, q1: float, q2: float, out: np.ndarray)
         out[i] = (q0 * model[j] + q1 * model[j + 1] + q2 * model[j + 2]) / r
 
 
-@jit
+@helper
 def _lam_of(model: np.ndarray, w: np.ndarray) -> float:
     """velocity_reserve from wheel speeds: Ω_max / max|ω_i| (+inf at rest, 0 if not finite)."""
     peak = abs(w[0])
@@ -214,7 +219,7 @@ def _lam_of(model: np.ndarray, w: np.ndarray) -> float:
     return model[_WMAX] / peak if peak > 0 else _INF
 
 
-@jit
+@helper
 def _envelope(model: np.ndarray, wi: float) -> tuple[float, float]:
     """mechanics.torque_bounds' terms of one wheel in the rows: (−τ_hi, τ_lo) at wheel speed wi."""
     tau_p, kt = model[_TAU_P], model[_KTAU]
@@ -224,13 +229,13 @@ def _envelope(model: np.ndarray, wi: float) -> tuple[float, float]:
     return -(tau_p * kt), -line * kt
 
 
-@jit
+@helper
 def _drag(tab: np.ndarray, k: int, q0: float, q1: float, q2: float) -> float:
     """constraint_values' roller-drag term of row k at twist q: matvec(g0_q, q)."""
     return q0 * tab[_G0QX, k] + q1 * tab[_G0QY, k] + q2 * tab[_G0QZ, k]
 
 
-@jit
+@helper
 def _g0(tab: np.ndarray, model: np.ndarray, q0: float, q1: float, q2: float, w: np.ndarray, out: np.ndarray) -> None:
     """constraint_values' g0 (velocity, roller drag and envelope part) of every row at twist q and wheel speeds w."""
     n = int(model[_N])
@@ -246,13 +251,13 @@ def _g0(tab: np.ndarray, model: np.ndarray, q0: float, q1: float, q2: float, w: 
         out[k] = a0x * tab[_G0X, k] + a0y * tab[_G0Y, k] + tab[_G0C, k] + _drag(tab, k, q0, q1, q2) + lo
 
 
-@jit
+@helper
 def _g1(tab: np.ndarray, k: int, x0: float, x1: float, x2: float) -> float:
     """constraint_values' g1 (the acceleration part) of row k for ξ = x."""
     return x0 * tab[_G1X, k] + x1 * tab[_G1Y, k] + x2 * tab[_G1Z, k]
 
 
-@jit
+@helper
 def _detail(
     tab: np.ndarray,
     model: np.ndarray,
@@ -309,7 +314,7 @@ def _work(tab: np.ndarray) -> np.ndarray:
     return np.empty((6, tab.shape[1]))
 
 
-@jit
+@helper
 def _sanitize(
     model: np.ndarray, q_src: np.ndarray, qc_src: np.ndarray, row: int, w_src: np.ndarray, w_row: int, w: np.ndarray
 ) -> tuple[float, float, float, float, float, float, bool]:
@@ -343,7 +348,7 @@ def _sanitize(
     return q0, q1, q2, c0, c1, c2, bad
 
 
-@jit
+@helper
 def _finish(
     model: np.ndarray,
     c: tuple[float, float, float],
