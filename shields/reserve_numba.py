@@ -32,6 +32,9 @@ from shields.sigma_numba import (
     _DRIFT,
     _EMPTY,
     _G0C,
+    _G0QX,
+    _G0QY,
+    _G0QZ,
     _G0X,
     _G0Y,
     _INF,
@@ -235,6 +238,69 @@ def _end_violated(
 
 
 @helper
+def _end_row(model: np.ndarray, c: tuple[float, ...], mid: float, torque: bool, upper: bool, hold: bool) -> bool:
+    """Whether the row of coefficients c (see :func:`_bisect_row`) is > 0 at the period's end at scale mid."""
+    q0, q1, q2, u0, u1, u2, cx, cy, r, gx, gy, gc, dx, dy, dz, j0, j1, j2, g1k = c
+    e0, e1, e2 = q0 + mid * u0, q1 + mid * u1, q2 + mid * u2
+    a0x = -e2 * e1 - e2 * e2 * cx
+    a0y = e2 * e0 - e2 * e2 * cy
+    base = a0x * gx + a0y * gy + gc + (e0 * dx + e1 * dy + e2 * dz)
+    if torque:  # the envelope term of this wheel, at its speed as _speeds computes it
+        neg_hi, tau_lo = _envelope(model, (e0 * j0 + e1 * j1 + e2 * j2) / r)
+        base = base + (neg_hi if upper else tau_lo)
+    else:
+        base = base + 0.0
+    applied = base + mid * g1k
+    v = _np_max(base, applied) if hold else applied
+    return v > 0
+
+
+@helper
+def _bisect_row(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: tuple[float, float, float],
+    t: tuple[float, float, float],
+    s: float,
+    g1k: float,
+    hold: bool,
+    k: int,
+) -> float:
+    """_end_scale's bisection when row k is the only live one: each halving's row is _end_violated's float.
+
+    The interval's direction and the row's coefficients are read once, and a
+    torque row computes only its own wheel's speed and envelope. Two halvings
+    at a time: the second one's midpoint is one of two, both tried beside
+    the first (three independent evaluations instead of two in a chain);
+    every midpoint is the float the one-at-a-time halving computes.
+    """
+    n = int(model[_N])
+    q0, q1, q2 = q
+    j = _JAC + 3 * ((k - 3 * n) % n)
+    u0, u1, u2 = t[0] - q0, t[1] - q1, t[2] - q2
+    c = (q0, q1, q2, u0, u1, u2, model[_CX], model[_CY], model[_R], tab[_G0X, k], tab[_G0Y, k], tab[_G0C, k])
+    c = (*c, tab[_G0QX, k], tab[_G0QY, k], tab[_G0QZ, k], model[j], model[j + 1], model[j + 2], g1k)
+    torque, upper = k >= 3 * n, k < 4 * n  # a torque row: −τ_hi (upper) or τ_lo of wheel (k − 3n) mod n
+    lo, hi = 0.0, s
+    for _ in range(_END_BISECTIONS // 2):
+        mid = 0.5 * (lo + hi)
+        left, right = 0.5 * (lo + mid), 0.5 * (mid + hi)
+        at_mid = _end_row(model, c, mid, torque, upper, hold)
+        at_left = _end_row(model, c, left, torque, upper, hold)
+        at_right = _end_row(model, c, right, torque, upper, hold)
+        if at_mid:
+            hi = mid
+            lo, hi = (lo, left) if at_left else (left, hi)
+        else:
+            lo = mid
+            lo, hi = (lo, right) if at_right else (right, hi)
+    if _END_BISECTIONS % 2:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _end_row(model, c, mid, torque, upper, hold) else (mid, hi)
+    return lo
+
+
+@helper
 def _end_scale(
     tab: np.ndarray,
     model: np.ndarray,
@@ -268,6 +334,8 @@ def _end_scale(
         count = m
         for k in range(m):
             live[k] = k
+    if count == 1 and live[0] == first:  # the usual case: one row can bind over the interval
+        return _bisect_row(tab, model, q, t, s, g1[first], hold, first), end_row
     lo, hi = 0.0, s
     for _ in range(_END_BISECTIONS):
         mid = 0.5 * (lo + hi)
@@ -436,8 +504,49 @@ def _reserve_batch_kernel(
     intervened: np.ndarray,
 ) -> None:
     b = _work(tab)
-    work = (b[0], b[1], b[2], b[3], b[4], b[5])
     live = np.empty(tab.shape[1], dtype=np.int64)
+    _reserve_rows(
+        tab,
+        model,
+        q,
+        w,
+        qc,
+        dt,
+        hold,
+        brake,
+        (b[0], b[1], b[2], b[3], b[4], b[5]),
+        live,
+        out,
+        (lam, sigma, correction),
+        (binding, wheel),
+        (infeasible, intervened),
+    )
+
+
+@helper
+def _reserve_rows(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: np.ndarray,
+    w: np.ndarray,
+    qc: np.ndarray,
+    dt: float,
+    hold: bool,
+    brake: bool,
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    live: np.ndarray,
+    out: np.ndarray,
+    floats: tuple[np.ndarray, np.ndarray, np.ndarray],
+    ints: tuple[np.ndarray, np.ndarray],
+    flags: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """The batch loop of :func:`_reserve_batch_kernel`, in a helper: no reference counting per robot.
+
+    floats: λ, σ, correction; ints: binding, wheel; flags: infeasible, intervened.
+    """
+    lam, sigma, correction = floats
+    binding, wheel = ints
+    infeasible, intervened = flags
     given = w.shape[1] > 0  # else w is (1, 0): wheel speeds from each twist
     for i in range(q.shape[0]):
         res = _reserve_row(tab, model, q, qc, i, w, i if given else -1, dt, hold, brake, work, live, out)
