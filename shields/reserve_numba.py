@@ -15,7 +15,15 @@ bisection tries only the rows that can exceed zero over the bisected
 interval (:func:`_live_rows`, the screening of :mod:`shields.reserve_fast`,
 float for float) and stops at the first violated row. Its test is whether
 any row is above zero, which neither the order of the rows nor rows that
-stay below zero can change.
+stay below zero can change. When a single row is live (nearly every
+bisection), :func:`_bisect_row` halves with that row alone, two halvings
+at a time (the same midpoints and row floats, three independent
+evaluations instead of a chain of two).
+
+The helpers compile without numba's reference counting
+(:data:`shields.sigma_numba.helper`), the batch loop included
+(:func:`_reserve_rows`): only the kernels that allocate their work
+buffers count references, once a call.
 """
 
 from __future__ import annotations

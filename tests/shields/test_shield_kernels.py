@@ -143,20 +143,28 @@ def test_one_robot_kernel_is_the_plain_float_step(spec):
                 )
 
 
+def _end_of_period(shield, q, w, qc, dt=0.02):
+    """The numpy step's pieces before the bisection: (usable, at rest, q, q_t, scale, ξ, the row bound at the end)."""
+    spec = shield.spec
+    known = np.isfinite(q).all(-1) & np.isfinite(w).all(-1)
+    usable = known & (np.abs(q).max(-1) < 1e100) & (np.abs(w).max(-1) < 1e100) & np.isfinite(qc).all(-1)
+    q_ok, w_ok = np.where(usable[:, None], q, 0.0), np.where(usable[:, None], w, 0.0)
+    qc_ok = np.where(usable[:, None], qc, 0.0)
+    g0, _ = constraint_values(spec, q_ok, np.zeros(3), shield.margins, w_ok)
+    at_rest = (g0 > 0).any(-1)
+    q_t = qc_ok * np.minimum(1.0, np.asarray(velocity_reserve(spec, qc_ok)))[:, None]
+    xi = (q_t - q_ok) / dt
+    scale = np.minimum(1.0, np.asarray(acceleration_reserve(spec, q_ok, xi, shield.margins, w_ok)))
+    _, end_row = shield._end_scale(q_ok, q_t, scale, xi, at_rest)
+    return usable, at_rest, q_ok, q_t, scale, xi, end_row
+
+
 def test_the_draws_reach_every_branch(kiwi_tall):
     """Recovery, pull back in, end-of-period bisection, unchanged commands and each kind of bad input."""
     shield = ReserveShield(kiwi_tall)
     q, w, qc = draw_cases(kiwi_tall, np.random.default_rng(5), 600)
     known = np.isfinite(q).all(-1) & np.isfinite(w).all(-1)
-    usable = known & (np.abs(q).max(-1) < 1e100) & (np.abs(w).max(-1) < 1e100) & np.isfinite(qc).all(-1)
-    q_ok, w_ok = np.where(usable[:, None], q, 0.0), np.where(usable[:, None], w, 0.0)
-    qc_ok = np.where(usable[:, None], qc, 0.0)
-    g0, _ = constraint_values(kiwi_tall, q_ok, np.zeros(3), shield.margins, w_ok)
-    at_rest = (g0 > 0).any(-1)
-    q_t = qc_ok * np.minimum(1.0, np.asarray(velocity_reserve(kiwi_tall, qc_ok)))[:, None]
-    xi = (q_t - q_ok) / 0.02
-    sigma = np.asarray(acceleration_reserve(kiwi_tall, q_ok, xi, shield.margins, w_ok))
-    _, end_row = shield._end_scale(q_ok, q_t, np.minimum(1.0, sigma), xi, at_rest)
+    usable, at_rest, q_ok, _, _, _, end_row = _end_of_period(shield, q, w, qc)
     res = shield._filter_batch(q, w, qc, 0.02)
     counts = {
         "recovery": usable & at_rest,
@@ -168,6 +176,21 @@ def test_the_draws_reach_every_branch(kiwi_tall):
         "huge input": known & ~usable & np.isfinite(qc).all(-1),
     }
     counts = {k: int(v.sum()) for k, v in counts.items()}
+    assert min(counts.values()) >= 5, counts
+
+
+def test_the_draws_reach_every_kind_of_bisection():
+    """The batch kernel bisects one live row on its own (a slip or tipover row, either torque bound) or several."""
+    counts = dict.fromkeys(("one force row", "one upper torque row", "one lower torque row", "several rows"), 0)
+    for spec in SPECS:
+        shield = ReserveShield(spec)
+        n = spec.n_wheels
+        usable, _, q, q_t, scale, xi, end_row = _end_of_period(shield, *draw_cases(spec, np.random.default_rng(5), 600))
+        for i in np.flatnonzero(usable & (end_row >= 0)):
+            live = shield._scalar._live_rows(*q[i], *q_t[i], scale[i], *xi[i])
+            k = live[0] if len(live) == 1 else -1
+            kind = "several rows" if k < 0 else ("one force row" if k < 3 * n else "one upper torque row")
+            counts["one lower torque row" if k >= 4 * n else kind] += 1
     assert min(counts.values()) >= 5, counts
 
 
