@@ -402,11 +402,11 @@ def _pull_in(
     infeasible: bool,
     dt: float,
     hold: bool,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
     live: np.ndarray,
 ) -> tuple[float, float, float]:
-    """ReserveShield._pull_in for one robot: q_next inside the velocity limit (work: g0, g1, end rows, end ω, ω)."""
-    g0, g1, g_end, w_end, ws = work
+    """ReserveShield._pull_in for one robot: q_next inside the velocity limit (work: :func:`_reserve_row`'s)."""
+    g0, g1, g_end, w_end, ws = work[0], work[1], work[2], work[3], work[4]
     _speeds(model, nq[0], nq[1], nq[2], ws)
     lam_next = _lam_of(model, ws)
     f = _np_min(1.0, lam_next)
@@ -437,15 +437,15 @@ def _reserve_row(
     dt: float,
     hold: bool,
     brake: bool,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
     live: np.ndarray,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
     """ReserveShield._filter_batch for robot ``row``: out[row] = (q_next, ω_set); (λ, σ, correction, binding, ...).
 
-    work: the buffers of :func:`shields.sigma_numba._work`, one array each.
+    work: the buffers of :func:`shields.sigma_numba._work`, one line each (one argument keeps the calls cheap).
     """
-    g0, g1, g_end, w_end, ws, w = work
+    g0, g1, g_end, w_end, ws, w = work[0], work[1], work[2], work[3], work[4], work[5]
     q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
     q = (q0, q1, q2)
     _speeds(model, c0, c1, c2, ws)
@@ -460,7 +460,7 @@ def _reserve_row(
         binding, wheel = int(tab[_KIND, end_row]), int(tab[_WHEEL, end_row])
     if infeasible:
         nq = _brake(tab, model, q0, q1, q2, w, dt, brake, g0)
-    nq = _pull_in(tab, model, q, w, nq, infeasible, dt, hold, (g0, g1, g_end, w_end, ws), live)
+    nq = _pull_in(tab, model, q, w, nq, infeasible, dt, hold, work, live)
     if sigma >= 1.0 and lam < 1.0:
         _speeds(model, c0, c1, c2, ws)
         for i in range(int(model[_N])):
@@ -484,8 +484,7 @@ def _reserve_one_kernel(
     brake: bool,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
-    b = _work(tab)
-    work = (b[0], b[1], b[2], b[3], b[4], b[5])
+    work = _work(tab)
     live = np.empty(tab.shape[1], dtype=np.int64)
     n = w.shape[0]
     w2, q2, qc2, out2 = w.reshape((1, n)), q.reshape((1, 3)), qc.reshape((1, 3)), out.reshape((1, out.shape[0]))
@@ -511,7 +510,6 @@ def _reserve_batch_kernel(
     infeasible: np.ndarray,
     intervened: np.ndarray,
 ) -> None:
-    b = _work(tab)
     live = np.empty(tab.shape[1], dtype=np.int64)
     _reserve_rows(
         tab,
@@ -522,7 +520,7 @@ def _reserve_batch_kernel(
         dt,
         hold,
         brake,
-        (b[0], b[1], b[2], b[3], b[4], b[5]),
+        _work(tab),
         live,
         out,
         (lam, sigma, correction),
@@ -541,7 +539,7 @@ def _reserve_rows(
     dt: float,
     hold: bool,
     brake: bool,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
     live: np.ndarray,
     out: np.ndarray,
     floats: tuple[np.ndarray, np.ndarray, np.ndarray],
