@@ -123,14 +123,12 @@ def _end_values(
 def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
     """The largest value of c0 + c1 s + c2 s² over s in [0, s_hi] (shields.reserve_fast's)."""
     top = c0 + s_hi * (c1 + s_hi * c2)
-    if c0 > top:
-        top = c0
-    if c2 < 0 and 0 < -c1 < -2 * c2 * s_hi:  # the vertex lies inside (0, s_hi)
-        sv = -c1 / (2 * c2)
-        vertex = c0 + sv * (c1 + sv * c2)
-        if vertex > top:
-            top = vertex
-    return top
+    top = c0 if c0 > top else top
+    # The vertex, where it lies inside (0, s_hi); computed either way (no branch: a division by 0 is harmless).
+    sv = -c1 / (2 * c2)
+    vertex = c0 + sv * (c1 + sv * c2)
+    inside = (c2 < 0) & (-c1 > 0) & (-c1 < -2 * c2 * s_hi)
+    return vertex if inside & (vertex > top) else top
 
 
 @helper
@@ -172,7 +170,7 @@ def _live_rows(
         mw = wa if wa > wb else wb
         w_top = mw if mw > w_top else w_top
         line = tau_s * (1.0 - mw / w0)
-        env[i] = -kt * (line if line < tau_p else tau_p)
+        env[3 * n + i] = env[4 * n + i] = -kt * (line if line < tau_p else tau_p)
     # One slack for all rows, from the largest coefficients: larger only keeps more rows live.
     size = (
         model[_R0_MAX] * (m2 * m1 + abs(cx) * m2 * m2)
@@ -183,16 +181,20 @@ def _live_rows(
         + model[_Q_MAX] * (m0 + m1 + m2)
     )
     slack = 1e-7 * size + 1e-12
-    count = 0
+    for k in range(3 * n):
+        env[k] = 0.0
+    # Two passes: whether each row is live (no branch, so the rows can share vector instructions), then the list.
     for k in range(5 * n):
-        c0 = tab[_G0X, k] * ax0 + tab[_G0Y, k] * ay0 + tab[_G0C, k] + _drag(tab, k, q0, q1, q2)
-        c0 = c0 + (0.0 if k < 3 * n else env[(k - 3 * n) % n])
+        c0 = tab[_G0X, k] * ax0 + tab[_G0Y, k] * ay0 + tab[_G0C, k] + _drag(tab, k, q0, q1, q2) + env[k]
         c1_hold = tab[_G0X, k] * ax1 + tab[_G0Y, k] * ay1 + _drag(tab, k, u0, u1, u2)
         c2 = tab[_G0X, k] * ax2 + tab[_G0Y, k] * ay2
         # The row with s ξ applied, and held with none: both must stay below 0.
-        if _quadratic_top(c0, c1_hold + g1[k], c2, s_hi) + slack >= 0 or (
-            hold and _quadratic_top(c0, c1_hold, c2, s_hi) + slack >= 0
-        ):
+        applied = _quadratic_top(c0, c1_hold + g1[k], c2, s_hi) + slack >= 0
+        held = _quadratic_top(c0, c1_hold, c2, s_hi) + slack >= 0
+        live[k] = applied | (hold & held)
+    count = 0
+    for k in range(5 * n):
+        if live[k]:
             live[count] = k
             count += 1
     return count
