@@ -28,6 +28,10 @@ buffers count references, once a call.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
+import numba
 import numpy as np
 
 from shields.base import BINDING_NAMES, ShieldResult, result_for_one
@@ -92,6 +96,20 @@ check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
 
 
+def _inlined(f: Callable[..., Any]) -> Callable[..., Any]:
+    """A twin of the helper f that numba inlines where it is called, for the calls made once a robot.
+
+    A call passes every array as a handful of words through the stack, and
+    reading them back costs more than a small helper's work; inlining the
+    large helpers everywhere would cost seconds more of compiling instead.
+    """
+    return numba.njit(nogil=True, error_model="numpy", _nrt=False, inline="always")(f.py_func)
+
+
+_detail_once = _inlined(_detail)
+_g0_once = _inlined(_g0)
+
+
 # ---------------------------------------------------------------- the end of the period
 @helper
 def _end_values(
@@ -108,7 +126,7 @@ def _end_values(
     """ReserveShield._end_violation at scale s into out; whether some row is > 0."""
     e0, e1, e2 = q[0] + s * (t[0] - q[0]), q[1] + s * (t[1] - q[1]), q[2] + s * (t[2] - q[2])
     _speeds(model, e0, e1, e2, w)
-    _g0(tab, model, e0, e1, e2, w, out)
+    _g0_once(tab, model, e0, e1, e2, w, out)
     violated = False
     for k in range(5 * int(model[_N])):
         applied = out[k] + s * g1[k]
@@ -455,7 +473,7 @@ def _reserve_row(
     f = _np_min(1.0, lam)
     t = (c0 * f, c1 * f, c2 * f)
     x = ((t[0] - q0) / dt, (t[1] - q1) / dt, (t[2] - q2) / dt)
-    sigma, binding, wheel, infeasible = _detail(tab, model, q0, q1, q2, x[0], x[1], x[2], w, g0, g1)
+    sigma, binding, wheel, infeasible = _detail_once(tab, model, q0, q1, q2, x[0], x[1], x[2], w, g0, g1)
     s, end_row = _end_scale(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, g1, g_end, w_end, ws, live)
     nq = (q0 + s * (t[0] - q0), q1 + s * (t[1] - q1), q2 + s * (t[2] - q2))
     if end_row >= 0:
