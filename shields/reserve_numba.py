@@ -28,7 +28,6 @@ buffers count references, once a call.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numba
@@ -63,6 +62,7 @@ from shields.sigma_numba import (
     _TAU_S,
     _W0,
     _WHEEL,
+    HELPER_OPTIONS,
     Packed,
     _argmax,
     _batch_inputs,
@@ -90,20 +90,20 @@ from shields.sigma_numba import (
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "ac01d01b2d19264b0c05088b0ac25d7de5d9c77ca1adb48d80897ee7ed3bea2f"
+SIGMA_NUMBA_SHA256 = "9dbf93eca023bd1552f918c86a621464af630fcc4fd4a00ef7addf42c0ed5397"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
 
 
-def _inlined(f: Callable[..., Any]) -> Callable[..., Any]:
+def _inlined(f: Any) -> Any:
     """A twin of the helper f that numba inlines where it is called, for the calls made once a robot.
 
     A call passes every array as a handful of words through the stack, and
     reading them back costs more than a small helper's work; inlining the
     large helpers everywhere would cost seconds more of compiling instead.
     """
-    return numba.njit(nogil=True, error_model="numpy", _nrt=False, inline="always")(f.py_func)
+    return numba.njit(**{**HELPER_OPTIONS, "cache": False, "inline": "always"})(f.py_func)
 
 
 _detail_once = _inlined(_detail)
@@ -306,8 +306,8 @@ def _bisect_row(
     q0, q1, q2 = q
     j = _JAC + 3 * ((k - 3 * n) % n)
     u0, u1, u2 = t[0] - q0, t[1] - q1, t[2] - q2
-    c = (q0, q1, q2, u0, u1, u2, model[_CX], model[_CY], model[_R], tab[_G0X, k], tab[_G0Y, k], tab[_G0C, k])
-    c = (*c, tab[_G0QX, k], tab[_G0QY, k], tab[_G0QZ, k], model[j], model[j + 1], model[j + 2], g1k)
+    head = (q0, q1, q2, u0, u1, u2, model[_CX], model[_CY], model[_R], tab[_G0X, k], tab[_G0Y, k], tab[_G0C, k])
+    c = (*head, tab[_G0QX, k], tab[_G0QY, k], tab[_G0QZ, k], model[j], model[j + 1], model[j + 2], g1k)
     torque, upper = k >= 3 * n, k < 4 * n  # a torque row: −τ_hi (upper) or τ_lo of wheel (k − 3n) mod n
     lo, hi = 0.0, s
     for _ in range(_END_BISECTIONS // 2):

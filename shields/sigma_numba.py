@@ -30,7 +30,7 @@ from __future__ import annotations
 import hashlib
 import math
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -40,6 +40,7 @@ from shields.base import ShieldReport, ShieldResult
 from shields.constraints import _NOMINAL, Margins, _overflow_size, _table, roller_drag_accel
 
 __all__ = [
+    "HELPER_OPTIONS",
     "Packed",
     "check_helpers",
     "helper",
@@ -53,10 +54,11 @@ __all__ = [
 
 #: The compiler settings of every shield kernel: cached, no GIL, numpy's float division, no fastmath.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-#: The same settings for the helpers, which allocate no array: compiled without numba's reference
-#: counting (NRT), which would count every array argument in and out with an atomic operation
-#: (half the time of a batch). Only the kernels that allocate their work buffers need it.
-helper = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+#: The same settings for the helpers, which allocate no array, and without numba's reference counting
+#: (its NRT; ``_nrt`` is the option numba's own tests use): that would count every array argument in and
+#: out with an atomic operation, half the time of a batch. Only the kernels that allocate need it.
+HELPER_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy", "_nrt": False}
+helper = numba.njit(**HELPER_OPTIONS)
 
 
 def helpers_sha256() -> str:

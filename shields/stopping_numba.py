@@ -20,7 +20,7 @@ from shields.sigma_numba import Packed, _detail, _speeds, _work, check_helpers, 
 __all__ = ["braking_arrays"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "ac01d01b2d19264b0c05088b0ac25d7de5d9c77ca1adb48d80897ee7ed3bea2f"
+SIGMA_NUMBA_SHA256 = "9dbf93eca023bd1552f918c86a621464af630fcc4fd4a00ef7addf42c0ed5397"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stopping_numba.py")
 
 
