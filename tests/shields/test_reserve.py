@@ -168,7 +168,10 @@ def test_pull_back_inside_the_speed_limit_is_a_checked_acceleration(spec, frac, 
     # A reading past the wheel-speed limit (noise, a push): the pull back in must not slip a wheel.
     if not np.any(frac):
         return
-    q = frac * (over * velocity_reserve(spec, frac))
+    with np.errstate(invalid="ignore"):
+        q = frac * (over * velocity_reserve(spec, frac))
+    if not np.isfinite(q).all():
+        return  # a subnormal frac: λ(frac) = inf and q is NaN, the unknown state (tested on its own)
     shield = ReserveShield(spec)
     if (constraint_values(spec, q, np.zeros(3), shield.margins)[0] > 0).any():
         return  # infeasible even at rest: the recovery branch, tested below
