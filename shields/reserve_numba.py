@@ -108,6 +108,8 @@ def _inlined(f: Any) -> Any:
 
 _detail_once = _inlined(_detail)
 _g0_once = _inlined(_g0)
+_sanitize_once = _inlined(_sanitize)
+_finish_once = _inlined(_finish)
 
 
 # ---------------------------------------------------------------- the end of the period
@@ -375,6 +377,9 @@ def _end_scale(
     return lo, end_row
 
 
+_end_scale_once = _inlined(_end_scale)
+
+
 @helper
 def _brake(
     tab: np.ndarray,
@@ -466,7 +471,7 @@ def _reserve_row(
     work: the buffers of :func:`shields.sigma_numba._work`, one line each (one argument keeps the calls cheap).
     """
     g0, g1, g_end, w_end, ws, w = work[0], work[1], work[2], work[3], work[4], work[5]
-    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
+    q0, q1, q2, c0, c1, c2, bad = _sanitize_once(model, q_src, qc_src, row, w_src, w_row, w)
     q = (q0, q1, q2)
     _speeds(model, c0, c1, c2, ws)
     lam = _lam_of(model, ws)
@@ -474,7 +479,7 @@ def _reserve_row(
     t = (c0 * f, c1 * f, c2 * f)
     x = ((t[0] - q0) / dt, (t[1] - q1) / dt, (t[2] - q2) / dt)
     sigma, binding, wheel, infeasible = _detail_once(tab, model, q0, q1, q2, x[0], x[1], x[2], w, g0, g1)
-    s, end_row = _end_scale(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, g1, g_end, w_end, ws, live)
+    s, end_row = _end_scale_once(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, g1, g_end, w_end, ws, live)
     nq = (q0 + s * (t[0] - q0), q1 + s * (t[1] - q1), q2 + s * (t[2] - q2))
     if end_row >= 0:
         binding, wheel = int(tab[_KIND, end_row]), int(tab[_WHEEL, end_row])
@@ -486,7 +491,7 @@ def _reserve_row(
         for i in range(int(model[_N])):
             ws[i] = abs(ws[i])
         binding, wheel = _WHEEL_SPEED, _argmax(ws, int(model[_N]))
-    correction, binding, wheel, infeasible, intervened = _finish(
+    correction, binding, wheel, infeasible, intervened = _finish_once(
         model, (c0, c1, c2), nq, bad, binding, wheel, infeasible, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
