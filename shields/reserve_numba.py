@@ -15,11 +15,22 @@ bisection tries only the rows that can exceed zero over the bisected
 interval (:func:`_live_rows`, the screening of :mod:`shields.reserve_fast`,
 float for float) and stops at the first violated row. Its test is whether
 any row is above zero, which neither the order of the rows nor rows that
-stay below zero can change.
+stay below zero can change. When a single row is live (nearly every
+bisection), :func:`_bisect_row` halves with that row alone, two halvings
+at a time (the same midpoints and row floats, three independent
+evaluations instead of a chain of two).
+
+The helpers compile without numba's reference counting
+(:data:`shields.sigma_numba.helper`), the batch loop included
+(:func:`_reserve_rows`): only the kernels that allocate their work
+buffers count references, once a call.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+import numba
 import numpy as np
 
 from shields.base import BINDING_NAMES, ShieldResult, result_for_one
@@ -32,6 +43,9 @@ from shields.sigma_numba import (
     _DRIFT,
     _EMPTY,
     _G0C,
+    _G0QX,
+    _G0QY,
+    _G0QZ,
     _G0X,
     _G0Y,
     _INF,
@@ -48,6 +62,7 @@ from shields.sigma_numba import (
     _TAU_S,
     _W0,
     _WHEEL,
+    HELPER_OPTIONS,
     Packed,
     _argmax,
     _batch_inputs,
@@ -68,20 +83,37 @@ from shields.sigma_numba import (
     _speeds,
     _work,
     check_helpers,
+    helper,
     jit,
 )
 
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "e6e08077443bcd8938f293861f212723255a756dfb914783ec1a3b8917429d9a"
+SIGMA_NUMBA_SHA256 = "9dbf93eca023bd1552f918c86a621464af630fcc4fd4a00ef7addf42c0ed5397"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
 
 
+def _inlined(f: Any) -> Any:
+    """A twin of the helper f that numba inlines where it is called, for the calls made once a robot.
+
+    A call passes every array as a handful of words through the stack, and
+    reading them back costs more than a small helper's work; inlining the
+    large helpers everywhere would cost seconds more of compiling instead.
+    """
+    return numba.njit(**{**HELPER_OPTIONS, "cache": False, "inline": "always"})(f.py_func)
+
+
+_detail_once = _inlined(_detail)
+_g0_once = _inlined(_g0)
+_sanitize_once = _inlined(_sanitize)
+_finish_once = _inlined(_finish)
+
+
 # ---------------------------------------------------------------- the end of the period
-@jit
+@helper
 def _end_values(
     tab: np.ndarray,
     model: np.ndarray,
@@ -96,7 +128,7 @@ def _end_values(
     """ReserveShield._end_violation at scale s into out; whether some row is > 0."""
     e0, e1, e2 = q[0] + s * (t[0] - q[0]), q[1] + s * (t[1] - q[1]), q[2] + s * (t[2] - q[2])
     _speeds(model, e0, e1, e2, w)
-    _g0(tab, model, e0, e1, e2, w, out)
+    _g0_once(tab, model, e0, e1, e2, w, out)
     violated = False
     for k in range(5 * int(model[_N])):
         applied = out[k] + s * g1[k]
@@ -107,21 +139,19 @@ def _end_values(
     return violated
 
 
-@jit
+@helper
 def _quadratic_top(c0: float, c1: float, c2: float, s_hi: float) -> float:
     """The largest value of c0 + c1 s + c2 s² over s in [0, s_hi] (shields.reserve_fast's)."""
     top = c0 + s_hi * (c1 + s_hi * c2)
-    if c0 > top:
-        top = c0
-    if c2 < 0 and 0 < -c1 < -2 * c2 * s_hi:  # the vertex lies inside (0, s_hi)
-        sv = -c1 / (2 * c2)
-        vertex = c0 + sv * (c1 + sv * c2)
-        if vertex > top:
-            top = vertex
-    return top
+    top = c0 if c0 > top else top
+    # The vertex, where it lies inside (0, s_hi); computed either way (no branch: a division by 0 is harmless).
+    sv = -c1 / (2 * c2)
+    vertex = c0 + sv * (c1 + sv * c2)
+    inside = (c2 < 0) & (-c1 > 0) & (-c1 < -2 * c2 * s_hi)
+    return vertex if inside & (vertex > top) else top
 
 
-@jit
+@helper
 def _live_rows(
     tab: np.ndarray,
     model: np.ndarray,
@@ -160,7 +190,7 @@ def _live_rows(
         mw = wa if wa > wb else wb
         w_top = mw if mw > w_top else w_top
         line = tau_s * (1.0 - mw / w0)
-        env[i] = -kt * (line if line < tau_p else tau_p)
+        env[3 * n + i] = env[4 * n + i] = -kt * (line if line < tau_p else tau_p)
     # One slack for all rows, from the largest coefficients: larger only keeps more rows live.
     size = (
         model[_R0_MAX] * (m2 * m1 + abs(cx) * m2 * m2)
@@ -171,22 +201,26 @@ def _live_rows(
         + model[_Q_MAX] * (m0 + m1 + m2)
     )
     slack = 1e-7 * size + 1e-12
-    count = 0
+    for k in range(3 * n):
+        env[k] = 0.0
+    # Two passes: whether each row is live (no branch, so the rows can share vector instructions), then the list.
     for k in range(5 * n):
-        c0 = tab[_G0X, k] * ax0 + tab[_G0Y, k] * ay0 + tab[_G0C, k] + _drag(tab, k, q0, q1, q2)
-        c0 = c0 + (0.0 if k < 3 * n else env[(k - 3 * n) % n])
+        c0 = tab[_G0X, k] * ax0 + tab[_G0Y, k] * ay0 + tab[_G0C, k] + _drag(tab, k, q0, q1, q2) + env[k]
         c1_hold = tab[_G0X, k] * ax1 + tab[_G0Y, k] * ay1 + _drag(tab, k, u0, u1, u2)
         c2 = tab[_G0X, k] * ax2 + tab[_G0Y, k] * ay2
         # The row with s ξ applied, and held with none: both must stay below 0.
-        if _quadratic_top(c0, c1_hold + g1[k], c2, s_hi) + slack >= 0 or (
-            hold and _quadratic_top(c0, c1_hold, c2, s_hi) + slack >= 0
-        ):
+        applied = _quadratic_top(c0, c1_hold + g1[k], c2, s_hi) + slack >= 0
+        held = _quadratic_top(c0, c1_hold, c2, s_hi) + slack >= 0
+        live[k] = applied | (hold & held)
+    count = 0
+    for k in range(5 * n):
+        if live[k]:
             live[count] = k
             count += 1
     return count
 
 
-@jit
+@helper
 def _end_violated(
     tab: np.ndarray,
     model: np.ndarray,
@@ -233,7 +267,70 @@ def _end_violated(
     return -1
 
 
-@jit
+@helper
+def _end_row(model: np.ndarray, c: tuple[float, ...], mid: float, torque: bool, upper: bool, hold: bool) -> bool:
+    """Whether the row of coefficients c (see :func:`_bisect_row`) is > 0 at the period's end at scale mid."""
+    q0, q1, q2, u0, u1, u2, cx, cy, r, gx, gy, gc, dx, dy, dz, j0, j1, j2, g1k = c
+    e0, e1, e2 = q0 + mid * u0, q1 + mid * u1, q2 + mid * u2
+    a0x = -e2 * e1 - e2 * e2 * cx
+    a0y = e2 * e0 - e2 * e2 * cy
+    base = a0x * gx + a0y * gy + gc + (e0 * dx + e1 * dy + e2 * dz)
+    if torque:  # the envelope term of this wheel, at its speed as _speeds computes it
+        neg_hi, tau_lo = _envelope(model, (e0 * j0 + e1 * j1 + e2 * j2) / r)
+        base = base + (neg_hi if upper else tau_lo)
+    else:
+        base = base + 0.0
+    applied = base + mid * g1k
+    v = _np_max(base, applied) if hold else applied
+    return v > 0
+
+
+@helper
+def _bisect_row(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: tuple[float, float, float],
+    t: tuple[float, float, float],
+    s: float,
+    g1k: float,
+    hold: bool,
+    k: int,
+) -> float:
+    """_end_scale's bisection when row k is the only live one: each halving's row is _end_violated's float.
+
+    The interval's direction and the row's coefficients are read once, and a
+    torque row computes only its own wheel's speed and envelope. Two halvings
+    at a time: the second one's midpoint is one of two, both tried beside
+    the first (three independent evaluations instead of two in a chain);
+    every midpoint is the float the one-at-a-time halving computes.
+    """
+    n = int(model[_N])
+    q0, q1, q2 = q
+    j = _JAC + 3 * ((k - 3 * n) % n)
+    u0, u1, u2 = t[0] - q0, t[1] - q1, t[2] - q2
+    head = (q0, q1, q2, u0, u1, u2, model[_CX], model[_CY], model[_R], tab[_G0X, k], tab[_G0Y, k], tab[_G0C, k])
+    c = (*head, tab[_G0QX, k], tab[_G0QY, k], tab[_G0QZ, k], model[j], model[j + 1], model[j + 2], g1k)
+    torque, upper = k >= 3 * n, k < 4 * n  # a torque row: −τ_hi (upper) or τ_lo of wheel (k − 3n) mod n
+    lo, hi = 0.0, s
+    for _ in range(_END_BISECTIONS // 2):
+        mid = 0.5 * (lo + hi)
+        left, right = 0.5 * (lo + mid), 0.5 * (mid + hi)
+        at_mid = _end_row(model, c, mid, torque, upper, hold)
+        at_left = _end_row(model, c, left, torque, upper, hold)
+        at_right = _end_row(model, c, right, torque, upper, hold)
+        if at_mid:
+            hi = mid
+            lo, hi = (lo, left) if at_left else (left, hi)
+        else:
+            lo = mid
+            lo, hi = (lo, right) if at_right else (right, hi)
+    if _END_BISECTIONS % 2:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _end_row(model, c, mid, torque, upper, hold) else (mid, hi)
+    return lo
+
+
+@helper
 def _end_scale(
     tab: np.ndarray,
     model: np.ndarray,
@@ -267,6 +364,8 @@ def _end_scale(
         count = m
         for k in range(m):
             live[k] = k
+    if count == 1 and live[0] == first:  # the usual case: one row can bind over the interval
+        return _bisect_row(tab, model, q, t, s, g1[first], hold, first), end_row
     lo, hi = 0.0, s
     for _ in range(_END_BISECTIONS):
         mid = 0.5 * (lo + hi)
@@ -278,7 +377,10 @@ def _end_scale(
     return lo, end_row
 
 
-@jit
+_end_scale_once = _inlined(_end_scale)
+
+
+@helper
 def _brake(
     tab: np.ndarray,
     model: np.ndarray,
@@ -315,7 +417,7 @@ def _brake(
     return q0 + dt * (c0 + f * t0), q1 + dt * (c1 + f * t1), q2 + dt * (c2 + f * t2)
 
 
-@jit
+@helper
 def _pull_in(
     tab: np.ndarray,
     model: np.ndarray,
@@ -325,11 +427,11 @@ def _pull_in(
     infeasible: bool,
     dt: float,
     hold: bool,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
     live: np.ndarray,
 ) -> tuple[float, float, float]:
-    """ReserveShield._pull_in for one robot: q_next inside the velocity limit (work: g0, g1, end rows, end ω, ω)."""
-    g0, g1, g_end, w_end, ws = work
+    """ReserveShield._pull_in for one robot: q_next inside the velocity limit (work: :func:`_reserve_row`'s)."""
+    g0, g1, g_end, w_end, ws = work[0], work[1], work[2], work[3], work[4]
     _speeds(model, nq[0], nq[1], nq[2], ws)
     lam_next = _lam_of(model, ws)
     f = _np_min(1.0, lam_next)
@@ -348,7 +450,7 @@ def _pull_in(
 
 
 # ---------------------------------------------------------------- the reserve shield step
-@jit
+@helper
 def _reserve_row(
     tab: np.ndarray,
     model: np.ndarray,
@@ -360,36 +462,36 @@ def _reserve_row(
     dt: float,
     hold: bool,
     brake: bool,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
     live: np.ndarray,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
     """ReserveShield._filter_batch for robot ``row``: out[row] = (q_next, ω_set); (λ, σ, correction, binding, ...).
 
-    work: the buffers of :func:`shields.sigma_numba._work`, one array each.
+    work: the buffers of :func:`shields.sigma_numba._work`, one line each (one argument keeps the calls cheap).
     """
-    g0, g1, g_end, w_end, ws, w = work
-    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
+    g0, g1, g_end, w_end, ws, w = work[0], work[1], work[2], work[3], work[4], work[5]
+    q0, q1, q2, c0, c1, c2, bad = _sanitize_once(model, q_src, qc_src, row, w_src, w_row, w)
     q = (q0, q1, q2)
     _speeds(model, c0, c1, c2, ws)
     lam = _lam_of(model, ws)
     f = _np_min(1.0, lam)
     t = (c0 * f, c1 * f, c2 * f)
     x = ((t[0] - q0) / dt, (t[1] - q1) / dt, (t[2] - q2) / dt)
-    sigma, binding, wheel, infeasible = _detail(tab, model, q0, q1, q2, x[0], x[1], x[2], w, g0, g1)
-    s, end_row = _end_scale(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, g1, g_end, w_end, ws, live)
+    sigma, binding, wheel, infeasible = _detail_once(tab, model, q0, q1, q2, x[0], x[1], x[2], w, g0, g1)
+    s, end_row = _end_scale_once(tab, model, q, t, _np_min(1.0, sigma), x, infeasible, hold, g1, g_end, w_end, ws, live)
     nq = (q0 + s * (t[0] - q0), q1 + s * (t[1] - q1), q2 + s * (t[2] - q2))
     if end_row >= 0:
         binding, wheel = int(tab[_KIND, end_row]), int(tab[_WHEEL, end_row])
     if infeasible:
         nq = _brake(tab, model, q0, q1, q2, w, dt, brake, g0)
-    nq = _pull_in(tab, model, q, w, nq, infeasible, dt, hold, (g0, g1, g_end, w_end, ws), live)
+    nq = _pull_in(tab, model, q, w, nq, infeasible, dt, hold, work, live)
     if sigma >= 1.0 and lam < 1.0:
         _speeds(model, c0, c1, c2, ws)
         for i in range(int(model[_N])):
             ws[i] = abs(ws[i])
         binding, wheel = _WHEEL_SPEED, _argmax(ws, int(model[_N]))
-    correction, binding, wheel, infeasible, intervened = _finish(
+    correction, binding, wheel, infeasible, intervened = _finish_once(
         model, (c0, c1, c2), nq, bad, binding, wheel, infeasible, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
@@ -407,8 +509,7 @@ def _reserve_one_kernel(
     brake: bool,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
-    b = _work(tab)
-    work = (b[0], b[1], b[2], b[3], b[4], b[5])
+    work = _work(tab)
     live = np.empty(tab.shape[1], dtype=np.int64)
     n = w.shape[0]
     w2, q2, qc2, out2 = w.reshape((1, n)), q.reshape((1, 3)), qc.reshape((1, 3)), out.reshape((1, out.shape[0]))
@@ -434,9 +535,49 @@ def _reserve_batch_kernel(
     infeasible: np.ndarray,
     intervened: np.ndarray,
 ) -> None:
-    b = _work(tab)
-    work = (b[0], b[1], b[2], b[3], b[4], b[5])
     live = np.empty(tab.shape[1], dtype=np.int64)
+    _reserve_rows(
+        tab,
+        model,
+        q,
+        w,
+        qc,
+        dt,
+        hold,
+        brake,
+        _work(tab),
+        live,
+        out,
+        (lam, sigma, correction),
+        (binding, wheel),
+        (infeasible, intervened),
+    )
+
+
+@helper
+def _reserve_rows(
+    tab: np.ndarray,
+    model: np.ndarray,
+    q: np.ndarray,
+    w: np.ndarray,
+    qc: np.ndarray,
+    dt: float,
+    hold: bool,
+    brake: bool,
+    work: np.ndarray,
+    live: np.ndarray,
+    out: np.ndarray,
+    floats: tuple[np.ndarray, np.ndarray, np.ndarray],
+    ints: tuple[np.ndarray, np.ndarray],
+    flags: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """The batch loop of :func:`_reserve_batch_kernel`, in a helper: no reference counting per robot.
+
+    floats: λ, σ, correction; ints: binding, wheel; flags: infeasible, intervened.
+    """
+    lam, sigma, correction = floats
+    binding, wheel = ints
+    infeasible, intervened = flags
     given = w.shape[1] > 0  # else w is (1, 0): wheel speeds from each twist
     for i in range(q.shape[0]):
         res = _reserve_row(tab, model, q, qc, i, w, i if given else -1, dt, hold, brake, work, live, out)
