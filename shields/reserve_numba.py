@@ -90,7 +90,7 @@ from shields.sigma_numba import (
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "9dbf93eca023bd1552f918c86a621464af630fcc4fd4a00ef7addf42c0ed5397"
+SIGMA_NUMBA_SHA256 = "ca6ac46c27c17ff234ca9e5678a1fd53f239072f06c5e75552bdd971bbba0c01"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")

@@ -57,7 +57,14 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 #: The same settings for the helpers, which allocate no array, and without numba's reference counting
 #: (its NRT; ``_nrt`` is the option numba's own tests use): that would count every array argument in and
 #: out with an atomic operation, half the time of a batch. Only the kernels that allocate need it.
-HELPER_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy", "_nrt": False}
+#: A numba that no longer knows the (private) option compiles the helpers with reference counting:
+#: slower, the same floats.
+HELPER_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"} | (
+    {"_nrt": False}
+    if hasattr(getattr(numba.core, "cpu", None), "CPUTargetOptions")
+    and hasattr(numba.core.cpu.CPUTargetOptions, "_nrt")
+    else {}
+)
 helper = numba.njit(**HELPER_OPTIONS)
 
 
