@@ -48,7 +48,7 @@ from shields.base import BINDING_NAMES, Shield, ShieldResult
 from shields.constraints import Margins
 from shields.numba_dispatch import compiled_kernels
 from shields.reserve import acceleration_reserve, reserve_functions
-from shields.stopping import braking_profile
+from shields.stopping import _GRID_U, braking_profile
 
 __all__ = ["GUARD_MODELS", "StopGuard", "weakest_brake"]
 
@@ -140,11 +140,19 @@ class StopGuard:
 
     def sense(self, ranges: np.ndarray) -> None:
         """Take this period's range readings [m], one per :attr:`ray_angles` (bad ones fail safe)."""
-        r = np.array(ranges, dtype=float)
+        r = np.asarray(ranges, dtype=float)
         if r.shape != self.ray_angles.shape:
             raise ValueError(f"ranges must have shape {self.ray_angles.shape} (one per ray), got {r.shape}")
-        # NaN, inf or negative: an obstacle at the robot in that direction.
-        self._ranges = np.where(np.isfinite(r) & (r >= 0), r, 0.0)
+        # NaN, inf or negative: an obstacle at the robot in that direction (a new array either way).
+        kernels = self._compiled()
+        self._ranges = kernels.sanitized(r) if kernels else np.where(np.isfinite(r) & (r >= 0), r, 0.0)
+
+    def _compiled(self) -> Any:
+        """:mod:`shields.stop_guard_numba`, or False for the references (``KIWI_KERNELS``, no numba); chosen once."""
+        kernels = self.__dict__.get("_kernels")
+        if kernels is None:
+            kernels = self.__dict__["_kernels"] = _kernel_module()
+        return kernels
 
     def free_distance(self, direction: np.ndarray, curvature: float = 0.0, reach: float = math.inf) -> float:
         """Path length the body origin can go before the disk meets a reading [m] (inf: nothing within ``reach``).
@@ -156,11 +164,9 @@ class StopGuard:
         """
         if self._ranges is None:
             raise RuntimeError(f"{self.name} has no range readings: call sense(ranges) every period before filter")
-        kernel = self.__dict__.get("_free_kernel")
-        if kernel is None:
-            kernel = self.__dict__["_free_kernel"] = _free_distance_kernel()
-        if kernel is not False:
-            return float(kernel(*self._kernel_inputs(self._ranges, direction, curvature, reach)))
+        kernels = self._compiled()
+        if kernels:
+            return float(kernels.free_distance_kernel(*self._kernel_inputs(self._ranges, direction, curvature, reach)))
         return self._free_distance_numpy(self._ranges, direction, curvature, reach)
 
     def _kernel_inputs(self, ranges: np.ndarray, direction: np.ndarray, curvature: float, reach: float) -> tuple:
@@ -265,13 +271,63 @@ class StopGuard:
             return self.inner.filter(twist, wheel_speeds, c, dt)
         res = self.inner.filter(twist, wheel_speeds, guarded, dt)
         rep = res.report
-        correction = float(np.linalg.norm(c - res.twist))
+        miss = c - res.twist
+        correction = math.sqrt(miss.dot(miss))  # np.linalg.norm's floats for a vector (its sqrt of the dot)
         if int(rep.binding) == 0 or float(rep.sigma) >= 1.0:
-            rep = replace(rep, binding=_STOP, binding_wheel=-1)
-        return ShieldResult(res.twist, res.wheel_setpoints, replace(rep, intervened=True, correction=correction))
+            rep = replace(rep, binding=_STOP, binding_wheel=-1, intervened=True, correction=correction)
+        else:
+            rep = replace(rep, intervened=True, correction=correction)
+        return ShieldResult(res.twist, res.wheel_setpoints, rep)
 
     def _guarded(self, q: np.ndarray, c: np.ndarray, dt: float) -> np.ndarray | None:
-        """The command the inner shield gets, or None when the guard lets ``c`` pass unchanged."""
+        """The command the inner shield gets, or None when the guard lets ``c`` pass unchanged (``c`` finite, (3,)).
+
+        One call of :func:`shields.stop_guard_numba.guard_kernel` when numba is
+        there: the floats of :meth:`_guarded_reference`, the specification.
+        """
+        kernels = self._compiled()
+        if not kernels or self._ranges is None:  # no readings yet: the reference says so where it needs them
+            return self._guarded_reference(q, c, dt)
+        q0, q1, q2 = q.tolist() if q.shape == (3,) else (math.nan, math.nan, math.nan)  # NaN: not checked
+        c0, c1, c2 = c.tolist()
+        out = np.empty(3)
+        tab, model, par = self._kernel_tables(dt)
+        scale = kernels.guard_kernel(self._ranges, self._unit, tab, model, _GRID_U, par, q0, q1, q2, c0, c1, c2, out)
+        if scale == math.inf:
+            return None
+        self.last_scale = scale
+        return out
+
+    def _kernel_tables(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The decision kernel's robot tables and its parameters (:data:`shields.stop_guard_numba.PARAMS`) at ``dt``."""
+        key = (dt, self.radius, self.clearance, self.max_decel, self.reaction_time)
+        cached = self.__dict__.get("_tables")
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        from shields import sigma_numba
+
+        t_r, a = self._reaction(dt), self.max_decel
+        values = {
+            "base_width": self.radius + self.clearance,
+            "half_gap": self._half_gap,
+            "arc_step": _ARC_STEP,
+            "arc_samples": _ARC_SAMPLES,
+            "creep": _CREEP,
+            "still_safe": _STILL_SAFE,
+            "constant": 1.0 if self.model == "constant" else 0.0,
+            "decel": a,
+            "reaction": t_r,
+            "reaction_decel_sq": (t_r * a) ** 2,
+        }
+        packed = sigma_numba.pack(self.spec, self.margins)
+        from shields.stop_guard_numba import PARAMS
+
+        tables = (packed.tab, packed.model, np.array([values[name] for name in PARAMS], dtype=float))
+        self.__dict__["_tables"] = (key, tables)
+        return tables
+
+    def _guarded_reference(self, q: np.ndarray, c: np.ndarray, dt: float) -> np.ndarray | None:
+        """:meth:`_guarded` in Python: the specification of the decision kernel."""
         if q.shape == (3,) and np.isfinite(q).all() and math.hypot(q[0], q[1]) > _CREEP:
             q = q * min(1.0, self._lam(q))
             now = self._fit(q, dt)
@@ -300,13 +356,13 @@ class StopGuard:
         return (2 + delay) * dt
 
 
-def _free_distance_kernel() -> Any:
-    """The compiled free distance, or False for the numpy reference (``KIWI_KERNELS``, no numba)."""
+def _kernel_module() -> Any:
+    """:mod:`shields.stop_guard_numba`, or False for the references (``KIWI_KERNELS``, no numba)."""
     if not compiled_kernels():
         return False
-    from shields.stop_guard_numba import free_distance_kernel
+    from shields import stop_guard_numba
 
-    return free_distance_kernel
+    return stop_guard_numba
 
 
 def _largest_within(u: np.ndarray, need: np.ndarray, room: float) -> float:
