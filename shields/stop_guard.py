@@ -32,6 +32,12 @@ Bad readings fail safe: a NaN, infinite or negative range is taken as an
 obstacle touching the robot in that ray's direction, so the robot does not
 move toward it (it can still move away). A filter call before any reading
 raises ``RuntimeError``; the env senses every period.
+
+With numba the whole decision of a period (the current motion's check, the
+command's scale, their braking profiles and free distances) is one compiled
+call, :func:`shields.stop_guard_numba.guard_kernel`, with the same floats as
+:meth:`StopGuard._guarded_reference`, which stays the specification
+(``KIWI_KERNELS=reference`` runs it).
 """
 
 from __future__ import annotations
@@ -263,7 +269,8 @@ class StopGuard:
         c = np.asarray(command, dtype=float)
         if c.shape != (3,):
             raise ValueError(f"the stop guard runs one robot: command must have shape (3,), got {c.shape}")
-        if not np.isfinite(c).all():
+        c0, c1, c2 = c.tolist()
+        if not (math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2)):
             c = np.zeros(3)  # as every shield does: an unknown command is a stop
         guarded = self._guarded(np.asarray(twist, dtype=float), c, dt)
         if guarded is None:
@@ -300,11 +307,11 @@ class StopGuard:
 
     def _kernel_tables(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The decision kernel's robot tables and its parameters (:data:`shields.stop_guard_numba.PARAMS`) at ``dt``."""
-        key = (dt, self.radius, self.clearance, self.max_decel, self.reaction_time)
+        key = (dt, self.radius, self.clearance, self.max_decel, self.reaction_time, self.inner)  # what they depend on
         cached = self.__dict__.get("_tables")
         if cached is not None and cached[0] == key:
             return cached[1]
-        from shields import sigma_numba
+        from shields import sigma_numba  # the kernels run, so numba is there
 
         t_r, a = self._reaction(dt), self.max_decel
         values = {
@@ -320,9 +327,8 @@ class StopGuard:
             "reaction_decel_sq": (t_r * a) ** 2,
         }
         packed = sigma_numba.pack(self.spec, self.margins)
-        from shields.stop_guard_numba import PARAMS
-
-        tables = (packed.tab, packed.model, np.array([values[name] for name in PARAMS], dtype=float))
+        par = np.array([values[name] for name in self._compiled().PARAMS], dtype=float)
+        tables = (packed.tab, packed.model, par)
         self.__dict__["_tables"] = (key, tables)
         return tables
 
