@@ -52,6 +52,7 @@ from kiwi_model.config import ConfigError
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES, Shield, ShieldResult
 from shields.constraints import Margins
+from shields.hypot2 import hypot2
 from shields.numba_dispatch import compiled_kernels
 from shields.reserve import acceleration_reserve, reserve_functions
 from shields.stopping import _GRID_U, braking_profile
@@ -240,7 +241,7 @@ class StopGuard:
 
     def _fit(self, c: np.ndarray, dt: float) -> float:
         """:meth:`scale` for a twist within the wheel-speed limit."""
-        v = math.hypot(c[0], c[1])
+        v = hypot2(float(c[0]), float(c[1]))  # the kernel's |v| on every interpreter (shields.hypot2)
         if not v > 0:
             return 1.0
         t_r = self._reaction(dt)
@@ -334,7 +335,7 @@ class StopGuard:
 
     def _guarded_reference(self, q: np.ndarray, c: np.ndarray, dt: float) -> np.ndarray | None:
         """:meth:`_guarded` in Python: the specification of the decision kernel."""
-        if q.shape == (3,) and np.isfinite(q).all() and math.hypot(q[0], q[1]) > _CREEP:
+        if q.shape == (3,) and np.isfinite(q).all() and hypot2(float(q[0]), float(q[1])) > _CREEP:
             q = q * min(1.0, self._lam(q))
             now = self._fit(q, dt)
             if now < _STILL_SAFE:

@@ -11,7 +11,9 @@ results are the same bit for bit:
   ``np.hypot`` and ``np.sqrt`` are the C library's, as numba's ``math``
   functions are;
 * Python's ``math.hypot`` is not the C library's (the two differ in the last
-  bit about once in 300 pairs): :func:`py_hypot` is CPython's own algorithm;
+  bit about once in 300 pairs), and it changed in CPython 3.12: both paths
+  compute |v| with :func:`shields.hypot2.hypot2` (CPython 3.11's algorithm),
+  compiled here as :func:`py_hypot`;
 * λ and the braking profile are :mod:`shields.sigma_numba`'s and
   :mod:`shields.stopping_numba`'s helpers, the floats of the compiled λ and
   :func:`shields.stopping.braking_profile`;
@@ -38,21 +40,32 @@ when either differs (a change there must change the line here).
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 
+from shields import hypot2
 from shields.sigma_numba import _lam_of, _speeds, _work, check_helpers, jit
 from shields.stopping_numba import _profile_row, check_profile_helpers
 
 __all__ = ["PARAMS", "free_distance_kernel", "guard_kernel", "py_hypot", "sanitized"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "e6e08077443bcd8938f293861f212723255a756dfb914783ec1a3b8917429d9a"
+SIGMA_NUMBA_SHA256 = "ca6ac46c27c17ff234ca9e5678a1fd53f239072f06c5e75552bdd971bbba0c01"
 #: SHA-256 of shields/stopping_numba.py, whose braking profile this module's cached kernels contain.
-STOPPING_NUMBA_SHA256 = "57505f2bd5068bcc87c5e99f0180fca0c197e8ea21733896ff0879c956b53c89"
+STOPPING_NUMBA_SHA256 = "12255b801cf3009ecd1dcc839addab6b6c1cf9b92963521751ae14ed4950d01d"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stop_guard_numba.py")
 check_profile_helpers(STOPPING_NUMBA_SHA256, "shields/stop_guard_numba.py")
+#: SHA-256 of shields/hypot2.py, whose function this module compiles into its cached kernels.
+HYPOT2_SHA256 = "e78df1d4dcfa1f8c438247456304419badbe5b6bb797385d682dac6f02a61bf1"
+if hashlib.sha256(Path(hypot2.__file__).read_bytes()).hexdigest() != HYPOT2_SHA256:
+    raise RuntimeError(
+        "shields/hypot2.py changed since shields/stop_guard_numba.py recorded it: set HYPOT2_SHA256 = "
+        f"{hashlib.sha256(Path(hypot2.__file__).read_bytes()).hexdigest()!r} there (numba checks only a "
+        "kernel's own file, so its cached code would be stale)"
+    )
 
 #: The slots of the decision kernel's parameter vector, in order.
 PARAMS: tuple[str, ...] = (
@@ -69,74 +82,13 @@ PARAMS: tuple[str, ...] = (
 )
 _WIDTH, _HALF_GAP, _ARC_STEP, _ARC_SAMPLES, _CREEP, _STILL_SAFE, _CONSTANT, _DECEL, _TR, _TA2 = range(len(PARAMS))
 
-#: Veltkamp's splitter 2**27 + 1 (CPython's vector_norm).
-_T27 = 134217729.0
 #: The free distance's skip margin, relative to the sizes involved [m/m].
 _SKIP = 1e-9
 
 
 # ---------------------------------------------------------------- Python's floats
-@jit
-def py_hypot(x: float, y: float) -> float:
-    """``math.hypot(x, y)`` as CPython computes it (``vector_norm``: exact squares, compensated sum, one correction).
-
-    The C library's ``hypot`` (numba's ``math.hypot``) is not always the same float.
-    """
-    ax, ay = abs(x), abs(y)
-    big = 0.0
-    if ax > big:
-        big = ax
-    if ay > big:
-        big = ay
-    if math.isinf(big):
-        return big
-    if ax != ax or ay != ay:
-        return math.nan
-    if big == 0.0:
-        return big
-    big_e = math.frexp(big)[1]
-    csum, frac1, frac2, frac3 = 1.0, 0.0, 0.0, 0.0
-    if big_e < -1023:  # the largest is deep in the subnormals: divide by it instead of scaling
-        for v in (ax, ay):
-            t = v / big
-            t = t * t
-            old = csum
-            csum += t
-            frac1 += (old - csum) + t
-        return big * math.sqrt(csum - 1.0 + frac1)
-    scale = math.ldexp(1.0, -big_e)
-    for v in (ax, ay):
-        t = v * scale
-        split = t * _T27
-        hi = split - (split - t)
-        lo = t - hi
-        sq = hi * hi
-        old = csum
-        csum += sq
-        frac1 += (old - csum) + sq
-        sq = 2.0 * hi * lo
-        old = csum
-        csum += sq
-        frac2 += (old - csum) + sq
-        frac3 += lo * lo
-    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
-    split = h * _T27
-    hi = split - (split - h)
-    lo = h - hi
-    sq = -hi * hi
-    old = csum
-    csum += sq
-    frac1 += (old - csum) + sq
-    sq = -2.0 * hi * lo
-    old = csum
-    csum += sq
-    frac2 += (old - csum) + sq
-    sq = -lo * lo
-    old = csum
-    csum += sq
-    frac3 += (old - csum) + sq
-    t = csum - 1.0 + (frac1 + frac2 + frac3)
-    return (h + t / (2.0 * h)) / scale
+#: CPython 3.11's ``math.hypot`` of two floats, compiled (the reference calls the same function).
+py_hypot = jit(hypot2.hypot2)
 
 
 # ---------------------------------------------------------------- the readings

@@ -7,9 +7,12 @@ models) against ``StopGuard._guarded_reference`` on presets and generated robots
 
 from __future__ import annotations
 
+import hashlib
 import math
 import struct
+import sys
 from collections import Counter
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -21,7 +24,9 @@ from kiwi_model.generate import random_robots
 from shields import make_pipeline, make_shield, velocity_reserve
 
 pytest.importorskip("numba")
+from shields import hypot2 as hypot2_module
 from shields import sigma_numba, stop_guard_numba, stopping_numba  # (needs numba)
+from shields.hypot2 import hypot2
 from shields.stop_guard_numba import free_distance_kernel, py_hypot, sanitized
 
 
@@ -128,13 +133,20 @@ def _bits(x: float) -> bytes | str:
     return "nan" if math.isnan(x) else struct.pack("<d", x)
 
 
-def test_py_hypot_is_pythons_math_hypot():
+def test_the_compiled_hypot_is_the_plain_one():
     xs, ys = _pairs(np.random.default_rng(3), 200_000)
-    want = [math.hypot(x, y) for x, y in zip(xs, ys, strict=True)]
+    want = [hypot2(x, y) for x, y in zip(xs, ys, strict=True)]
     assert [_bits(py_hypot(x, y)) for x, y in zip(xs, ys, strict=True)] == [_bits(v) for v in want]
     # The C library's hypot differs on some of these pairs: the draw tells the two apart.
     libm = np.hypot(np.array(xs), np.array(ys)).tolist()
     assert any(_bits(a) != _bits(b) for a, b in zip(libm, want, strict=True))
+
+
+@pytest.mark.skipif(sys.version_info[:2] != (3, 11), reason="hypot2 is CPython 3.11's math.hypot")
+def test_hypot2_is_python_3_11s_math_hypot():
+    xs, ys = _pairs(np.random.default_rng(5), 200_000)
+    want = [math.hypot(x, y) for x, y in zip(xs, ys, strict=True)]
+    assert [_bits(hypot2(x, y)) for x, y in zip(xs, ys, strict=True)] == [_bits(v) for v in want]
 
 
 def test_sanitized_readings_are_the_numpy_rule():
@@ -264,5 +276,6 @@ def test_kernel_module_records_the_helpers_it_compiles_in():
     """numba's cache checks only the kernel's own file: both helper files' hashes are recorded here."""
     assert sigma_numba.helpers_sha256() == stop_guard_numba.SIGMA_NUMBA_SHA256
     assert stopping_numba.profile_helpers_sha256() == stop_guard_numba.STOPPING_NUMBA_SHA256
+    assert hashlib.sha256(Path(hypot2_module.__file__).read_bytes()).hexdigest() == stop_guard_numba.HYPOT2_SHA256
     with pytest.raises(RuntimeError, match=r"set STOPPING_NUMBA_SHA256 = '[0-9a-f]{64}' in shields/x_numba.py"):
         stopping_numba.check_profile_helpers("0" * 64, "shields/x_numba.py")
