@@ -161,6 +161,7 @@ class KiwiDriveEnv(gym.Env):
         # A stop guard senses the world through the env's range sensor, and its robot is the chassis drawn here.
         self._guard = self.shield if isinstance(self.shield, StopGuard) else None
         self._rays: np.ndarray | None = None  # the observation's range readings (obstacles variant)
+        self._guard_angles: np.ndarray | None = None  # a guard's (read-only) ray angles found equal to them
         if self._guard is not None:
             self._guard.radius = self.sim.chassis_radius
         check_room(self.cfg, self._margin(), _WALL_CLEARANCE)
@@ -290,7 +291,9 @@ class KiwiDriveEnv(gym.Env):
 
     def _guard_ranges(self, guard: StopGuard) -> np.ndarray:
         """The guard's readings at the current pose: the last observation's rays when they are the same rays."""
-        if self._rays is not None and np.array_equal(guard.ray_angles, self._ray_angles):
+        angles = guard.ray_angles
+        if self._rays is not None and (angles is self._guard_angles or np.array_equal(angles, self._ray_angles)):
+            self._guard_angles = angles
             return self._rays
         return self.sim.ray_cast(guard.ray_angles, self.cfg.ray_range)
 

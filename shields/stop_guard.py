@@ -118,6 +118,7 @@ class StopGuard:
         self.name: str = inner.name + ("+stop" if model == "reserve" else "+stop-const")
         self.clearance = float(clearance)
         self.ray_angles = np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)
+        self.ray_angles.flags.writeable = False  # the unit vectors below are made from them once
         self._unit = np.stack([np.cos(self.ray_angles), np.sin(self.ray_angles)], axis=-1)
         self._half_gap = math.sin(math.pi / n_rays)
         reach = float(np.max(np.hypot(*self.spec.positions.T)))
