@@ -217,14 +217,6 @@ def _clip_wheels(spec: RobotSpec, q: np.ndarray) -> tuple[np.ndarray, np.ndarray
 _Step = Callable[[np.ndarray, np.ndarray | None, np.ndarray, float], ShieldResult]
 
 
-def _dispatch(shield: ConstantLimitShield | NoShield, twist: np.ndarray, command: np.ndarray) -> _Step:
-    """The step for these inputs: (one robot, batch) chosen once, compiled or the numpy reference."""
-    paths = shield.__dict__.get("_paths") or shield._choose_paths()
-    nd_q = twist.ndim if type(twist) is np.ndarray else np.ndim(twist)
-    nd_c = command.ndim if type(command) is np.ndarray else np.ndim(command)
-    return paths[0 if nd_q == 1 and nd_c == 1 else 1]
-
-
 def _report_reserves(spec: RobotSpec, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float) -> tuple:
     """λ and σ of the raw command, for the report only (these shields do not use them)."""
     lam = np.asarray(velocity_reserve(spec, qc))
@@ -267,7 +259,11 @@ class ConstantLimitShield:
         dt: float,
     ) -> ShieldResult:
         """One smoother step; see :class:`shields.base.Shield`."""
-        return _dispatch(self, twist, command)(twist, wheel_speeds, command, dt)
+        # The path choice inline, ndarray.ndim read directly: a call and np.ndim cost ~0.1 µs each here.
+        nd_q = twist.ndim if type(twist) is np.ndarray else np.ndim(twist)
+        nd_c = command.ndim if type(command) is np.ndarray else np.ndim(command)
+        paths = self.__dict__.get("_paths") or self._choose_paths()
+        return paths[0 if nd_q == 1 and nd_c == 1 else 1](twist, wheel_speeds, command, dt)
 
     def _choose_paths(self) -> tuple[_Step, _Step]:
         # The kernels know mirrored bounds only: a one-sided box or a deadband runs the numpy steps.
@@ -344,7 +340,11 @@ class NoShield:
         dt: float,
     ) -> ShieldResult:
         """Pass the command through the firmware's wheel clip; see :class:`shields.base.Shield`."""
-        return _dispatch(self, twist, command)(twist, wheel_speeds, command, dt)
+        # The path choice inline, ndarray.ndim read directly: a call and np.ndim cost ~0.1 µs each here.
+        nd_q = twist.ndim if type(twist) is np.ndarray else np.ndim(twist)
+        nd_c = command.ndim if type(command) is np.ndarray else np.ndim(command)
+        paths = self.__dict__.get("_paths") or self._choose_paths()
+        return paths[0 if nd_q == 1 and nd_c == 1 else 1](twist, wheel_speeds, command, dt)
 
     def _choose_paths(self) -> tuple[_Step, _Step]:
         if compiled_kernels():

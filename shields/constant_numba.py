@@ -7,10 +7,18 @@ their reports carry (the exact model boundary, as there), so the results
 agree bit for bit (``tests/shields/test_shield_kernels.py``). ``np.clip`` is
 ``minimum(maximum(x, lo), hi)`` with numpy's NaN rule; the shared pieces are
 in :mod:`shields.sigma_numba`.
+
+As in :mod:`shields.reserve_numba`, the step of a robot and the batch loop
+are helpers without numba's reference counting, the pieces run once a robot
+are inlined into them (:data:`_once`), the work buffers travel as one array,
+and only the kernels that allocate them count references, once a call.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+import numba
 import numpy as np
 
 from shields.base import BINDING_NAMES, ShieldResult, result_for_one
@@ -20,6 +28,7 @@ from shields.sigma_numba import (
     _N,
     _R,
     _WMAX,
+    HELPER_OPTIONS,
     Packed,
     _batch_inputs,
     _batch_result,
@@ -35,6 +44,7 @@ from shields.sigma_numba import (
     _speeds,
     _work,
     check_helpers,
+    helper,
     jit,
 )
 
@@ -49,14 +59,30 @@ _Vec = tuple[float, float, float]
 _NO_BOX = np.ones(9)  # the raw base has no box; the kernels take one all the same
 
 
-@jit
+#: The helpers here that run once a robot: inlined where they are called, without reference counting.
+#: A call passes every array as a handful of words through the stack, and reading them back costs more
+#: than these helpers' work (as in :mod:`shields.reserve_numba`).
+_once = numba.njit(**{**HELPER_OPTIONS, "cache": False, "inline": "always"})
+
+
+def _inlined(f: Any) -> Any:
+    """The inlined twin of the shared helper f (:data:`_once`)."""
+    return _once(f.py_func)
+
+
+_sanitize_once = _inlined(_sanitize)
+_detail_once = _inlined(_detail)
+_finish_once = _inlined(_finish)
+
+
+@_once
 def _clip(x: float, lo: float, hi: float) -> float:
     """np.clip(x, lo, hi) = minimum(maximum(x, lo), hi), NaN kept."""
     v = x if x != x or x > lo else lo
     return v if v != v or v < hi else hi
 
 
-@jit
+@_once
 def _report_reserves(
     tab: np.ndarray,
     model: np.ndarray,
@@ -73,10 +99,10 @@ def _report_reserves(
     lam = _lam_of(model, ws)
     f = _np_min(1.0, lam)
     x0, x1, x2 = (c[0] * f - q[0]) / dt, (c[1] * f - q[1]) / dt, (c[2] * f - q[2]) / dt
-    return lam, _detail(tab, model, q[0], q[1], q[2], x0, x1, x2, w, g0, g1)[0]
+    return lam, _detail_once(tab, model, q[0], q[1], q[2], x0, x1, x2, w, g0, g1)[0]
 
 
-@jit
+@_once
 def _clip_wheels(model: np.ndarray, p: _Vec, ws: np.ndarray) -> tuple[float, float, float, bool, int]:
     """shields.constant._clip_wheels for one robot: (twist, clipped?, the fastest wheel); ws keeps p's speeds."""
     n, lim, r = int(model[_N]), model[_WMAX], model[_R]
@@ -105,7 +131,7 @@ def _clip_wheels(model: np.ndarray, p: _Vec, ws: np.ndarray) -> tuple[float, flo
     return t0, t1, t2, True, fastest
 
 
-@jit
+@helper
 def _none_row(
     tab: np.ndarray,
     model: np.ndarray,
@@ -115,23 +141,23 @@ def _none_row(
     w_src: np.ndarray,
     w_row: int,
     dt: float,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
     """NoShield.filter for robot ``row``: out[row] = (q_next, ω_set); (λ, σ, correction, binding, wheel, ...)."""
-    g0, g1, ws, w = work
-    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
+    g0, g1, ws, w = work[0], work[1], work[4], work[5]
+    q0, q1, q2, c0, c1, c2, bad = _sanitize_once(model, q_src, qc_src, row, w_src, w_row, w)
     c = (c0, c1, c2)
     lam, sigma = _report_reserves(tab, model, (q0, q1, q2), c, w, dt, g0, g1, ws)
     n0, n1, n2, clipped, fastest = _clip_wheels(model, c, ws)
     binding = _WHEEL_SPEED if clipped else 0
-    correction, binding, wheel, infeasible, intervened = _finish(
+    correction, binding, wheel, infeasible, intervened = _finish_once(
         model, c, (n0, n1, n2), bad, binding, fastest, False, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
 
 
-@jit
+@_once
 def _box_target(box: np.ndarray, scale: bool, c: _Vec) -> _Vec:
     """The command inside the velocity box: clipped per axis, or scaled as a whole (``scale_velocities``)."""
     if not scale:
@@ -143,7 +169,7 @@ def _box_target(box: np.ndarray, scale: bool, c: _Vec) -> _Vec:
     return c[0] / den, c[1] / den, c[2] / den
 
 
-@jit
+@_once
 def _box_step(box: np.ndarray, scale: bool, q: _Vec, t: _Vec, dt: float) -> _Vec:
     """The velocity change toward t, each axis within its acceleration or deceleration limit (or scaled together)."""
     d0, d1, d2 = t[0] - q[0], t[1] - q[1], t[2] - q[2]
@@ -158,7 +184,7 @@ def _box_step(box: np.ndarray, scale: bool, q: _Vec, t: _Vec, dt: float) -> _Vec
     return d0 * eta, d1 * eta, d2 * eta
 
 
-@jit
+@helper
 def _box_row(
     tab: np.ndarray,
     model: np.ndarray,
@@ -170,12 +196,12 @@ def _box_row(
     w_src: np.ndarray,
     w_row: int,
     dt: float,
-    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
     out: np.ndarray,
 ) -> tuple[float, float, float, int, int, bool, bool]:
     """ConstantLimitShield.filter for robot ``row``: out[row] = (q_next, ω_set); (λ, σ, correction, ...)."""
-    g0, g1, ws, w = work
-    q0, q1, q2, c0, c1, c2, bad = _sanitize(model, q_src, qc_src, row, w_src, w_row, w)
+    g0, g1, ws, w = work[0], work[1], work[4], work[5]
+    q0, q1, q2, c0, c1, c2, bad = _sanitize_once(model, q_src, qc_src, row, w_src, w_row, w)
     q, c = (q0, q1, q2), (c0, c1, c2)
     lam, sigma = _report_reserves(tab, model, q, c, w, dt, g0, g1, ws)
     t = _box_target(box, scale, c)
@@ -187,7 +213,7 @@ def _box_row(
     for j in range(3):
         boxed = boxed or abs(dv[j] - (t[j] - q[j])) > 1e-12
     binding = _WHEEL_SPEED if clipped else (_BOX if boxed else 0)
-    correction, binding, wheel, infeasible, intervened = _finish(
+    correction, binding, wheel, infeasible, intervened = _finish_once(
         model, c, (n0, n1, n2), bad, binding, fastest, False, out, row
     )
     return lam, sigma, correction, binding, wheel, infeasible, intervened
@@ -198,25 +224,29 @@ _Values = tuple[float, float, float, int, int, bool, bool]
 
 
 @jit
-def _one_kernel(
+def _none_one_kernel(
+    tab: np.ndarray, model: np.ndarray, q: np.ndarray, w: np.ndarray, qc: np.ndarray, dt: float, out: np.ndarray
+) -> _Values:
+    n = w.shape[0]
+    w2, q2, qc2, out2 = w.reshape((1, n)), q.reshape((1, 3)), qc.reshape((1, 3)), out.reshape((1, out.shape[0]))
+    return _none_row(tab, model, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, _work(tab), out2)
+
+
+@jit
+def _box_one_kernel(
     tab: np.ndarray,
     model: np.ndarray,
     box: np.ndarray,
     scale: bool,
-    none: bool,
     q: np.ndarray,
     w: np.ndarray,
     qc: np.ndarray,
     dt: float,
     out: np.ndarray,
 ) -> _Values:
-    b = _work(tab)
-    work = (b[0], b[1], b[4], b[5])
     n = w.shape[0]
     w2, q2, qc2, out2 = w.reshape((1, n)), q.reshape((1, 3)), qc.reshape((1, 3)), out.reshape((1, out.shape[0]))
-    if none:
-        return _none_row(tab, model, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, work, out2)
-    return _box_row(tab, model, box, scale, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, work, out2)
+    return _box_row(tab, model, box, scale, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, _work(tab), out2)
 
 
 @jit
@@ -239,8 +269,35 @@ def _batch_kernel(
     inf: np.ndarray,
     inter: np.ndarray,
 ) -> None:
-    b = _work(tab)
-    work = (b[0], b[1], b[4], b[5])
+    flags = (scale, none)
+    _rows(tab, model, box, flags, q, w, qc, dt, _work(tab), out, (lam, sigma, corr), (binding, wheel), (inf, inter))
+
+
+@helper
+def _rows(
+    tab: np.ndarray,
+    model: np.ndarray,
+    box: np.ndarray,
+    flags: tuple[bool, bool],
+    q: np.ndarray,
+    w: np.ndarray,
+    qc: np.ndarray,
+    dt: float,
+    work: np.ndarray,
+    out: np.ndarray,
+    floats: tuple[np.ndarray, np.ndarray, np.ndarray],
+    ints: tuple[np.ndarray, np.ndarray],
+    bools: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """The batch loop of :func:`_batch_kernel`, in a helper: no reference counting per robot.
+
+    flags: (scale_velocities, the raw base?); floats: λ, σ, correction; ints: binding, wheel;
+    bools: infeasible, intervened.
+    """
+    scale, none = flags
+    lam, sigma, corr = floats
+    binding, wheel = ints
+    inf, inter = bools
     given = w.shape[1] > 0  # else w is (1, 0): wheel speeds from each twist
     for i in range(q.shape[0]):
         w_row = i if given else -1
@@ -252,32 +309,24 @@ def _batch_kernel(
         binding[i], wheel[i], inf[i], inter[i] = res[3], res[4], res[5], res[6]
 
 
-def _one_inputs(
-    p: Packed, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
-    if q.shape != (3,) or qc.shape != (3,):
-        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
-    if wheel_speeds is None:
-        return q, _EMPTY, qc
-    w = np.asarray(wheel_speeds, dtype=float)
-    if w.shape != (p.n,):
-        raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
-    return q, w, qc
-
-
-def _one_result(out: np.ndarray, values: _Values) -> ShieldResult:
-    lam, sigma, corr, binding, wheel, infeasible, intervened = values
-    return result_for_one(out[:3], out[3:], lam, sigma, intervened, corr, binding, wheel, infeasible)
-
-
 def none_one(
     p: Packed, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
 ) -> ShieldResult:
     """NoShield's step for one robot, compiled (``p``: the exact boundary's tables, as its report uses)."""
-    q, w, qc = _one_inputs(p, twist, wheel_speeds, command)
+    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
+    if q.shape != (3,) or qc.shape != (3,):
+        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
+    if wheel_speeds is None:
+        w = _EMPTY
+    else:
+        w = np.asarray(wheel_speeds, dtype=float)
+        if w.shape != (p.n,):
+            raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
     out = np.empty(3 + p.n)
-    return _one_result(out, _one_kernel(p.tab, p.model, _NO_BOX, False, True, q, w, qc, float(dt), out))
+    lam, sigma, corr, binding, wheel, infeasible, intervened = _none_one_kernel(
+        p.tab, p.model, q, w, qc, float(dt), out
+    )
+    return result_for_one(out[:3], out[3:], lam, sigma, intervened, corr, binding, wheel, infeasible)
 
 
 def box_one(
@@ -290,9 +339,20 @@ def box_one(
     dt: float,
 ) -> ShieldResult:
     """ConstantLimitShield's step for one robot, compiled; ``box`` = (max_velocity, max_accel, max_decel)."""
-    q, w, qc = _one_inputs(p, twist, wheel_speeds, command)
+    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
+    if q.shape != (3,) or qc.shape != (3,):
+        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
+    if wheel_speeds is None:
+        w = _EMPTY
+    else:
+        w = np.asarray(wheel_speeds, dtype=float)
+        if w.shape != (p.n,):
+            raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
     out = np.empty(3 + p.n)
-    return _one_result(out, _one_kernel(p.tab, p.model, box, scale, False, q, w, qc, float(dt), out))
+    lam, sigma, corr, binding, wheel, infeasible, intervened = _box_one_kernel(
+        p.tab, p.model, box, scale, q, w, qc, float(dt), out
+    )
+    return result_for_one(out[:3], out[3:], lam, sigma, intervened, corr, binding, wheel, infeasible)
 
 
 def _batch(
