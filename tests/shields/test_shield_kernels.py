@@ -400,3 +400,19 @@ def test_import_shields_does_not_import_numba():
     code = "import sys, shields; s = shields.make_shield('reserve', 'kiwi_tall'); print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+def test_box_filters_choose_their_path_from_the_inputs(kiwi_tall):
+    """filter sends one robot (arrays or lists) to the one-robot step, anything else to the batch: reference floats."""
+    q, w, qc = draw_cases(kiwi_tall, np.random.default_rng(11), 6)
+    for shield, _, _ in _boxes(kiwi_tall)[:3]:
+        for k in range(len(q)):
+            ref = shield._filter_numpy(q[k], w[k], qc[k], 0.02)
+            assert_same_result(shield.filter(q[k], w[k], qc[k], 0.02), ref, True)
+            assert_same_result(shield.filter(q[k].tolist(), w[k], tuple(qc[k]), 0.02), ref, True)
+        assert_same_result(shield.filter(q, w, qc, 0.02), shield._filter_numpy(q, w, qc, 0.02), False)
+        assert_same_result(
+            shield.filter(q.tolist(), None, qc.tolist(), 0.02), shield._filter_numpy(q, None, qc, 0.02), False
+        )
+        with pytest.raises(ValueError, match="must both have shape"):
+            shield.filter(q[0], None, qc[:1], 0.02)
