@@ -271,10 +271,10 @@ class ConstantLimitShield:
             from shields import constant_numba, sigma_numba
 
             packed = sigma_numba.pack(self.spec)  # the report's λ and σ: the exact boundary
-            box = np.concatenate([self._vmax, self._amax, self._dmax]).astype(float)
+            box = constant_numba.box_params(self._vmax, self._amax, self._dmax, self.scale_velocities)
             paths: tuple[_Step, _Step] = (
-                partial(constant_numba.box_one, packed, box, self.scale_velocities),
-                partial(constant_numba.box_batch, packed, box, self.scale_velocities),
+                partial(constant_numba.box_one, packed, box),
+                partial(constant_numba.box_batch, packed, box),
             )
         else:
             paths = (self._filter_numpy, self._filter_numpy)

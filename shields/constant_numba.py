@@ -16,6 +16,7 @@ and only the kernels that allocate them count references, once a call.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numba
@@ -48,7 +49,7 @@ from shields.sigma_numba import (
     jit,
 )
 
-__all__ = ["box_batch", "box_one", "none_batch", "none_one"]
+__all__ = ["box_batch", "box_one", "box_params", "none_batch", "none_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
 SIGMA_NUMBA_SHA256 = "ca6ac46c27c17ff234ca9e5678a1fd53f239072f06c5e75552bdd971bbba0c01"
@@ -56,7 +57,7 @@ check_helpers(SIGMA_NUMBA_SHA256, "shields/constant_numba.py")
 
 _BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_speed")
 _Vec = tuple[float, float, float]
-_NO_BOX = np.ones(9)  # the raw base has no box; the kernels take one all the same
+_NO_BOX = np.ones(10)  # the raw base has no box; the kernels take one all the same
 
 
 #: The helpers here that run once a robot: inlined where they are called, without reference counting.
@@ -220,6 +221,16 @@ def _box_row(
 
 
 # ---------------------------------------------------------------- entry points
+def box_params(
+    max_velocity: Iterable[float], max_accel: Iterable[float], max_decel: Iterable[float], scale: bool
+) -> np.ndarray:
+    """The box as the kernels take it: 10 floats, (max_velocity, max_accel, max_decel, 1 if scaled else 0).
+
+    One array instead of an array and a flag: each argument of a compiled call costs its own type check.
+    """
+    return np.array([*max_velocity, *max_accel, *max_decel, 1.0 if scale else 0.0], dtype=float)
+
+
 _Values = tuple[float, float, float, int, int, bool, bool]
 
 
@@ -237,7 +248,6 @@ def _box_one_kernel(
     tab: np.ndarray,
     model: np.ndarray,
     box: np.ndarray,
-    scale: bool,
     q: np.ndarray,
     w: np.ndarray,
     qc: np.ndarray,
@@ -246,6 +256,7 @@ def _box_one_kernel(
 ) -> _Values:
     n = w.shape[0]
     w2, q2, qc2, out2 = w.reshape((1, n)), q.reshape((1, 3)), qc.reshape((1, 3)), out.reshape((1, out.shape[0]))
+    scale = box[9] != 0.0
     return _box_row(tab, model, box, scale, q2, qc2, 0, w2, 0 if n > 0 else -1, dt, _work(tab), out2)
 
 
@@ -254,7 +265,6 @@ def _batch_kernel(
     tab: np.ndarray,
     model: np.ndarray,
     box: np.ndarray,
-    scale: bool,
     none: bool,
     q: np.ndarray,
     w: np.ndarray,
@@ -269,7 +279,7 @@ def _batch_kernel(
     inf: np.ndarray,
     inter: np.ndarray,
 ) -> None:
-    flags = (scale, none)
+    flags = (box[9] != 0.0, none)
     _rows(tab, model, box, flags, q, w, qc, dt, _work(tab), out, (lam, sigma, corr), (binding, wheel), (inf, inter))
 
 
@@ -332,13 +342,12 @@ def none_one(
 def box_one(
     p: Packed,
     box: np.ndarray,
-    scale: bool,
     twist: np.ndarray,
     wheel_speeds: np.ndarray | None,
     command: np.ndarray,
     dt: float,
 ) -> ShieldResult:
-    """ConstantLimitShield's step for one robot, compiled; ``box`` = (max_velocity, max_accel, max_decel)."""
+    """ConstantLimitShield's step for one robot, compiled; ``box`` from :func:`box_params`."""
     q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
     if q.shape != (3,) or qc.shape != (3,):
         raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
@@ -350,7 +359,7 @@ def box_one(
             raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
     out = np.empty(3 + p.n)
     lam, sigma, corr, binding, wheel, infeasible, intervened = _box_one_kernel(
-        p.tab, p.model, box, scale, q, w, qc, float(dt), out
+        p.tab, p.model, box, q, w, qc, float(dt), out
     )
     return result_for_one(out[:3], out[3:], lam, sigma, intervened, corr, binding, wheel, infeasible)
 
@@ -358,7 +367,6 @@ def box_one(
 def _batch(
     p: Packed,
     box: np.ndarray,
-    scale: bool,
     none: bool,
     twist: np.ndarray,
     wheel_speeds: np.ndarray | None,
@@ -368,7 +376,7 @@ def _batch(
     q, w, qc, lead = _batch_inputs(p, twist, wheel_speeds, command)
     out = np.empty((q.shape[0], 3 + p.n))
     report = _report_arrays(q.shape[0])
-    _batch_kernel(p.tab, p.model, box, scale, none, q, w, qc, float(dt), out, *report)
+    _batch_kernel(p.tab, p.model, box, none, q, w, qc, float(dt), out, *report)
     return _batch_result(p, out, lead, report)
 
 
@@ -376,17 +384,16 @@ def none_batch(
     p: Packed, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
 ) -> ShieldResult:
     """NoShield's step for a batch (any leading axes), compiled."""
-    return _batch(p, _NO_BOX, False, True, twist, wheel_speeds, command, dt)
+    return _batch(p, _NO_BOX, True, twist, wheel_speeds, command, dt)
 
 
 def box_batch(
     p: Packed,
     box: np.ndarray,
-    scale: bool,
     twist: np.ndarray,
     wheel_speeds: np.ndarray | None,
     command: np.ndarray,
     dt: float,
 ) -> ShieldResult:
-    """ConstantLimitShield's step for a batch (any leading axes), compiled."""
-    return _batch(p, box, scale, False, twist, wheel_speeds, command, dt)
+    """ConstantLimitShield's step for a batch (any leading axes), compiled; ``box`` from :func:`box_params`."""
+    return _batch(p, box, False, twist, wheel_speeds, command, dt)

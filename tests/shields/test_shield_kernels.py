@@ -201,12 +201,12 @@ def _boxes(spec):
     out = [(NoShield(spec), partial(constant_numba.none_one, packed), partial(constant_numba.none_batch, packed))]
     for box in (safe_box(spec), datasheet_box(spec), odd):
         for scale in (False, True):
-            arr = np.array([*box.max_velocity, *box.max_accel, *box.max_decel])
+            arr = constant_numba.box_params(box.max_velocity, box.max_accel, box.max_decel, scale)
             out.append(
                 (
                     ConstantLimitShield(spec, box, scale),
-                    partial(constant_numba.box_one, packed, arr, scale),
-                    partial(constant_numba.box_batch, packed, arr, scale),
+                    partial(constant_numba.box_one, packed, arr),
+                    partial(constant_numba.box_batch, packed, arr),
                 )
             )
     return out
