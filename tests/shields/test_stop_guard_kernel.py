@@ -30,6 +30,13 @@ from shields.hypot2 import hypot2
 from shields.stop_guard_numba import free_distance_kernel, py_hypot, sanitized
 
 
+@pytest.fixture(autouse=True)
+def _kernels_chosen_by_default(monkeypatch):
+    """These tests compare the kernels with the references: they start from the default choice, whatever
+    KIWI_KERNELS the suite runs under (a test that wants the references sets it)."""
+    monkeypatch.delenv("KIWI_KERNELS", raising=False)
+
+
 def _ring(rng: np.random.Generator, n: int) -> np.ndarray:
     ranges = rng.uniform(0.0, 4.0, n)
     kind = rng.integers(0, 4)
