@@ -22,6 +22,7 @@ __all__ = [
     "ShieldReport",
     "ShieldResult",
     "finish",
+    "one_robot_arrays",
     "result_for_one",
     "sanitize_state",
 ]
@@ -165,6 +166,28 @@ def finish(
 
 
 _new = object.__new__
+
+
+_NO_WHEELS = np.empty(0)
+
+
+def one_robot_arrays(
+    n_wheels: int, twist: Any, wheel_speeds: Any, command: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(twist, wheel speeds, command) of one robot as float arrays for a compiled step; no speeds: an empty array.
+
+    Raises:
+        ValueError: a twist or command not of shape (3,), or wheel speeds not of shape (n_wheels,).
+    """
+    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
+    if q.shape != (3,) or qc.shape != (3,):
+        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
+    if wheel_speeds is None:
+        return q, _NO_WHEELS, qc
+    w = np.asarray(wheel_speeds, dtype=float)
+    if w.shape != (n_wheels,):
+        raise ValueError(f"wheel_speeds must have shape ({n_wheels},); got {w.shape}")
+    return q, w, qc
 
 
 def result_for_one(

@@ -22,9 +22,8 @@ from typing import Any
 import numba
 import numpy as np
 
-from shields.base import BINDING_NAMES, ShieldResult, result_for_one
+from shields.base import BINDING_NAMES, ShieldResult, one_robot_arrays, result_for_one
 from shields.sigma_numba import (
-    _EMPTY,
     _JAC,
     _N,
     _R,
@@ -323,15 +322,7 @@ def none_one(
     p: Packed, twist: np.ndarray, wheel_speeds: np.ndarray | None, command: np.ndarray, dt: float
 ) -> ShieldResult:
     """NoShield's step for one robot, compiled (``p``: the exact boundary's tables, as its report uses)."""
-    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
-    if q.shape != (3,) or qc.shape != (3,):
-        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
-    if wheel_speeds is None:
-        w = _EMPTY
-    else:
-        w = np.asarray(wheel_speeds, dtype=float)
-        if w.shape != (p.n,):
-            raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
+    q, w, qc = one_robot_arrays(p.n, twist, wheel_speeds, command)
     out = np.empty(3 + p.n)
     lam, sigma, corr, binding, wheel, infeasible, intervened = _none_one_kernel(
         p.tab, p.model, q, w, qc, float(dt), out
@@ -348,15 +339,7 @@ def box_one(
     dt: float,
 ) -> ShieldResult:
     """ConstantLimitShield's step for one robot, compiled; ``box`` from :func:`box_params`."""
-    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
-    if q.shape != (3,) or qc.shape != (3,):
-        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
-    if wheel_speeds is None:
-        w = _EMPTY
-    else:
-        w = np.asarray(wheel_speeds, dtype=float)
-        if w.shape != (p.n,):
-            raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
+    q, w, qc = one_robot_arrays(p.n, twist, wheel_speeds, command)
     out = np.empty(3 + p.n)
     lam, sigma, corr, binding, wheel, infeasible, intervened = _box_one_kernel(
         p.tab, p.model, box, q, w, qc, float(dt), out

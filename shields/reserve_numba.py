@@ -33,7 +33,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from shields.base import BINDING_NAMES, ShieldResult, result_for_one
+from shields.base import BINDING_NAMES, ShieldResult, one_robot_arrays, result_for_one
 from shields.constraints import _END_BISECTIONS, _OUTSIDE
 from shields.sigma_numba import (
     _BIG,
@@ -41,7 +41,6 @@ from shields.sigma_numba import (
     _CY,
     _D_MAX,
     _DRIFT,
-    _EMPTY,
     _G0C,
     _G0QX,
     _G0QY,
@@ -595,15 +594,7 @@ def reserve_one(
     dt: float,
 ) -> ShieldResult:
     """The reserve shield step for one robot, compiled (the same result as ReserveShield's own paths)."""
-    q, qc = np.asarray(twist, dtype=float), np.asarray(command, dtype=float)
-    if q.shape != (3,) or qc.shape != (3,):
-        raise ValueError(f"twist and command must both have shape (3,) or (N, 3); got {q.shape} and {qc.shape}")
-    if wheel_speeds is None:
-        w = _EMPTY
-    else:
-        w = np.asarray(wheel_speeds, dtype=float)
-        if w.shape != (p.n,):
-            raise ValueError(f"wheel_speeds must have shape ({p.n},); got {w.shape}")
+    q, w, qc = one_robot_arrays(p.n, twist, wheel_speeds, command)
     out = np.empty(3 + p.n)
     lam, sigma, corr, binding, wheel, infeasible, intervened = _reserve_one_kernel(
         p.tab, p.model, q, w, qc, float(dt), hold, brake, out
