@@ -51,7 +51,7 @@ from shields.sigma_numba import (
 __all__ = ["box_batch", "box_one", "box_params", "none_batch", "none_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "ca6ac46c27c17ff234ca9e5678a1fd53f239072f06c5e75552bdd971bbba0c01"
+SIGMA_NUMBA_SHA256 = "efe34eca05a0aafeafd293e477333dbb42dd8275caa11380aa6b0d75fa57f90b"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/constant_numba.py")
 
 _BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_speed")

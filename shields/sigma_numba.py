@@ -27,9 +27,7 @@ their caches.
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numba
@@ -38,6 +36,7 @@ import numpy as np
 from kiwi_model.spec import RobotSpec
 from shields.base import ShieldReport, ShieldResult
 from shields.constraints import _NOMINAL, Margins, _overflow_size, _table, roller_drag_accel
+from shields.kernel_files import check_recorded, file_sha256
 
 __all__ = [
     "HELPER_OPTIONS",
@@ -70,7 +69,7 @@ helper = numba.njit(**HELPER_OPTIONS)
 
 def helpers_sha256() -> str:
     """SHA-256 of this file, the helpers the other kernel modules compile into their cached code."""
-    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+    return file_sha256("shields/sigma_numba.py")
 
 
 def check_helpers(recorded: str, module: str) -> None:
@@ -79,12 +78,7 @@ def check_helpers(recorded: str, module: str) -> None:
     Raises:
         RuntimeError: the recorded SHA-256 is not this file's (the message says what to change).
     """
-    actual = helpers_sha256()
-    if recorded != actual:
-        raise RuntimeError(
-            f"shields/sigma_numba.py changed since {module} recorded it: set SIGMA_NUMBA_SHA256 = {actual!r} "
-            f"in {module} (numba checks only a kernel's own file, so its cached code would be stale)"
-        )
+    check_recorded(recorded, "shields/sigma_numba.py", "SIGMA_NUMBA_SHA256", module)
 
 
 _DBL_MAX = float(np.finfo(np.float64).max)

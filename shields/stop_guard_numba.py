@@ -40,32 +40,26 @@ when either differs (a change there must change the line here).
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
 
 import numpy as np
 
 from shields import hypot2
+from shields.kernel_files import check_recorded
 from shields.sigma_numba import _lam_of, _speeds, _work, check_helpers, jit
 from shields.stopping_numba import _profile_row, check_profile_helpers
 
 __all__ = ["PARAMS", "free_distance_kernel", "guard_kernel", "py_hypot", "sanitized"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "ca6ac46c27c17ff234ca9e5678a1fd53f239072f06c5e75552bdd971bbba0c01"
+SIGMA_NUMBA_SHA256 = "efe34eca05a0aafeafd293e477333dbb42dd8275caa11380aa6b0d75fa57f90b"
 #: SHA-256 of shields/stopping_numba.py, whose braking profile this module's cached kernels contain.
-STOPPING_NUMBA_SHA256 = "12255b801cf3009ecd1dcc839addab6b6c1cf9b92963521751ae14ed4950d01d"
+STOPPING_NUMBA_SHA256 = "e6b5730c4b47e9968a9eefee753e825603090ab369b57646bea3579641315697"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stop_guard_numba.py")
 check_profile_helpers(STOPPING_NUMBA_SHA256, "shields/stop_guard_numba.py")
 #: SHA-256 of shields/hypot2.py, whose function this module compiles into its cached kernels.
 HYPOT2_SHA256 = "e78df1d4dcfa1f8c438247456304419badbe5b6bb797385d682dac6f02a61bf1"
-if hashlib.sha256(Path(hypot2.__file__).read_bytes()).hexdigest() != HYPOT2_SHA256:
-    raise RuntimeError(
-        "shields/hypot2.py changed since shields/stop_guard_numba.py recorded it: set HYPOT2_SHA256 = "
-        f"{hashlib.sha256(Path(hypot2.__file__).read_bytes()).hexdigest()!r} there (numba checks only a "
-        "kernel's own file, so its cached code would be stale)"
-    )
+check_recorded(HYPOT2_SHA256, "shields/hypot2.py", "HYPOT2_SHA256", "shields/stop_guard_numba.py")
 
 #: The slots of the decision kernel's parameter vector, in order.
 PARAMS: tuple[str, ...] = (

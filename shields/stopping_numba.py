@@ -15,24 +15,23 @@ SHA-256 (:func:`check_profile_helpers`), as this file records sigma_numba's.
 
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
 
 import numpy as np
 
+from shields.kernel_files import check_recorded, file_sha256
 from shields.sigma_numba import _N, Packed, _g0, _g1, _np_min_acc, _ratio, _speeds, _work, check_helpers, jit
 
 __all__ = ["braking_arrays", "check_profile_helpers", "profile_helpers_sha256"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "ca6ac46c27c17ff234ca9e5678a1fd53f239072f06c5e75552bdd971bbba0c01"
+SIGMA_NUMBA_SHA256 = "efe34eca05a0aafeafd293e477333dbb42dd8275caa11380aa6b0d75fa57f90b"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stopping_numba.py")
 
 
 def profile_helpers_sha256() -> str:
     """SHA-256 of this file, whose :func:`_profile_row` the stop guard's kernel compiles into its cached code."""
-    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+    return file_sha256("shields/stopping_numba.py")
 
 
 def check_profile_helpers(recorded: str, module: str) -> None:
@@ -41,12 +40,7 @@ def check_profile_helpers(recorded: str, module: str) -> None:
     Raises:
         RuntimeError: the recorded SHA-256 is not this file's (the message says what to change).
     """
-    actual = profile_helpers_sha256()
-    if recorded != actual:
-        raise RuntimeError(
-            f"shields/stopping_numba.py changed since {module} recorded it: set STOPPING_NUMBA_SHA256 = {actual!r} "
-            f"in {module} (numba checks only a kernel's own file, so its cached code would be stale)"
-        )
+    check_recorded(recorded, "shields/stopping_numba.py", "STOPPING_NUMBA_SHA256", module)
 
 
 @jit

@@ -12,6 +12,7 @@ counted, so a draw that stopped reaching one fails instead of passing quietly.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import struct
 import subprocess
@@ -352,9 +353,7 @@ def test_an_edit_of_the_shared_helpers_never_leaves_stale_compiled_code(tmp_path
     # Doing what the message says renews the dependent module's cache: the edit now shows.
     dependent = pkg / "stopping_numba.py"
     old = stopping_numba.SIGMA_NUMBA_SHA256
-    dependent.write_text(
-        dependent.read_text().replace(old, sigma_numba.hashlib.sha256(helpers.read_bytes()).hexdigest())
-    )
+    dependent.write_text(dependent.read_text().replace(old, hashlib.sha256(helpers.read_bytes()).hexdigest()))
     mtime = dependent.stat().st_mtime + 10.0  # a new stamp even where the clock's step is coarse
     os.utime(dependent, (mtime, mtime))
     after = profile()
