@@ -322,7 +322,7 @@ class KiwiDriveEnv(gym.Env):
         if f.weak_wheel >= 0:
             self.sim.set_motor_scale(f.weak_wheel, f.weak_torque_scale)
         self._payload_added = False
-        self._pending = [np.zeros(self.spec_robot.n_wheels)] * f.command_delay if f.command_delay else []
+        self._pending = [np.zeros(self.spec_robot.n_wheels)] * f.command_delay
         self._sense()
 
     def _sense(self) -> None:

@@ -33,7 +33,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import operator
 import struct
 from collections.abc import Sequence
 from types import ModuleType
@@ -351,8 +350,7 @@ class Simulator(SubstepKernels, SimWorld):
             w = tuple(speeds.tolist())
             loads = mechanics.wheel_loads(self._spec, qa, zero).tolist()
             forces = mechanics.wheel_forces(self._spec, qa, zero).tolist()
-            odom_twist = [sum(map(operator.mul, row, w)) for row in self._odo]  # as _odom_twist sums it
-            hit = (w, integ, [*w, *loads, *forces, *integ, *loads, *odom_twist], any(v < 0 for v in loads))
+            hit = (w, integ, [*w, *loads, *forces, *integ, *loads, *self._odom_twist(w)], any(v < 0 for v in loads))
             if len(self._cruises) < 8:
                 self._cruises[key] = hit
         return hit

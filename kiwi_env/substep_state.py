@@ -23,6 +23,8 @@ _cp = pymunk.cp  # pymunk's raw Chipmunk functions (no Vec2d wrapper per call), 
 
 #: Mode solves by the numbers that define them: every simulator of one robot and drive shares them.
 _SOLVES: dict[tuple, dict[tuple, tuple[tuple[float, ...], ...]]] = {}
+#: The most robots and drives whose solves a process keeps (the oldest go first; a sweep of random robots).
+_SOLVES_KEPT = 64
 
 
 def shared_solves(sim: SubstepState) -> dict[tuple, tuple[tuple[float, ...], ...]]:
@@ -34,7 +36,12 @@ def shared_solves(sim: SubstepState) -> dict[tuple, tuple[tuple[float, ...], ...
     a benchmark's workers' episodes) solve each combination of wheel modes once.
     """
     key = (sim._Wrows, sim._A, sim._L, sim._r, sim._spec.mass, sim._j_unsat, sim._jw)
-    return _SOLVES.setdefault(key, {})
+    solves = _SOLVES.get(key)
+    if solves is None:
+        if len(_SOLVES) >= _SOLVES_KEPT:
+            _SOLVES.pop(next(iter(_SOLVES)))
+        solves = _SOLVES[key] = {}
+    return solves
 
 
 class SubstepState:

@@ -23,6 +23,7 @@ import math
 import operator
 import os
 import warnings
+from collections.abc import Sequence
 from types import ModuleType
 
 import numpy as np
@@ -218,9 +219,10 @@ class SubstepKernels(SubstepState):
         # No substeps: numba compiles or loads the kernel now, when the simulator is built, not in a first step.
         self._run_kernel(0, np.empty(15 + 5 * n), np.empty((2, n), dtype=bool))
 
-    def _odom_twist(self) -> list[float]:
-        w = self._w
-        return [sum(map(operator.mul, row, w)) for row in self._odo]
+    def _odom_twist(self, w: Sequence[float] | None = None) -> list[float]:
+        """The twist the wheel odometry reads from wheel speeds ``w`` (default: the current ones)."""
+        speeds = self._w if w is None else w
+        return [sum(map(operator.mul, row, speeds)) for row in self._odo]
 
     def _simulate(self, target: tuple[float, ...], start: int = 0, carry: tuple | None = None) -> tuple:
         """The substep loop (see the module docstring); returns per-step wheel data.
