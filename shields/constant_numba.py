@@ -10,16 +10,14 @@ in :mod:`shields.sigma_numba`.
 
 As in :mod:`shields.reserve_numba`, the step of a robot and the batch loop
 are helpers without numba's reference counting, the pieces run once a robot
-are inlined into them (:data:`_once`), the work buffers travel as one array,
+are inlined into them (:data:`shields.sigma_numba.once`), the work buffers travel as one array,
 and only the kernels that allocate them count references, once a call.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import Any
 
-import numba
 import numpy as np
 
 from shields.base import BINDING_NAMES, ShieldResult, one_robot_arrays, result_for_one
@@ -28,30 +26,30 @@ from shields.sigma_numba import (
     _N,
     _R,
     _WMAX,
-    HELPER_OPTIONS,
     Packed,
     _batch_inputs,
     _batch_result,
-    _detail,
-    _finish,
+    _detail_once,
+    _finish_once,
     _lam_of,
     _np_max,
     _np_max_acc,
     _np_min,
     _np_min_acc,
     _report_arrays,
-    _sanitize,
+    _sanitize_once,
     _speeds,
     _work,
     check_helpers,
     helper,
     jit,
+    once,
 )
 
 __all__ = ["box_batch", "box_one", "box_params", "none_batch", "none_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "efe34eca05a0aafeafd293e477333dbb42dd8275caa11380aa6b0d75fa57f90b"
+SIGMA_NUMBA_SHA256 = "770b2cc51ad4570c9404b3273260a2b43d6dd9d9f5d902461c4d02412ae17652"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/constant_numba.py")
 
 _BOX, _WHEEL_SPEED = BINDING_NAMES.index("box"), BINDING_NAMES.index("wheel_speed")
@@ -59,30 +57,14 @@ _Vec = tuple[float, float, float]
 _NO_BOX = np.ones(10)  # the raw base has no box; the kernels take one all the same
 
 
-#: The helpers here that run once a robot: inlined where they are called, without reference counting.
-#: A call passes every array as a handful of words through the stack, and reading them back costs more
-#: than these helpers' work (as in :mod:`shields.reserve_numba`).
-_once = numba.njit(**{**HELPER_OPTIONS, "cache": False, "inline": "always"})
-
-
-def _inlined(f: Any) -> Any:
-    """The inlined twin of the shared helper f (:data:`_once`)."""
-    return _once(f.py_func)
-
-
-_sanitize_once = _inlined(_sanitize)
-_detail_once = _inlined(_detail)
-_finish_once = _inlined(_finish)
-
-
-@_once
+@once
 def _clip(x: float, lo: float, hi: float) -> float:
     """np.clip(x, lo, hi) = minimum(maximum(x, lo), hi), NaN kept."""
     v = x if x != x or x > lo else lo
     return v if v != v or v < hi else hi
 
 
-@_once
+@once
 def _report_reserves(
     tab: np.ndarray,
     model: np.ndarray,
@@ -102,7 +84,7 @@ def _report_reserves(
     return lam, _detail_once(tab, model, q[0], q[1], q[2], x0, x1, x2, w, g0, g1)[0]
 
 
-@_once
+@once
 def _clip_wheels(model: np.ndarray, p: _Vec, ws: np.ndarray) -> tuple[float, float, float, bool, int]:
     """shields.constant._clip_wheels for one robot: (twist, clipped?, the fastest wheel); ws keeps p's speeds."""
     n, lim, r = int(model[_N]), model[_WMAX], model[_R]
@@ -157,7 +139,7 @@ def _none_row(
     return lam, sigma, correction, binding, wheel, infeasible, intervened
 
 
-@_once
+@once
 def _box_target(box: np.ndarray, scale: bool, c: _Vec) -> _Vec:
     """The command inside the velocity box: clipped per axis, or scaled as a whole (``scale_velocities``)."""
     if not scale:
@@ -169,7 +151,7 @@ def _box_target(box: np.ndarray, scale: bool, c: _Vec) -> _Vec:
     return c[0] / den, c[1] / den, c[2] / den
 
 
-@_once
+@once
 def _box_step(box: np.ndarray, scale: bool, q: _Vec, t: _Vec, dt: float) -> _Vec:
     """The velocity change toward t, each axis within its acceleration or deceleration limit (or scaled together)."""
     d0, d1, d2 = t[0] - q[0], t[1] - q[1], t[2] - q[2]

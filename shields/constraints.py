@@ -16,7 +16,6 @@ import numpy as np
 
 from kiwi_model import mechanics
 from kiwi_model.config import require
-from kiwi_model.mechanics import roller_drag_accel, roller_drag_share  # re-exported: the shield's drag rows
 from kiwi_model.spec import RobotSpec
 from shields.base import BINDING_NAMES
 
@@ -30,8 +29,6 @@ __all__ = [
     "Margins",
     "constraint_labels",
     "constraint_values",
-    "roller_drag_accel",
-    "roller_drag_share",
     "shield_margins",
     "tight_scales",
 ]
@@ -50,7 +47,7 @@ class Margins:
         k_tau: scale the motor envelope by k_tau (0 < k_tau <= 1).
         roller_damping: the viscous resistance c across each wheel's roller axis the
             shield plans with [N s/m] (>= 0): the slip and torque rows carry the
-            traction that balances it (:func:`roller_drag_share`). 0 is MODEL.md's
+            traction that balances it (:func:`kiwi_model.mechanics.roller_drag_share`). 0 is MODEL.md's
             freely rolling rollers.
     """
 
@@ -174,7 +171,7 @@ def _table(spec: RobotSpec, margins: Margins) -> _Table:
     # Ties (a lifting wheel is also at its slip limit, μ·0) name the more severe
     # constraint: a relative nudge that only orders near-equal rows.
     tie_break = 1.0 + 1e-9 * np.repeat([0.0, 1.0, 1.0, 2.0, 2.0], n)
-    drag = roller_drag_share(spec, margins.roller_damping)
+    drag = mechanics.roller_drag_share(spec, margins.roller_damping)
     r = spec.wheel_radius
     # F + D q on the slip rows, τ + r D q on the torque rows; the loads do not change.
     g0_q = np.vstack([np.zeros((n, 3)), drag, -drag, r * drag, -(r * drag)])

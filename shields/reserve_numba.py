@@ -28,9 +28,6 @@ buffers count references, once a call.
 
 from __future__ import annotations
 
-from typing import Any
-
-import numba
 import numpy as np
 
 from shields.base import BINDING_NAMES, ShieldResult, one_robot_arrays, result_for_one
@@ -61,16 +58,17 @@ from shields.sigma_numba import (
     _TAU_S,
     _W0,
     _WHEEL,
-    HELPER_OPTIONS,
     Packed,
     _argmax,
     _batch_inputs,
     _batch_result,
     _detail,
+    _detail_once,
     _drag,
     _envelope,
-    _finish,
+    _finish_once,
     _g0,
+    _g0_once,
     _g1,
     _lam_of,
     _np_max,
@@ -78,37 +76,22 @@ from shields.sigma_numba import (
     _np_min_acc,
     _ratio,
     _report_arrays,
-    _sanitize,
+    _sanitize_once,
     _speeds,
     _work,
     check_helpers,
     helper,
+    inlined,
     jit,
 )
 
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "efe34eca05a0aafeafd293e477333dbb42dd8275caa11380aa6b0d75fa57f90b"
+SIGMA_NUMBA_SHA256 = "770b2cc51ad4570c9404b3273260a2b43d6dd9d9f5d902461c4d02412ae17652"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")
-
-
-def _inlined(f: Any) -> Any:
-    """A twin of the helper f that numba inlines where it is called, for the calls made once a robot.
-
-    A call passes every array as a handful of words through the stack, and
-    reading them back costs more than a small helper's work; inlining the
-    large helpers everywhere would cost seconds more of compiling instead.
-    """
-    return numba.njit(**{**HELPER_OPTIONS, "cache": False, "inline": "always"})(f.py_func)
-
-
-_detail_once = _inlined(_detail)
-_g0_once = _inlined(_g0)
-_sanitize_once = _inlined(_sanitize)
-_finish_once = _inlined(_finish)
 
 
 # ---------------------------------------------------------------- the end of the period
@@ -376,7 +359,7 @@ def _end_scale(
     return lo, end_row
 
 
-_end_scale_once = _inlined(_end_scale)
+_end_scale_once = inlined(_end_scale)
 
 
 @helper

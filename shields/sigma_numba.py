@@ -33,9 +33,10 @@ from typing import Any, NamedTuple
 import numba
 import numpy as np
 
+from kiwi_model.mechanics import roller_drag_accel
 from kiwi_model.spec import RobotSpec
 from shields.base import ShieldReport, ShieldResult
-from shields.constraints import _NOMINAL, Margins, _overflow_size, _table, roller_drag_accel
+from shields.constraints import _NOMINAL, Margins, _overflow_size, _table
 from shields.kernel_files import check_recorded, file_sha256
 
 __all__ = [
@@ -44,8 +45,10 @@ __all__ = [
     "check_helpers",
     "helper",
     "helpers_sha256",
+    "inlined",
     "jit",
     "lam_one",
+    "once",
     "pack",
     "sigma_many",
     "sigma_one",
@@ -65,6 +68,15 @@ HELPER_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "
     else {}
 )
 helper = numba.njit(**HELPER_OPTIONS)
+#: The settings of a helper's inlined twin, for the calls made once a robot: a call passes every array
+#: as a handful of words through the stack, and reading them back costs more than a small helper's
+#: work; inlining the large helpers everywhere would cost seconds more of compiling instead.
+once = numba.njit(**{**HELPER_OPTIONS, "cache": False, "inline": "always"})
+
+
+def inlined(f: Any) -> Any:
+    """The twin of the helper ``f`` that numba inlines where it is called (:data:`once`)."""
+    return once(f.py_func)
 
 
 def helpers_sha256() -> str:
@@ -87,7 +99,7 @@ _INF = math.inf
 # Columns of the packed row table, and slots of the packed model vector.
 _G0X, _G0Y, _G0C, _G1X, _G1Y, _G1Z, _TIE, _KIND, _WHEEL, _G0QX, _G0QY, _G0QZ = range(12)
 _N, _R, _WMAX, _TAU_P, _TAU_S, _W0, _KTAU, _CX, _CY, _R0_MAX, _R1_MAX, _RC_MAX, _D_MAX, _BIG, _Q_MAX = range(15)
-_DRIFT = 15  # 9 entries: the roller drag's acceleration K (3, 3), row-major (constraints.roller_drag_accel)
+_DRIFT = 15  # 9 entries: the roller drag's acceleration K (3, 3), row-major (mechanics.roller_drag_accel)
 _JAC = 24  # then 3n entries of the Jacobian (row-major), then 3n of its pseudo-inverse (3, n)
 
 
@@ -475,3 +487,10 @@ def lam_one(p: Packed, q: np.ndarray) -> float:
     """velocity_reserve(spec, q) for one robot, compiled."""
     q0, q1, q2 = np.asarray(q, dtype=float).tolist()
     return _lam_one_kernel(p.model, q0, q1, q2)
+
+
+# The inlined twins of the helpers every shield step calls once a robot (the reserve and constant kernels).
+_detail_once = inlined(_detail)
+_g0_once = inlined(_g0)
+_sanitize_once = inlined(_sanitize)
+_finish_once = inlined(_finish)

@@ -52,9 +52,9 @@ from shields.stopping_numba import _profile_row, check_profile_helpers
 __all__ = ["PARAMS", "free_distance_kernel", "guard_kernel", "py_hypot", "sanitized"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "efe34eca05a0aafeafd293e477333dbb42dd8275caa11380aa6b0d75fa57f90b"
+SIGMA_NUMBA_SHA256 = "770b2cc51ad4570c9404b3273260a2b43d6dd9d9f5d902461c4d02412ae17652"
 #: SHA-256 of shields/stopping_numba.py, whose braking profile this module's cached kernels contain.
-STOPPING_NUMBA_SHA256 = "e6b5730c4b47e9968a9eefee753e825603090ab369b57646bea3579641315697"
+STOPPING_NUMBA_SHA256 = "ba3e4fea8cfc00f00df9c377c12a899d08124273dbc13349fc5b56d091a469b7"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stop_guard_numba.py")
 check_profile_helpers(STOPPING_NUMBA_SHA256, "shields/stop_guard_numba.py")
 #: SHA-256 of shields/hypot2.py, whose function this module compiles into its cached kernels.

@@ -11,8 +11,9 @@ import pytest
 from kiwi_env.sim import SimConfig, Simulator
 from kiwi_model import ConfigError, load_robot, mechanics
 from kiwi_model.generate import random_robots
+from kiwi_model.mechanics import roller_drag_share
 from shields import Margins, ReserveShield, coasting_accel, make_shield, shield_margins, velocity_reserve
-from shields.constraints import ROLLER_DAMPING, constraint_values, roller_drag_share
+from shields.constraints import ROLLER_DAMPING, constraint_values
 
 SPECS = [load_robot(name) for name in ("kiwi", "kiwi_tall", "omni4")] + random_robots(3, 6)
 IDS = ["kiwi", "kiwi_tall", "omni4"] + [f"generated-{k}" for k in range(6)]
