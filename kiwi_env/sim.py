@@ -129,6 +129,7 @@ class Simulator(SubstepKernels, SimWorld):
         radius = config.chassis_radius or float(np.max(np.hypot(*spec.positions.T))) + 0.03
         self.chassis_radius = radius
         self._kernels = compiled_kernels()
+        self._flights = 0
         self._ray_hit = pymunk.ffi.new("cpSegmentQueryInfo *")  # filled by every ray's query
         self._ray_scene: tuple = (None, None, None, None)  # see _new_scene
         self.reset()
@@ -183,6 +184,7 @@ class Simulator(SubstepKernels, SimWorld):
         """Replace the static obstacles now (and for later resets)."""
         self._obstacles = self._check_obstacles(obstacles)
         self._scenery = None  # the static shapes were changed in place: the next reset builds them anew
+        self._room = None  # and the clearance measured among the old ones no longer holds
         space = self._space
         space.remove(*self._obstacle_shapes)
         self._obstacle_shapes = [self._obstacle_shape(o) for o in self._obstacles]

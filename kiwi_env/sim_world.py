@@ -16,7 +16,7 @@ __all__ = ["SimWorld"]
 _cp = pymunk.cp  # pymunk's raw Chipmunk functions: a reset sets the chassis state without the property wrappers
 _ROBOT, _WALL, _OBSTACLE = 1, 2, 3  # collision types
 _ROBOT_CATEGORY = 0b10
-_SCENERY = pymunk.ShapeFilter(categories=0b01)
+_SCENERY = pymunk.ShapeFilter(categories=0b01)  # kiwi_env.flight queries this category
 
 
 class SimWorld:
@@ -58,6 +58,7 @@ class SimWorld:
         space.gravity = (0.0, 0.0)
         space.collision_slop = 0.001  # [m]; pymunk's default (0.1) is meant for pixels
         self._space = space
+        self._room = None  # no clearance measured in this space yet (kiwi_env.flight)
         hw, hh = cfg.arena_size[0] / 2, cfg.arena_size[1] / 2
         t = 0.05  # wall half-thickness: the segment is moved out so its inner face is the arena edge
         corners = [(-hw - t, -hh - t), (hw + t, -hh - t), (hw + t, hh + t), (-hw - t, hh + t)]

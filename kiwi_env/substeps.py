@@ -29,7 +29,7 @@ from types import ModuleType
 import numpy as np
 import pymunk
 
-from kiwi_env.substep_state import SubstepState
+from kiwi_env.flight import FreeFlight
 
 # pymunk's raw Chipmunk functions: the property wrappers build a Vec2d per call, several
 # times the cost of the raw call; the hot loop reads and writes the chassis state every substep.
@@ -79,7 +79,7 @@ def compiled_kernels() -> ModuleType | None:
     return _compiled
 
 
-class SubstepKernels(SubstepState):
+class SubstepKernels(FreeFlight):
     """Mixin of :class:`kiwi_env.sim.Simulator`: the substep loops (their inputs are declared in the base)."""
 
     def _advance(self, target: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -138,6 +138,8 @@ class SubstepKernels(SubstepState):
         rep = np.empty(15 + 5 * n)
         flags = np.empty((2, n), dtype=bool)
         self._run_kernel(nsub, rep, flags)
+        if self._can_fly and self._fly(self._k_vel, nsub):
+            return rep, flags, self._commit(kf[o_out : self._k_vel].tolist(), ki[: 3 * n + 1].tolist())
         f = kf[o_out : self._k_end].tolist()
         done = self._replay(f[2 * n + 4 :])
         if done < nsub:
@@ -206,8 +208,13 @@ class SubstepKernels(SubstepState):
         self._ki = np.zeros(size_i, dtype=np.int64)
         kern.pack_constants(self, self._kf)
         offsets = kern.offsets.py_func(n, nsub)
-        self._k_in, self._k_out = offsets[6], offsets[7]
+        self._k_in, self._k_out, self._k_vel = offsets[6], offsets[7], offsets[8]
         self._k_end = offsets[8] + 3 * nsub  # the outputs end after the substeps' velocities
+        self._k_th = offsets[6] + 5 * n + 7  # the chassis angle among the inputs
+        from kiwi_env.flight_numba import flight  # numba is there: the kernels are
+
+        self._flight_kernel = flight
+        self._can_fly = self._cog == (0.0, 0.0)
         self._k_keys = np.full(8, -1, dtype=np.int64)
         self._k_tab = np.zeros((8, n, n))
         self._k_keys[0] = 0  # all rolling: the fast path's solve, first in the table
