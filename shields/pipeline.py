@@ -17,10 +17,10 @@ import numpy as np
 from kiwi_model import mechanics
 from kiwi_model.config import ConfigError
 from kiwi_model.spec import RobotSpec
-from shields.base import Shield, ShieldResult
+from shields.base import Shield, ShieldResult, result_for_one
 from shields.estimator import EstimatorConfig, StateEstimator
 from shields.numba_dispatch import compiled_kernels
-from shields.reserve import reserve_functions, velocity_reserve
+from shields.reserve import ReserveShield, reserve_functions, velocity_reserve
 
 __all__ = ["EstimatedShield"]
 
@@ -58,6 +58,8 @@ class EstimatedShield:
         # The jerk limit's compiled kernels and λ for one robot (chosen at the first limited step; None: not yet).
         self._kernels: Any = None
         self._lam: Callable[[np.ndarray], float] | None = None
+        # The one-call step (shields.pipeline_numba) and its core's tables; None: not chosen yet, False: none.
+        self._fused: Any = None
 
     def __repr__(self) -> str:
         return f"EstimatedShield({self.core!r}, {self.estimator.config})"
@@ -86,6 +88,13 @@ class EstimatedShield:
         """One shield step from the predicted state; see :class:`shields.base.Shield`."""
         if self._passthrough:
             return self.core.filter(twist, wheel_speeds, command, dt)
+        fused = self._fused
+        if fused is None:
+            fused = self._choose_fused()
+        if fused and wheel_speeds is not None:
+            result = self._fused_step(fused, wheel_speeds, command, dt)
+            if result is not None:
+                return result
         z = mechanics.wheel_speeds(self.spec, np.asarray(twist, dtype=float)) if wheel_speeds is None else wheel_speeds
         q, w = self.estimator.predict(z)
         if self._jerk is not None:
@@ -95,6 +104,47 @@ class EstimatedShield:
         if self._jerk is not None:
             self._remember_accel(result.twist, q, dt)
         return result
+
+    def _choose_fused(self) -> Any:
+        """The one-call step for a plain reserve core with the compiled kernels, else False.
+
+        Not for a jerk limit (it moves the command between the prediction and the
+        core), the reserve shield's axis saturation (it moves the command in Python)
+        or a subclass of the core (it may filter otherwise).
+        """
+        core = self.core
+        fused: Any = False
+        if type(core) is ReserveShield and core.saturation == "line" and self._jerk is None and compiled_kernels():
+            from shields import pipeline_numba, sigma_numba
+
+            packed = sigma_numba.pack(core.spec, core.margins)
+            fused = (pipeline_numba.reserve_step, packed.tab, packed.model, core.end_hold, core.recovery == "brake")
+        self._fused = fused
+        return fused
+
+    def _fused_step(self, fused: tuple, wheel_speeds: Any, command: Any, dt: float) -> ShieldResult | None:
+        """The period in one compiled call (the same floats as the three), or None where it does not apply.
+
+        It applies to one robot's float64 reading on one robot's estimator state and
+        a command of shape (3,); None leaves everything as it was, for the usual path.
+        """
+        est, z = self.estimator, wheel_speeds
+        if not (est._one_state and type(z) is np.ndarray and z.shape == est._one and z.dtype is _F8):
+            return None
+        qc = np.asarray(command, dtype=float)
+        if qc.shape != (3,):
+            return None
+        kernel, tab, model, hold, brake = fused
+        n = z.shape[0]
+        w, q, out = np.empty(n), np.empty(3), np.empty(3 + n)
+        ok, committed, lam, sigma, corr, binding, wheel, infeasible, intervened = kernel(
+            z, est._state, est._head, est._params, tab, model, qc, float(dt), hold, brake, w, q, out
+        )
+        if not ok:
+            return None
+        if committed:
+            est._head = (est._head + 1) % (est.config.command_delay + 1)
+        return result_for_one(out[:3], out[3:], lam, sigma, intervened, corr, binding, wheel, infeasible)
 
     def _limit_jerk(self, q: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:
         """:meth:`_jerk_limited` where ``q`` is finite, else the command as it is (one robot's twists compiled)."""

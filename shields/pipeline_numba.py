@@ -1,0 +1,75 @@
+"""One compiled call for the env's shield step: the estimator's prediction, the reserve step, the commit.
+
+:class:`shields.pipeline.EstimatedShield` around a :class:`shields.reserve.ReserveShield`
+makes three compiled calls a period for one robot (``estimator_numba.predict_one``,
+``reserve_numba``'s one-robot kernel, ``estimator_numba.commit_one``), with
+Python between them that checks and wraps what each returns. :func:`reserve_step`
+makes them in one call, the same kernels in the same order on the same arrays,
+so the result and the state left behind are the same floats
+(``tests/shields/test_pipeline_kernel.py`` compares the two paths step for
+step). The specification stays those kernels and, behind them, their numpy
+references.
+
+The cached code holds those kernels and :mod:`shields.sigma_numba`'s helpers,
+so it records the files' SHA-256 (see :mod:`shields.kernel_files`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shields.estimator_numba import commit_one, jit, predict_one
+from shields.kernel_files import check_recorded
+from shields.reserve_numba import _reserve_one_kernel
+
+__all__ = ["reserve_step"]
+
+#: SHA-256 of the files whose kernels this module's cached code contains.
+ESTIMATOR_NUMBA_SHA256 = "d0acaca2b0c26eeff423a7541b0ca22b282f1420445012cc6e91ff92d6302336"
+RESERVE_NUMBA_SHA256 = "8feb4cee0ef01ffca4b98a64bbf48d24b67372a086c9b9eb1c899679dceb5072"
+SIGMA_NUMBA_SHA256 = "770b2cc51ad4570c9404b3273260a2b43d6dd9d9f5d902461c4d02412ae17652"
+for _path, _recorded, _constant in (
+    ("shields/estimator_numba.py", ESTIMATOR_NUMBA_SHA256, "ESTIMATOR_NUMBA_SHA256"),
+    ("shields/reserve_numba.py", RESERVE_NUMBA_SHA256, "RESERVE_NUMBA_SHA256"),
+    ("shields/sigma_numba.py", SIGMA_NUMBA_SHA256, "SIGMA_NUMBA_SHA256"),
+):
+    check_recorded(_recorded, _path, _constant, "shields/pipeline_numba.py")
+
+
+@jit
+def reserve_step(
+    z: np.ndarray,
+    state: np.ndarray,
+    head: int,
+    params: np.ndarray,
+    tab: np.ndarray,
+    model: np.ndarray,
+    qc: np.ndarray,
+    dt: float,
+    hold: bool,
+    brake: bool,
+    w: np.ndarray,
+    q: np.ndarray,
+    out: np.ndarray,
+) -> tuple[bool, bool, float, float, float, int, int, bool, bool]:
+    """Predict from reading ``z``, take the reserve step from the prediction, commit its setpoints.
+
+    Args as ``predict_one`` (``z``, ``state``, ``head``, ``params``, and ``w``,
+    ``q`` out) and the reserve kernel (``tab``, ``model``, the command ``qc``,
+    ``dt``, ``hold``, ``brake``, and ``out`` out: the next twist, then the
+    wheel setpoints).
+
+    Returns:
+        (predicted, committed, λ, σ, correction, binding, binding wheel,
+        infeasible, intervened). ``predicted`` False: the reading was not
+        finite and nothing ran or was written (the caller takes the reference
+        path). ``committed`` False: the setpoints were not finite and the
+        estimator kept its state; else the caller moves its ring on.
+    """
+    if not predict_one(z, state, head, params, w, q):
+        return False, False, 0.0, 0.0, 0.0, 0, 0, False, False
+    lam, sigma, corr, binding, wheel, infeasible, intervened = _reserve_one_kernel(
+        tab, model, q, w, qc, dt, hold, brake, out
+    )
+    committed = commit_one(out[3:], state, head)
+    return True, committed, lam, sigma, corr, binding, wheel, infeasible, intervened

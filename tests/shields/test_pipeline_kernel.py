@@ -1,0 +1,111 @@
+"""The one-call shield step (shields.pipeline_numba) against the three calls it joins, bit for bit.
+
+Two pipelines of the same robot and settings take the same stream of readings
+and commands, one with the joined step and one without: every result (twist,
+setpoints, report) and the estimator state each step leaves must have the
+same bits. The stream has clean and noisy readings, non-finite readings
+(the joined step hands those back), NaN, huge and signed-zero commands,
+resets, and several delays and feedback modes, on presets and generated
+robots; the joined step must have run on most steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kiwi_model import load_robot
+from kiwi_model.generate import random_robots
+from shields import make_pipeline
+
+pytest.importorskip("numba")
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:invalid value encountered:RuntimeWarning", "ignore:overflow encountered:RuntimeWarning"
+)
+
+SPECS = [load_robot(name) for name in ("kiwi", "kiwi_tall", "omni4")] + random_robots(31, 4)
+IDS = ["kiwi", "kiwi_tall", "omni4"] + [f"generated-{k}" for k in range(4)]
+CONFIGS = [
+    {},
+    {"feedback": "closed_loop", "command_delay": 1},
+    {"feedback": "estimator", "command_delay": 1, "encoder_noise": 0.3},
+    {"feedback": "estimator", "command_delay": 3, "deadband": 0.0, "recovery": "brake"},
+    {"feedback": "estimator", "encoder_noise": 0.1, "end_hold": False},
+]
+
+
+def _bits(x: object) -> bytes:
+    a = np.asarray(x, dtype=float)
+    return a.tobytes()
+
+
+def _result(res) -> tuple:
+    r = res.report
+    return (
+        _bits(res.twist),
+        _bits(res.wheel_setpoints),
+        _bits([r.lam, r.sigma, r.correction]),
+        (int(r.binding), int(r.binding_wheel), bool(r.intervened), bool(r.state_infeasible)),
+    )
+
+
+def _estimate(pipe) -> tuple:
+    est = pipe.estimator
+    return (None if est._state is None else est._state.tobytes(), est._head)
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=IDS)
+@pytest.mark.parametrize("settings", CONFIGS, ids=range(len(CONFIGS)))
+def test_the_joined_step_is_the_three_calls(spec, settings):
+    joined, apart = make_pipeline("reserve", spec, **settings), make_pipeline("reserve", spec, **settings)
+    if joined._passthrough:
+        pytest.skip("no estimator step to join")
+    apart._fused = False
+    taken = 0
+    step = joined._fused_step
+
+    def counted(*args):
+        nonlocal taken
+        out = step(*args)
+        taken += out is not None
+        return out
+
+    joined._fused_step = counted
+    rng = np.random.default_rng(7)
+    n, top = spec.n_wheels, spec.motor.max_speed
+    steps = 400
+    for pipe in (joined, apart):
+        pipe.reset(np.zeros(n))
+    w = np.zeros(n)
+    for k in range(steps):
+        z = w + rng.normal(0.0, 0.3, n)
+        roll = rng.random()
+        if roll < 0.02:
+            z[rng.integers(n)] = np.nan
+        elif roll < 0.03:
+            z[rng.integers(n)] = np.inf
+        c = rng.uniform(-1.5, 1.5, 3) * np.array([1.0, 1.0, 4.0])
+        roll = rng.random()
+        if roll < 0.02:
+            c[rng.integers(3)] = np.nan
+        elif roll < 0.03:
+            c = c * 1e300
+        elif roll < 0.05:
+            c = np.array([-0.0, 0.0, -0.0])
+        results = [pipe.filter(None, z.copy(), c.copy(), 0.02) for pipe in (joined, apart)]
+        assert _result(results[0]) == _result(results[1]), k
+        assert _estimate(joined) == _estimate(apart), k
+        w = np.clip(np.nan_to_num(np.asarray(results[1].wheel_setpoints, dtype=float)), -top, top)
+        if rng.random() < 0.01:
+            for pipe in (joined, apart):
+                pipe.reset(np.zeros(n))
+            w = np.zeros(n)
+    assert taken > 0.9 * steps
+
+
+def test_not_joined_where_the_command_moves_between_the_calls():
+    spec = load_robot("kiwi")
+    assert make_pipeline("reserve", spec, feedback="estimator", max_jerk=50.0)._choose_fused() is False
+    assert make_pipeline("reserve", spec, feedback="estimator", saturation="axis")._choose_fused() is False
+    assert make_pipeline("constant-safe", spec, feedback="estimator")._choose_fused() is False
+    assert make_pipeline("reserve", spec, feedback="estimator")._choose_fused()
