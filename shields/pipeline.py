@@ -91,7 +91,8 @@ class EstimatedShield:
         fused = self._fused
         if fused is None:
             fused = self._choose_fused()
-        if fused and wheel_speeds is not None:
+        # A core whose filter was replaced on the instance (a recorder, a test's spy) is called as it is.
+        if fused and wheel_speeds is not None and "filter" not in self.core.__dict__:
             result = self._fused_step(fused, wheel_speeds, command, dt)
             if result is not None:
                 return result

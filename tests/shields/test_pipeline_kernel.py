@@ -109,3 +109,20 @@ def test_not_joined_where_the_command_moves_between_the_calls():
     assert make_pipeline("reserve", spec, feedback="estimator", saturation="axis")._choose_fused() is False
     assert make_pipeline("constant-safe", spec, feedback="estimator")._choose_fused() is False
     assert make_pipeline("reserve", spec, feedback="estimator")._choose_fused()
+
+
+def test_a_core_filter_replaced_on_the_instance_is_still_called():
+    """A recorder put on the core (as ``kiwi perf`` records the states it sees) must see every period."""
+    pipe = make_pipeline("reserve", load_robot("kiwi_tall"))
+    core, seen = pipe.core, []
+    inner = core.filter
+
+    def record(twist, wheels, command, dt):
+        seen.append(command)
+        return inner(twist, wheels, command, dt)
+
+    core.filter = record
+    pipe.reset(np.zeros(3))
+    for _ in range(5):
+        pipe.filter(None, np.zeros(3), np.array([0.3, 0.0, 0.1]), 0.02)
+    assert len(seen) == 5
