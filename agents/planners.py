@@ -242,6 +242,7 @@ class PathPlanner(GotoPlanner):
             pts = OccupancyGrid(e.cfg.arena_size, e.obstacles, e.sim.chassis_radius + 0.01).astar(start, goal)
         pts = [start, *(pts or [])[1:-1], goal]
         self.path = np.asarray(pts, dtype=float)
+        self._segments = None  # of the last path: built anew at this one's first use
 
     def _remaining(self, pos: np.ndarray) -> tuple[float, np.ndarray, float]:
         """(distance left along the path, lookahead point, sharpest turn ahead [rad])."""

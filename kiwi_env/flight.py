@@ -77,6 +77,7 @@ class FreeFlight(SubstepState):
     _flights: int  # periods flown since the simulator was built (diagnostics and tests)
     _flight_kernel: Callable[..., tuple[float, ...]]  # kiwi_env.flight_numba.flight
     _k_th: int  # where the kernels' float workspace holds the chassis angle at the period's start
+    _flown: tuple[float, float, float, float, float, float] | None  # the end state of a flight, until read
 
     def _clearance(self, x: float, y: float) -> float:
         """Distance [m] from a chassis circle centred at (x, y) to the nearest wall or obstacle (≤ :data:`REACH`)."""
@@ -104,4 +105,5 @@ class FreeFlight(SubstepState):
         _cp.cpBodySetAngularVelocity(body, w)
         _cp.cpSpaceReindexShape(self._space._space, self._chassis_shape._shape)  # its box where a step leaves it
         self._flights += 1
+        self._flown = (x, y, a, vx, vy, w)  # what Simulator._chassis would read back from pymunk
         return True

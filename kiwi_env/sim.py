@@ -130,6 +130,7 @@ class Simulator(SubstepKernels, SimWorld):
         self.chassis_radius = radius
         self._kernels = compiled_kernels()
         self._flights = 0
+        self._flown = None
         self._ray_hit = pymunk.ffi.new("cpSegmentQueryInfo *")  # filled by every ray's query
         self._ray_scene: tuple = (None, None, None, None)  # see _new_scene
         self.reset()
@@ -312,6 +313,7 @@ class Simulator(SubstepKernels, SimWorld):
             self._payload_changed = False
         self._peak = (self._spec.motor.peak_torque,) * self._n
         self._renew_world()
+        self._flown = None  # the chassis is placed anew
         self._place(pose_t, q)
         w, integ, tail, tipped = self._cruise(q)
         n = self._n
@@ -369,14 +371,20 @@ class Simulator(SubstepKernels, SimWorld):
 
     def _chassis(self) -> tuple[float, float, float, float, float, float]:
         """Pose (x, y, θ) and twist (v_x, v_y, ω) of O, each pymunk value read once (as in :meth:`_twist_tuple`)."""
-        b = self._body._body
-        p = _cp.cpBodyGetPosition(b)
-        v = _cp.cpBodyGetVelocity(b)
-        w = _cp.cpBodyGetAngularVelocity(b)
-        th = _cp.cpBodyGetAngle(b)
+        flown = self._flown
+        if flown is not None:  # the state a free flight just set: the same floats pymunk would return
+            self._flown = None
+            px, py, th, vx, vy, w = flown
+        else:
+            b = self._body._body
+            p = _cp.cpBodyGetPosition(b)
+            v = _cp.cpBodyGetVelocity(b)
+            w = _cp.cpBodyGetAngularVelocity(b)
+            th = _cp.cpBodyGetAngle(b)
+            px, py, vx, vy = p.x, p.y, v.x, v.y
         c, s = math.cos(th), math.sin(th)
         cx, cy = self._cog
-        return (p.x, p.y, th, c * v.x + s * v.y + w * cy, -s * v.x + c * v.y - w * cx, w)
+        return (px, py, th, c * vx + s * vy + w * cy, -s * vx + c * vy - w * cx, w)
 
     def step(self, wheel_setpoints: np.ndarray) -> StepReport:
         """Advance one control period with new wheel-speed setpoints [rad/s].

@@ -16,6 +16,7 @@ __all__ = ["run_episode"]
 
 _ENVS: dict[tuple, Any] = {}
 _AGENTS: dict[str, Any] = {}
+_PLANNERS: dict[int, Any] = {}  # by id() of an env in _ENVS, which keeps it alive
 
 
 def _env(task: Task) -> Any:
@@ -66,7 +67,13 @@ def _agent(task: Task, env: Any) -> Any:
     from agents.planners import GotoPlanner, PathPlanner
 
     if task.agent == "goto":
-        return PathPlanner.from_env(env) if task.suite == "obstacles" else GotoPlanner.from_env(env)
+        # One planner per env (the envs are cached): it depends on the env's robot, shield and arena
+        # alone, and reset() clears what it keeps of an episode.
+        planner = _PLANNERS.get(id(env))
+        if planner is None:
+            planner = PathPlanner.from_env(env) if task.suite == "obstacles" else GotoPlanner.from_env(env)
+            _PLANNERS[id(env)] = planner
+        return planner
     path = str(ppo_path(task.agent))
     if path not in _AGENTS:
         _AGENTS[path] = _PPOAgent(path)
