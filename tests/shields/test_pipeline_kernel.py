@@ -56,7 +56,8 @@ def _estimate(pipe) -> tuple:
 
 @pytest.mark.parametrize("spec", SPECS, ids=IDS)
 @pytest.mark.parametrize("settings", CONFIGS, ids=range(len(CONFIGS)))
-def test_the_joined_step_is_the_three_calls(spec, settings):
+def test_the_joined_step_is_the_three_calls(spec, settings, monkeypatch):
+    monkeypatch.setenv("KIWI_KERNELS", "numba")  # the three calls compiled too, whatever the run's choice
     joined, apart = make_pipeline("reserve", spec, **settings), make_pipeline("reserve", spec, **settings)
     if joined._passthrough:
         pytest.skip("no estimator step to join")
@@ -103,12 +104,15 @@ def test_the_joined_step_is_the_three_calls(spec, settings):
     assert taken > 0.9 * steps
 
 
-def test_not_joined_where_the_command_moves_between_the_calls():
+def test_not_joined_where_the_command_moves_between_the_calls(monkeypatch):
+    monkeypatch.setenv("KIWI_KERNELS", "numba")
     spec = load_robot("kiwi")
     assert make_pipeline("reserve", spec, feedback="estimator", max_jerk=50.0)._choose_fused() is False
     assert make_pipeline("reserve", spec, feedback="estimator", saturation="axis")._choose_fused() is False
     assert make_pipeline("constant-safe", spec, feedback="estimator")._choose_fused() is False
     assert make_pipeline("reserve", spec, feedback="estimator")._choose_fused()
+    monkeypatch.setenv("KIWI_KERNELS", "reference")
+    assert make_pipeline("reserve", spec, feedback="estimator")._choose_fused() is False
 
 
 def test_a_core_filter_replaced_on_the_instance_is_still_called():
