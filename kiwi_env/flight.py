@@ -73,6 +73,8 @@ class FreeFlight(SubstepState):
     """Mixin of :class:`kiwi_env.substeps.SubstepKernels`: the flight test and the clearance it keeps."""
 
     _room: tuple[float, float, float] | None  # (x, y) of the last clearance query and the clearance there [m]
+    chassis_radius: float  # the simulator's (kiwi_env.sim_world)
+    _chassis_shape: pymunk.Circle
     _can_fly: bool  # the CoG at the body origin and the compiled kernels in use
     _flights: int  # periods flown since the simulator was built (diagnostics and tests)
     _flight_kernel: Callable[..., tuple[float, ...]]  # kiwi_env.flight_numba.flight

@@ -35,6 +35,7 @@ class SimWorld:
     _peak: tuple[float, ...]
     _contacts: int
     _hit: str | None
+    _room: tuple[float, float, float] | None  # free flight's clearance (kiwi_env.flight)
 
     def _obstacle_shape(self, o: Obstacle) -> pymunk.Shape:
         static = self._space.static_body
