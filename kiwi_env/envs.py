@@ -176,6 +176,7 @@ class KiwiDriveEnv(gym.Env):
         lo, hi = self._obs_bounds()
         self.observation_space: spaces.Box = spaces.Box(lo, hi, dtype=np.float32)
         self._obs_box = (self.observation_space.low.tolist(), self.observation_space.high.tolist())
+        self._obs_box_arrays = (self.observation_space.low.astype(float), self.observation_space.high.astype(float))
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.obstacles: tuple[Obstacle, ...] = ()
         self._pending: list[np.ndarray] = []
@@ -388,6 +389,8 @@ class KiwiDriveEnv(gym.Env):
             rr = self.cfg.ray_range
             self._rays = self.sim.ray_cast(self._ray_angles, rr)
             values += [v / rr for v in self._rays.tolist()]
+            # With the rays numpy's own clip is cheaper than clip_float32's loop (which is its floats).
+            return np.array(values).clip(*self._obs_box_arrays).astype(np.float32)
         return clip_float32(values, *self._obs_box)
 
     def _info(self, result: Any, success: bool, distance: float) -> dict[str, Any]:
