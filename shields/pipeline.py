@@ -119,7 +119,9 @@ class EstimatedShield:
             from shields import pipeline_numba, sigma_numba
 
             packed = sigma_numba.pack(core.spec, core.margins)
-            fused = (pipeline_numba.reserve_step, packed.tab, packed.model, core.end_hold, core.recovery == "brake")
+            hold, brake = core.end_hold, core.recovery == "brake"
+            scratch = (np.empty(packed.n), np.empty(3))  # the predicted wheel speeds and twist
+            fused = (pipeline_numba.reserve_step, packed.tab, packed.model, hold, brake, *scratch)
         self._fused = fused
         return fused
 
@@ -135,9 +137,8 @@ class EstimatedShield:
         qc = np.asarray(command, dtype=float)
         if qc.shape != (3,):
             return None
-        kernel, tab, model, hold, brake = fused
-        n = z.shape[0]
-        w, q, out = np.empty(n), np.empty(3), np.empty(3 + n)
+        kernel, tab, model, hold, brake, w, q = fused  # w, q: the prediction's scratch, read by the kernel alone
+        out = np.empty(3 + z.shape[0])  # the result's twist and setpoints are views of it: a new one each period
         ok, committed, lam, sigma, corr, binding, wheel, infeasible, intervened = kernel(
             z, est._state, est._head, est._params, tab, model, qc, float(dt), hold, brake, w, q, out
         )
