@@ -201,11 +201,17 @@ class RunFolder:
             self.done[i] = line["record"]
 
     def append(self, index: int, record: Any) -> None:
-        """Save one finished task's record: one line, in the file before this returns (see the module doc)."""
-        self.done[index] = record
+        """Save one finished task's record: one line, in the file before this returns (see the module doc).
+
+        Ctrl-C waits for the line and its count: the stopped run's "N are saved"
+        is then what the file holds, never one more.
+        """
         line = {"index": index, "key": self.keys[index], "record": json_safe(record)}
-        self._fh.write(json.dumps(line, separators=(",", ":")) + "\n")
-        self._fh.flush()
+        text = json.dumps(line, separators=(",", ":")) + "\n"
+        with deferred_sigint():
+            self._fh.write(text)
+            self._fh.flush()
+            self.done[index] = record
         now = time.monotonic()
         if now - self._synced >= SYNC_EVERY:
             os.fsync(self._fh.fileno())

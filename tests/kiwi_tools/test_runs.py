@@ -200,6 +200,31 @@ def test_lines_land_at_once_and_fsync_waits_a_second(tmp_path, monkeypatch):
     assert synced == [100.0, 101.0, 102.0, 103.0, 104.0, 105.0, 106.0, 107.0, 107.5]
 
 
+def test_ctrl_c_while_a_line_is_written_counts_only_what_the_file_holds(tmp_path):
+    """A Ctrl-C that lands while a record is being written: the line and its count go together."""
+    keys = ["a", "b", "c"]
+    with RunFolder(tmp_path, "s.jsonl", {}, keys, "kiwi benchmark", what="episodes") as folder:
+        folder.append(0, {"i": 0})
+        fh = folder._fh
+        write = fh.write
+
+        class Interrupting:  # the file, with a Ctrl-C delivered as the next line starts to be written
+            def __getattr__(self, name):
+                return getattr(fh, name)
+
+            def write(self, text):
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.01)  # the handler runs between bytecodes: here, before the line is written
+                return write(text)
+
+        folder._fh = Interrupting()
+        with pytest.raises(KeyboardInterrupt):
+            folder.append(1, {"i": 1})
+        folder._fh = fh
+        lines = [json.loads(x) for x in (tmp_path / "s.jsonl").read_text().splitlines()]
+        assert sorted(folder.done) == [line["index"] for line in lines if "index" in line] == [0, 1]
+
+
 def test_ctrl_c_while_the_outputs_are_written_waits_for_them():
     written = []
     inherited = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever ran pytest
