@@ -218,9 +218,13 @@ def test_ctrl_c_while_a_line_is_written_counts_only_what_the_file_holds(tmp_path
                 return write(text)
 
         folder._fh = Interrupting()
-        with pytest.raises(KeyboardInterrupt):
-            folder.append(1, {"i": 1})
-        folder._fh = fh
+        inherited = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever ran pytest
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                folder.append(1, {"i": 1})
+        finally:
+            signal.signal(signal.SIGINT, inherited)
+            folder._fh = fh
         lines = [json.loads(x) for x in (tmp_path / "s.jsonl").read_text().splitlines()]
         assert sorted(folder.done) == [line["index"] for line in lines if "index" in line] == [0, 1]
 
