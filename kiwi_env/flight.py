@@ -78,7 +78,6 @@ class FreeFlight(SubstepState):
     _can_fly: bool  # the CoG at the body origin and the compiled kernels in use
     _flights: int  # periods flown since the simulator was built (diagnostics and tests)
     _flight_kernel: Callable[..., tuple[float, ...]]  # kiwi_env.flight_numba.flight
-    _k_th: int  # where the kernels' float workspace holds the chassis angle at the period's start
     _flown: tuple[float, float, float, float, float, float] | None  # the end state of a flight, until read
 
     def _clearance(self, x: float, y: float) -> float:
@@ -86,12 +85,15 @@ class FreeFlight(SubstepState):
         info = self._space.point_query_nearest((x, y), REACH, _SCENERY_ONLY)
         return (REACH if info is None else info.distance) - self.chassis_radius
 
-    def _fly(self, o_vel: int, nsub: int) -> bool:
-        """Fly the period the kernel just computed, if it touches nothing (module docstring); returns whether it did."""
+    def _fly(self, o_vel: int, nsub: int, a0: float) -> bool:
+        """Fly the period the kernel just computed from angle ``a0``, if it touches nothing (module docstring).
+
+        Returns whether it did.
+        """
         body = self._body._body
         p = _cp.cpBodyGetPosition(body)
         x0, y0 = p.x, p.y
-        x, y, a, vx, vy, w, reach = self._flight_kernel(self._kf, self._k_th, o_vel, nsub, self.config.sim_dt, x0, y0)
+        x, y, a, vx, vy, w, reach = self._flight_kernel(self._kf, o_vel, nsub, self.config.sim_dt, x0, y0, a0)
         if x == 0.0 or y == 0.0:
             return False
         room = self._room

@@ -17,10 +17,10 @@ __all__ = ["flight"]
 
 @njit(cache=True, nogil=True)
 def flight(
-    kf: np.ndarray, o_th: int, o_vel: int, nsub: int, dt: float, x: float, y: float
+    kf: np.ndarray, o_vel: int, nsub: int, dt: float, x: float, y: float, a: float
 ) -> tuple[float, float, float, float, float, float, float]:
-    """:func:`kiwi_env.flight.flight_reference` from the angle at ``kf[o_th]`` and the velocities from ``kf[o_vel]``."""
-    x0, y0, a = x, y, kf[o_th]
+    """:func:`kiwi_env.flight.flight_reference` with the velocities read from ``kf[o_vel]`` on."""
+    x0, y0 = x, y
     reach2 = 0.0
     vx = vy = w = 0.0
     for k in range(nsub):

@@ -118,6 +118,7 @@ class SubstepKernels(FreeFlight):
         n, nsub = self._n, self.config.substeps
         body = self._body._body
         v = _cp.cpBodyGetVelocity(body)
+        a0 = _cp.cpBodyGetAngle(body)
         kf, ki, o_in, o_out = self._kf, self._ki, self._k_in, self._k_out
         kf[o_in:o_out] = [
             *self._w,
@@ -130,7 +131,7 @@ class SubstepKernels(FreeFlight):
             v.x,
             v.y,
             _cp.cpBodyGetAngularVelocity(body),
-            _cp.cpBodyGetAngle(body),
+            a0,
             *self._sat_side,
             *self._codes,
             *self._was_sliding,
@@ -138,7 +139,7 @@ class SubstepKernels(FreeFlight):
         rep = np.empty(15 + 5 * n)
         flags = np.empty((2, n), dtype=bool)
         self._run_kernel(nsub, rep, flags)
-        if self._can_fly and self._fly(self._k_vel, nsub):
+        if self._can_fly and self._fly(self._k_vel, nsub, a0):
             return rep, flags, self._commit(kf[o_out : self._k_vel].tolist(), ki[: 3 * n + 1].tolist())
         f = kf[o_out : self._k_end].tolist()
         done = self._replay(f[2 * n + 4 :])
@@ -210,7 +211,6 @@ class SubstepKernels(FreeFlight):
         offsets = kern.offsets.py_func(n, nsub)
         self._k_in, self._k_out, self._k_vel = offsets[6], offsets[7], offsets[8]
         self._k_end = offsets[8] + 3 * nsub  # the outputs end after the substeps' velocities
-        self._k_th = offsets[6] + 5 * n + 7  # the chassis angle among the inputs
         from kiwi_env.flight_numba import flight  # numba is there: the kernels are
 
         self._flight_kernel = flight

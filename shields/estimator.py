@@ -215,7 +215,7 @@ class StateEstimator:
             kernels = self._choose_kernels()
         z, one = wheel_speeds, self._one
         # One robot's float64 reading on one robot's state: the kernel (it turns down a non-finite reading).
-        if kernels and self._one_state and type(z) is np.ndarray and z.shape == one and z.dtype is _F8:
+        if kernels and self._takes_one(z):
             w, q = np.empty(one), np.empty(3)
             if kernels.predict_one(z, self._state, self._head, self._params, w, q):
                 return q, w
@@ -244,9 +244,9 @@ class StateEstimator:
     def commit(self, wheel_setpoints: np.ndarray) -> None:
         """Record the setpoints the shield sent this period."""
         u, kernels = wheel_setpoints, self._kernels
-        if kernels and self._one_state and type(u) is np.ndarray and u.shape == self._one and u.dtype is _F8:
+        if kernels and self._takes_one(u):
             if kernels.commit_one(u, self._state, self._head):
-                self._head = (self._head + 1) % (self.config.command_delay + 1)
+                self._advance_head()
             return
         self._commit_reference(wheel_setpoints)
 
@@ -261,6 +261,14 @@ class StateEstimator:
             return
         state[0] = u
         state[2 + self._head] = u  # the newest takes the oldest's row: the next reading reflects the one after it
+        self._advance_head()
+
+    def _takes_one(self, x: object) -> bool:
+        """Whether ``x`` is one robot's float64 vector and the state one robot's: what the one-robot kernels take."""
+        return self._one_state and type(x) is np.ndarray and x.shape == self._one and x.dtype is _F8
+
+    def _advance_head(self) -> None:
+        """After a commit: the ring's next row holds the setpoint the next reading reflects."""
         self._head = (self._head + 1) % (self.config.command_delay + 1)
 
     def _choose_kernels(self) -> Any:

@@ -132,7 +132,7 @@ class EstimatedShield:
         a command of shape (3,); None leaves everything as it was, for the usual path.
         """
         est, z = self.estimator, wheel_speeds
-        if not (est._one_state and type(z) is np.ndarray and z.shape == est._one and z.dtype is _F8):
+        if not est._takes_one(z):
             return None
         qc = np.asarray(command, dtype=float)
         if qc.shape != (3,):
@@ -145,7 +145,7 @@ class EstimatedShield:
         if not ok:
             return None
         if committed:
-            est._head = (est._head + 1) % (est.config.command_delay + 1)
+            est._advance_head()
         return result_for_one(out[:3], out[3:], lam, sigma, intervened, corr, binding, wheel, infeasible)
 
     def _limit_jerk(self, q: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:

@@ -92,10 +92,10 @@ def test_the_compiled_flight_is_the_reference():
             kf = rng.normal(0.0, 2.0, 60)
             kf[rng.random(60) < 0.1] = -0.0  # signed zeros go through "+ 0.0" alike
             x, y = (float(v) for v in rng.uniform(-2, 2, 2))
-            o_th, o_vel = 3, 20
+            o_vel, a = 20, float(kf[3])
             vel = kf[o_vel : o_vel + 3 * nsub].tolist()
-            want = flight.flight_reference(vel, 0.002, x, y, float(kf[o_th]))
-            got = compiled(kf, o_th, o_vel, nsub, 0.002, x, y)
+            want = flight.flight_reference(vel, 0.002, x, y, a)
+            got = compiled(kf, o_vel, nsub, 0.002, x, y, a)
             assert np.array(got).tobytes() == np.array(want).tobytes()
 
 
