@@ -35,7 +35,7 @@ import contextlib
 import multiprocessing as mp
 import signal
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
@@ -210,16 +210,15 @@ def _drain(
             futures[pool.submit(fn, tasks[i])] = i
         except BrokenProcessPool:  # a worker died while the tasks were handed out
             lost.append(i)
-    pending = set(futures)
-    while pending:
-        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-        for f in sorted(finished, key=futures.__getitem__):
-            try:
-                result = f.result()
-            except BrokenProcessPool:
-                lost.append(futures[f])
-                continue
-            keep(futures[f], result)
+    # as_completed waits on every future once; a wait(FIRST_COMPLETED) loop re-arms all pending
+    # futures per result, quadratic in the task count (~0.4 s of this process's CPU for 840 episodes).
+    for f in as_completed(futures):
+        try:
+            result = f.result()
+        except BrokenProcessPool:
+            lost.append(futures[f])
+            continue
+        keep(futures[f], result)
     return sorted(lost)
 
 
