@@ -126,11 +126,12 @@ def _attach_reference(records: list[dict[str, Any]], tasks: Sequence[Task], cfg:
 
     todo = [(r, t) for r, t in zip(records, tasks, strict=True) if t.suite == "open"]
     cache: dict[tuple, float] = {}
+    specs = {robot: load_robot(robot) for robot in {t.robot for _, t in todo}}  # a YAML parse each, not per move
     for rec, task in tqdm(todo, desc="reference times", unit="ep", leave=False, disable=not todo):
         dx, dy = task.goal[0] - task.start[0], task.goal[1] - task.start[1]
         key = (task.robot, round(dx, 6), round(dy, 6), task.start[2])
         if key not in cache:
-            cache[key] = reference_time(task.robot, (dx, dy), task.start[2], method=cfg.reference_method)
+            cache[key] = reference_time(specs[task.robot], (dx, dy), task.start[2], method=cfg.reference_method)
         rec["reference_time"] = cache[key]
         if rec["success"]:
             rec["ratio_to_reference"] = rec["time_to_goal"] / cache[key]
