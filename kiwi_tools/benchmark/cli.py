@@ -110,7 +110,7 @@ def _main(args: argparse.Namespace) -> int:
         lambda folder: run_benchmark(
             cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
         ),
-        lambda res: write_outputs(out, cfg, *res),  # results, summary and figures
+        lambda res: write_outputs(out, cfg, *res, workers=args.workers),  # results, summary and figures
         "kiwi benchmark",
         "episode",
         (WorkerLostError,),

@@ -11,9 +11,11 @@ from kiwi_tools.benchmark.results import traces_of, write_results
 __all__ = ["write_outputs"]
 
 
-def write_outputs(out: Path, cfg: BenchmarkConfig, records: list[dict[str, Any]], rows: list[dict[str, Any]]) -> None:
-    """results.json, summary.csv and the figures."""
+def write_outputs(
+    out: Path, cfg: BenchmarkConfig, records: list[dict[str, Any]], rows: list[dict[str, Any]], workers: int = 1
+) -> None:
+    """results.json, summary.csv and the figures (drawn in up to ``workers`` processes)."""
     write_results(out, cfg, records, rows)
     from kiwi_tools.benchmark.plots import plot_all  # matplotlib only when drawing
 
-    plot_all(out, records, traces_of(records))
+    plot_all(out, records, traces_of(records), workers=workers)

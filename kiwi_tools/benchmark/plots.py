@@ -7,7 +7,10 @@ Drawn from the records and traces of :mod:`kiwi_tools.benchmark.results`; the sh
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
+import signal
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -200,10 +203,36 @@ def plot_traces(out: Path, traces: Sequence[dict[str, Any]]) -> list[Path]:
     return [p1, p2]
 
 
-def plot_all(out: Path, records: Sequence[dict[str, Any]], traces: Sequence[dict[str, Any]]) -> list[Path]:
-    """Every benchmark figure into ``out``; returns their paths."""
-    paths = [plot_time_to_goal(out, records)]
-    if any(r["suite"] == "open" for r in records):
-        paths.append(plot_direction(out, records))
-    paths += plot_traces(out, traces)
-    return paths
+def _draw(job: str, out: Path, records: Sequence[dict[str, Any]], traces: Sequence[dict[str, Any]]) -> list[Path]:
+    """One of :func:`plot_all`'s figures (``"direction"``, ``"traces"`` or ``"time_to_goal"``)."""
+    if job == "direction":
+        return [plot_direction(out, records)]
+    if job == "traces":
+        return plot_traces(out, traces)
+    return [plot_time_to_goal(out, records)]
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's, which holds it while outputs are written
+
+
+def plot_all(
+    out: Path, records: Sequence[dict[str, Any]], traces: Sequence[dict[str, Any]], workers: int = 1
+) -> list[Path]:
+    """Every benchmark figure into ``out``; returns their paths.
+
+    With ``workers`` > 1 (and processes that fork) the figures are drawn side by
+    side in that many processes, the slowest first; they are the same files.
+    """
+    jobs = (["direction"] if any(r["suite"] == "open" for r in records) else []) + (["traces"] if traces else [])
+    jobs.append("time_to_goal")
+    forks = "fork" in mp.get_all_start_methods() and mp.get_start_method(allow_none=True) in (None, "fork")
+    if workers <= 1 or not forks:
+        drawn = {job: _draw(job, out, records, traces) for job in jobs}
+    else:
+        ctx = mp.get_context("fork")
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx, initializer=_ignore_sigint) as pool:
+            futures = {job: pool.submit(_draw, job, out, records, traces) for job in jobs}
+            drawn = {job: f.result() for job, f in futures.items()}
+    order = ["time_to_goal", "direction", "traces"]  # the paths in the order the serial drawing gave them
+    return [path for job in order if job in drawn for path in drawn[job]]

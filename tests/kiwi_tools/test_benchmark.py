@@ -63,6 +63,18 @@ def test_small_benchmark_outputs(tmp_path):
         assert (tmp_path / png).stat().st_size > 10_000
     text = format_table(rows)
     assert "reserve" in text and "constant-safe" in text
+    # Drawn side by side in two processes, the figures are the same files, and the paths come in the same order.
+    from kiwi_tools.benchmark.plots import plot_all
+    from kiwi_tools.benchmark.results import traces_of
+
+    serial, forked = tmp_path / "serial", tmp_path / "forked"
+    serial.mkdir(), forked.mkdir()
+    one = plot_all(serial, records, traces_of(records), workers=1)
+    two = plot_all(forked, records, traces_of(records), workers=2)
+    names = ["time_to_goal.png", "direction.png", "trajectories.png", "reserves.png"]
+    assert [p.name for p in one] == [p.name for p in two] == names
+    for a, b in zip(one, two, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
 
 
 def test_any_robot_yaml_works(tmp_path):
