@@ -28,6 +28,7 @@ twist) plus what the robot knows about itself (spec, shield, limits).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from typing import Any
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from agents.heading import DirectionLimits, best_turn, direction_limits
-from kiwi_env.layout import OccupancyGrid
+from kiwi_env.layout import Obstacle, OccupancyGrid
 from kiwi_model.generate import spec_to_mapping
 from kiwi_model.spec import RobotSpec
 from shields import ConstantLimitShield, LimitBox, ReserveShield, datasheet_box
@@ -204,6 +205,25 @@ class GotoPlanner:
     act = __call__
 
 
+@functools.lru_cache(maxsize=256)
+def _grid_path(
+    arena_size: tuple[float, float],
+    obstacles: tuple[Obstacle, ...],
+    radius: float,
+    margin: float,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+) -> tuple[tuple[float, float], ...]:
+    """A* on the arena's grid inflated by ``radius + margin``: the waypoints from start to goal, both included.
+
+    Kept per layout and move (a suite drives one layout under many shields); the same inputs give the same path.
+    """
+    pts = OccupancyGrid(arena_size, obstacles, radius + margin).astar(start, goal)
+    if pts is None:  # the env guarantees a path for the bare chassis; try tighter
+        pts = OccupancyGrid(arena_size, obstacles, radius + 0.01).astar(start, goal)
+    return (start, *(pts or [])[1:-1], goal)
+
+
 class PathPlanner(GotoPlanner):
     """A* over the inflated occupancy grid, then pure pursuit (see module doc).
 
@@ -234,13 +254,10 @@ class PathPlanner(GotoPlanner):
         """Plan the path for the env's current layout, start and goal."""
         super().reset()
         e = self.env
-        grid = OccupancyGrid(e.cfg.arena_size, e.obstacles, e.sim.chassis_radius + self.inflate_margin)
         start = (float(e.sim.pose[0]), float(e.sim.pose[1]))
         goal = (float(e.goal[0]), float(e.goal[1]))
-        pts = grid.astar(start, goal)
-        if pts is None:  # the env guarantees a path for the bare chassis; try tighter
-            pts = OccupancyGrid(e.cfg.arena_size, e.obstacles, e.sim.chassis_radius + 0.01).astar(start, goal)
-        pts = [start, *(pts or [])[1:-1], goal]
+        radius = e.sim.chassis_radius
+        pts = _grid_path(tuple(e.cfg.arena_size), tuple(e.obstacles), radius, self.inflate_margin, start, goal)
         self.path = np.asarray(pts, dtype=float)
         self._segments = None  # of the last path: built anew at this one's first use
 

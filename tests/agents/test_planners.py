@@ -78,6 +78,28 @@ def test_path_planner_avoids_obstacles(seed):
     assert info["is_success"] and not info["collided"]
 
 
+def test_a_kept_path_is_the_path_planned_afresh():
+    # The planner keeps paths by layout and move; a layout met again gets the path A* gives it anew,
+    # and another layout its own.
+    from agents import planners
+    from kiwi_env.layout import OccupancyGrid
+
+    env = KiwiDriveObstaclesEnv(robot="kiwi_tall", shield="reserve")
+    planner = PathPlanner.from_env(env)
+    paths = {}
+    for seed in (1000, 1001, 1000):
+        env.reset(seed=seed)
+        planner.reset()
+        start, goal = tuple(planner.path[0]), tuple(planner.path[-1])
+        grid = OccupancyGrid(env.cfg.arena_size, env.obstacles, env.sim.chassis_radius + planner.inflate_margin)
+        fresh = [start, *grid.astar(start, goal)[1:-1], goal]
+        assert planner.path.tolist() == [list(p) for p in fresh]
+        paths.setdefault(seed, planner.path.tolist())
+        assert planner.path.tolist() == paths[seed]
+    assert paths[1000] != paths[1001]
+    assert planners._grid_path.cache_info().hits >= 1
+
+
 def test_make_planner_names():
     env = KiwiDriveEnv()
     assert isinstance(make_planner("goto", env), GotoPlanner)
