@@ -32,6 +32,23 @@ def test_safe_box_never_violates(robot, request):
     assert np.min(acceleration_reserve(spec, q, xi)) >= 1.0
 
 
+def test_safe_box_is_kept_by_the_robots_fields():
+    # Every env loads its robot anew: a box is kept by the robot's fields, so an equal robot gets it at once,
+    # and a robot that differs in any field gets its own.
+    import dataclasses
+
+    from kiwi_model.spec import load_robot
+    from shields import constant
+
+    constant._SAFE_BOXES.clear()
+    first = safe_box(load_robot("kiwi_tall"))
+    assert safe_box(load_robot("kiwi_tall")) is first
+    higher = dataclasses.replace(load_robot("kiwi_tall"), cog_height=0.3)
+    assert safe_box(higher) != first and safe_box(higher).max_accel[0] < first.max_accel[0]
+    constant._SAFE_BOXES.clear()
+    assert safe_box(load_robot("kiwi_tall")) == first  # computed afresh: the same box
+
+
 def test_safe_shield_outputs_stay_feasible(kiwi_tall):
     shield = ConstantLimitShield(kiwi_tall, safe_box(kiwi_tall))
     rng = np.random.default_rng(4)
