@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,6 +44,8 @@ MAX_TURN = math.pi / 2
 TURN_COST = 0.02
 #: Reserve below which a direction counts as unable to speed up or brake [m/s^2].
 _FLOOR = 1e-6
+#: best_turn's answers a DirectionLimits keeps, the newest (a suite asks a few hundred moves).
+_TURNS_KEPT = 4096
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,8 @@ class DirectionLimits:
     top_speed: np.ndarray
     accel: np.ndarray
     decel: np.ndarray
+    #: :func:`best_turn`'s answers by (start direction's index, distance): they depend on nothing else.
+    turns: dict[tuple[int, float], float] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def index(self, angle: float) -> int:
         """The grid direction nearest ``angle`` [rad]."""
@@ -125,8 +129,18 @@ def best_turn(limits: DirectionLimits, direction: float, dist: float) -> float:
 
     Turning the body by Δ moves the goal's body direction by −Δ.
     """
-    n = len(limits.angles)
     start = limits.index(direction)
+    kept = limits.turns.get((start, dist))
+    if kept is None:
+        if len(limits.turns) >= _TURNS_KEPT:
+            limits.turns.pop(next(iter(limits.turns)))  # the oldest
+        kept = limits.turns[start, dist] = _best_turn(limits, start, dist)
+    return kept
+
+
+def _best_turn(limits: DirectionLimits, start: int, dist: float) -> float:
+    """:func:`best_turn` from the start direction's grid index."""
+    n = len(limits.angles)
     step = 2.0 * math.pi / n
     reach = math.floor(MAX_TURN / step + 1e-9)
     best, best_cost = 0.0, math.inf

@@ -96,7 +96,7 @@ def run_episode(task: Task) -> dict[str, Any]:
     while True:
         obs, _, terminated, truncated, info = env.step(agent(obs))
         steps += 1
-        slip_steps += int(np.any(info["slipping"]))
+        slip_steps += int(info["slipping"].any())  # a bool array: the method is np.any without its dispatch
         interventions += int(info["shield_intervened"])
         lam, sig = info["lambda"], info["sigma"]
         lam_use += min(1.0, 1.0 / lam) if lam > 0 else 1.0

@@ -86,3 +86,20 @@ def test_direction_limits_are_built_once_per_robot_margins_and_box():
     for field in ("top_speed", "accel", "decel"):
         np.testing.assert_array_equal(getattr(built[0], field), getattr(fresh, field))
     assert not np.array_equal(built[0].accel, first.accel)  # the margins are part of the key
+
+
+def test_a_kept_turn_is_the_turn_computed_afresh(monkeypatch):
+    from agents import heading
+
+    env = KiwiDriveEnv(robot="kiwi_tall", shield="reserve")
+    limits = GotoPlanner.from_env(env).direction_limits()
+    rng = np.random.default_rng(5)
+    asks = [(float(rng.uniform(-math.pi, math.pi)), float(rng.choice([0.4, 1.0, 3.0]))) for _ in range(40)]
+    first = [best_turn(limits, a, d) for a, d in asks]
+    assert first == [best_turn(limits, a, d) for a, d in asks]  # kept
+    assert first == [heading._best_turn(limits, limits.index(a), d) for a, d in asks]  # and what a fresh search gives
+    monkeypatch.setattr(heading, "_TURNS_KEPT", 8)  # bounded: the newest are kept
+    limits.turns.clear()
+    for a, d in asks:
+        best_turn(limits, a, d + 1.0)
+    assert len(limits.turns) == 8 and (limits.index(asks[-1][0]), asks[-1][1] + 1.0) in limits.turns
