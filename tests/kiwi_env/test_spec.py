@@ -168,6 +168,25 @@ def test_bad_yaml_missing_file_unknown_preset(tmp_path):
         load_robot(lst)
 
 
+def test_a_kept_yaml_parse_sees_edits_and_keeps_its_own_copy(tmp_path):
+    # load_yaml keeps what it parsed by the file's text: an edited file is read anew, an unchanged
+    # one gives the same mapping, and a caller that changes its mapping does not change the next one's.
+    from kiwi_model.config import load_yaml
+
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(dict(BASE)))
+    first = load_yaml(path)
+    first["mass"] = -1.0
+    first["wheels"]["distance"] = 9.0
+    again = load_yaml(path)
+    assert again == dict(BASE) and load_robot(path).mass == BASE["mass"]
+    path.write_text(yaml.safe_dump({**BASE, "mass": 12.5}))
+    assert load_yaml(path)["mass"] == 12.5 and load_robot(path).mass == 12.5
+    path.write_text("- 1\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_yaml(path)
+
+
 def test_spec_is_frozen(kiwi):
     with pytest.raises(AttributeError):
         kiwi.mass = 3.0  # type: ignore[misc]
