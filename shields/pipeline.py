@@ -18,6 +18,7 @@ from kiwi_model import mechanics
 from kiwi_model.config import ConfigError
 from kiwi_model.spec import RobotSpec
 from shields.base import Shield, ShieldResult, result_for_one
+from shields.constant import ConstantLimitShield, NoShield
 from shields.estimator import EstimatorConfig, StateEstimator
 from shields.numba_dispatch import compiled_kernels
 from shields.reserve import ReserveShield, reserve_functions, velocity_reserve
@@ -107,21 +108,33 @@ class EstimatedShield:
         return result
 
     def _choose_fused(self) -> Any:
-        """The one-call step for a plain reserve core with the compiled kernels, else False.
+        """The one-call step for a plain core with the compiled kernels, else False.
 
-        Not for a jerk limit (it moves the command between the prediction and the
-        core), the reserve shield's axis saturation (it moves the command in Python)
-        or a subclass of the core (it may filter otherwise).
+        For a reserve core (its line saturation), a constant box whose bounds
+        the kernels know (mirrored, no deadband) and no shield. Not for a jerk
+        limit (it moves the command between the prediction and the core), the
+        reserve shield's axis saturation (it moves the command in Python) or a
+        subclass of a core (it may filter otherwise).
         """
         core = self.core
         fused: Any = False
-        if type(core) is ReserveShield and core.saturation == "line" and self._jerk is None and compiled_kernels():
-            from shields import pipeline_numba, sigma_numba
+        if self._jerk is None and compiled_kernels():
+            from shields import constant_numba, pipeline_numba, sigma_numba
 
-            packed = sigma_numba.pack(core.spec, core.margins)
-            hold, brake = core.end_hold, core.recovery == "brake"
-            scratch = (np.empty(packed.n), np.empty(3))  # the predicted wheel speeds and twist
-            fused = (pipeline_numba.reserve_step, packed.tab, packed.model, hold, brake, *scratch)
+            exact = type(core) in (ReserveShield, ConstantLimitShield, NoShield)  # a subclass may filter otherwise
+            if exact and isinstance(core, ReserveShield) and core.saturation == "line":
+                packed = sigma_numba.pack(core.spec, core.margins)
+                before: tuple = (packed.tab, packed.model)
+                fused = (pipeline_numba.reserve_step, before, (core.end_hold, core.recovery == "brake"))
+            elif exact and isinstance(core, ConstantLimitShield) and core.box.symmetric:
+                packed = sigma_numba.pack(core.spec)  # the report's λ and σ: the exact boundary, as the core's
+                box = constant_numba.box_params(core._vmax, core._amax, core._dmax, core.scale_velocities)
+                fused = (pipeline_numba.box_step, (packed.tab, packed.model, box), ())
+            elif exact and isinstance(core, NoShield):
+                packed = sigma_numba.pack(core.spec)
+                fused = (pipeline_numba.none_step, (packed.tab, packed.model), ())
+            if fused:
+                fused += (np.empty(packed.n), np.empty(3))  # the predicted wheel speeds and twist: scratch
         self._fused = fused
         return fused
 
@@ -137,10 +150,10 @@ class EstimatedShield:
         qc = np.asarray(command, dtype=float)
         if qc.shape != (3,):
             return None
-        kernel, tab, model, hold, brake, w, q = fused  # w, q: the prediction's scratch, read by the kernel alone
+        kernel, before, after, w, q = fused  # the core's arguments around the command; w, q: the kernel's scratch
         out = np.empty(3 + z.shape[0])  # the result's twist and setpoints are views of it: a new one each period
         ok, committed, lam, sigma, corr, binding, wheel, infeasible, intervened = kernel(
-            z, est._state, est._head, est._params, tab, model, qc, float(dt), hold, brake, w, q, out
+            z, est._state, est._head, est._params, *before, qc, float(dt), *after, w, q, out
         )
         if not ok:
             return None

@@ -206,8 +206,8 @@ def test_the_pipeline_gives_the_same_results_on_either_path(kiwi_tall, shield, m
             out.append(res)
             w = res.wheel_setpoints
         results[kernels] = out
-        if kernels == "numba":  # the estimator's own kernels, or the reserve step's one call that holds them
-            assert pipe.estimator._kernels is estimator_numba or (shield == "reserve" and pipe._fused)
+        if kernels == "numba":  # the estimator's own kernels, or the core's one-call step that holds them
+            assert pipe.estimator._kernels is estimator_numba or pipe._fused
         else:
             assert pipe.estimator._kernels is False and pipe._fused is False
     for got, ref in zip(results["numba"], results["reference"], strict=True):

@@ -16,7 +16,7 @@ import pytest
 
 from kiwi_model import load_robot
 from kiwi_model.generate import random_robots
-from shields import make_pipeline
+from shields import ConstantLimitShield, LimitBox, NoShield, make_pipeline
 
 pytest.importorskip("numba")
 pytestmark = pytest.mark.filterwarnings(
@@ -32,6 +32,10 @@ CONFIGS = [
     {"feedback": "estimator", "command_delay": 3, "deadband": 0.0, "recovery": "brake"},
     {"feedback": "estimator", "encoder_noise": 0.1, "end_hold": False},
 ]
+
+
+#: The cores with a joined step: the reserve shield, a box (the safe one; the datasheet's tips robots), none.
+SHIELDS = ["reserve", "constant-safe", "constant-datasheet", "none"]
 
 
 def _bits(x: object) -> bytes:
@@ -56,9 +60,12 @@ def _estimate(pipe) -> tuple:
 
 @pytest.mark.parametrize("spec", SPECS, ids=IDS)
 @pytest.mark.parametrize("settings", CONFIGS, ids=range(len(CONFIGS)))
-def test_the_joined_step_is_the_three_calls(spec, settings, monkeypatch):
+@pytest.mark.parametrize("shield", SHIELDS)
+def test_the_joined_step_is_the_three_calls(spec, settings, shield, monkeypatch):
     monkeypatch.setenv("KIWI_KERNELS", "numba")  # the three calls compiled too, whatever the run's choice
-    joined, apart = make_pipeline("reserve", spec, **settings), make_pipeline("reserve", spec, **settings)
+    if shield != "reserve":
+        settings = {k: v for k, v in settings.items() if k not in ("end_hold", "recovery")}  # the reserve's own
+    joined, apart = make_pipeline(shield, spec, **settings), make_pipeline(shield, spec, **settings)
     if joined._passthrough:
         pytest.skip("no estimator step to join")
     apart._fused = False
@@ -109,8 +116,16 @@ def test_not_joined_where_the_command_moves_between_the_calls(monkeypatch):
     spec = load_robot("kiwi")
     assert make_pipeline("reserve", spec, feedback="estimator", max_jerk=50.0)._choose_fused() is False
     assert make_pipeline("reserve", spec, feedback="estimator", saturation="axis")._choose_fused() is False
-    assert make_pipeline("constant-safe", spec, feedback="estimator")._choose_fused() is False
-    assert make_pipeline("reserve", spec, feedback="estimator")._choose_fused()
+    for name in ("reserve", "constant-safe", "constant-datasheet", "none"):
+        assert make_pipeline(name, spec, feedback="estimator")._choose_fused(), name
+    # A box the kernels do not know (one-sided bounds) and a core's subclass keep the three calls.
+    one_sided = LimitBox((0.5, 0.5, 1.0), (1.0, 1.0, 2.0), (1.0, 1.0, 2.0), min_velocity=(-0.2, -0.5, -1.0))
+    assert make_pipeline(ConstantLimitShield(spec, one_sided), spec, feedback="estimator")._choose_fused() is False
+
+    class Louder(NoShield):
+        pass
+
+    assert make_pipeline(Louder(spec), spec, feedback="estimator")._choose_fused() is False
     monkeypatch.setenv("KIWI_KERNELS", "reference")
     assert make_pipeline("reserve", spec, feedback="estimator")._choose_fused() is False
 
