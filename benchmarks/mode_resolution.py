@@ -86,8 +86,31 @@ def consistent_sets(sim: Any, sets: list[float], s: list[float], gx: float, gy: 
             ay = (gy + sum(A[i][1] * P[i] for i in range(n))) * inv_mdt
             N = [Nc[i] + L[i][0] * ax + L[i][1] * ay for i in range(n)]
             if all(_holds(i, code, sides, P, N, wfree, jeff, (sim, sets, s, lo, hi, mus_k, mus_s)) for i in range(n)):
-                found.append((tuple(code), tuple(sides), tuple(round(x, 1) for x in N)))
+                found.append((tuple(code), tuple(sides), tuple(round(x, 1) for x in N), (P, N, wfree, jeff, lo, hi)))
     return found
+
+
+def take(sim: Any, chosen: tuple, sets: list[float], sliding: list, saturated: list) -> tuple:
+    """End the substep on the mode set ``chosen`` (from :func:`consistent_sets`): ``_resolve``'s tail, its formulas."""
+    code, sides, _, (P, N, wfree, jeff, lo, hi) = chosen
+    n, _dt, r, kp, kidt, *_ = sim._resolve_consts
+    tau, tipped = [0.0] * n, False
+    for i in range(n):
+        wn = wfree[i] - r * P[i] / jeff[i]
+        if sides[i] == 0:
+            e = sets[i] - wn
+            tau[i] = kp * e + sim._integ[i]
+            ii, pk = sim._integ[i] + kidt * e, sim._peak[i]
+            sim._integ[i] = pk if ii > pk else (-pk if ii < -pk else ii)
+        else:
+            tau[i] = hi[i] if sides[i] > 0 else lo[i]
+            saturated[i] = True
+        sim._w[i], sim._sat_side[i], sim._codes[i] = wn, sides[i], code[i]
+        sim._was_sliding[i] = code[i] >= 2
+        if code[i] >= 2:
+            sliding[i] = True
+        tipped = tipped or N[i] < 0.0
+    return P, N, tau, tipped
 
 
 def _holds(
@@ -113,9 +136,10 @@ def _holds(
 class Watch:
     """Wraps ``_resolve``: counts the resolutions that had not settled and keeps the first tipped one's verdict."""
 
-    def __init__(self) -> None:
+    def __init__(self, complete: bool = False) -> None:
         self.counts: Counter[str] = Counter()
         self.first: str | None = None
+        self.complete = complete  # end an unsettled resolution on a consistent mode set instead
 
     def __call__(
         self, sim: Any, sets: list[float], s: list[float], gx: float, gy: float, sliding: list, saturated: list
@@ -127,15 +151,26 @@ class Watch:
             dst[:] = src
         substeps._MAX_MODE_ITERS = _CAP
         verdict = None
-        if self.first is None and sim._spec.n_wheels <= 4:
+        if self.first is None and sim._spec.n_wheels <= 4 and not self.complete:
             candidates = consistent_sets(sim, sets, s, gx, gy)
-            on_ground = any(4 not in code for code, _, _ in candidates)
+            on_ground = any(4 not in c[0] for c in candidates)
             verdict = "on the ground" if on_ground else "lifted only" if candidates else "none"
             verdict = f"a consistent mode set: {verdict}"
+        flags = (list(sliding), list(saturated))
         P, N, tau, tipped = _RESOLVE(sim, sets, s, gx, gy, sliding, saturated)
         settled = max(abs(a - b) for a, b in zip(N, n_more, strict=True)) < 1e-9
         self.counts["resolutions"] += 1
         self.counts["not settled"] += not settled
+        if self.complete and not settled:
+            for dst, src in zip((sim._w, sim._integ, sim._sat_side, sim._was_sliding, sim._codes), keep, strict=True):
+                dst[:] = src
+            sliding[:], saturated[:] = flags
+            found = consistent_sets(sim, sets, s, gx, gy)
+            ground = [f for f in found if 4 not in f[0]]
+            if found:
+                self.counts["ended on a consistent set"] += 1
+                return take(sim, (ground or found)[0], sets, sliding, saturated)
+            P, N, tau, tipped = _RESOLVE(sim, sets, s, gx, gy, sliding, saturated)  # none: as the iteration ends
         if tipped and self.first is None:
             self.first = f"{'settled' if settled else 'not settled'}, {verdict or 'not searched'}"
         return P, N, tau, tipped
@@ -149,13 +184,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--random-actions", type=int, default=0, help="KiwiDrive-v0 steps of random actions, not the goto episodes"
     )
+    p.add_argument(
+        "--complete",
+        action="store_true",
+        help="an experiment: end each unsettled resolution on its first consistent mode set (on the ground first)",
+    )
     args = p.parse_args(argv)
-    watch = Watch()
+    watch = Watch(args.complete)
     substeps.SubstepKernels._resolve = lambda sim, *a: watch(sim, *a)  # type: ignore[method-assign]
     for shield in args.shields.split(","):
         watch.counts.clear()
         verdicts: Counter[str] = Counter()
-        episodes = 0
+        episodes = successes = 0
         if args.random_actions:
             env = gym.make("KiwiDrive-v0", robot=args.robot, shield=shield)
             env.reset(seed=0)
@@ -166,6 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if info["tipped"]:
                     verdicts[watch.first or "?"] += 1
                 if terminated or truncated:
+                    successes += info["is_success"]
                     episodes += 1
                     env.reset()
                     watch.first = None
@@ -178,12 +219,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             for task in tasks_for(cfg):
                 watch.first = None
                 episodes += 1
-                if run_episode(task)["tipped"]:
+                record = run_episode(task)
+                successes += record["success"]
+                if record["tipped"]:
                     verdicts[watch.first or "?"] += 1
         c = watch.counts
         print(f"{args.robot} {shield}: {episodes} episodes; {c['resolutions']} substeps took the mode resolution, "
               f"{c['not settled']} ({100.0 * c['not settled'] / max(c['resolutions'], 1):.1f} %) had not settled "
               f"after {_CAP} solves")  # fmt: skip
+        ended = f"; {c['ended on a consistent set']} ended on a consistent mode set" if args.complete else ""
+        print(f"  {successes} of {episodes} episodes reached the goal{ended}")
         print(
             f"  tipovers: {sum(verdicts.values())}; their first tipped substep: "
             + ("; ".join(f"{k}: {v}" for k, v in verdicts.most_common()) or "none")
