@@ -43,6 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from numbers import Real
+from typing import Any
 
 import numpy as np
 
@@ -275,16 +276,26 @@ class ConstantLimitShield:
         paths = self.__dict__.get("_paths") or self._choose_paths()
         return paths[0 if nd_q == 1 and nd_c == 1 else 1](twist, wheel_speeds, command, dt)
 
-    def _choose_paths(self) -> tuple[_Step, _Step]:
-        # The kernels know mirrored bounds only: a one-sided box or a deadband runs the numpy steps.
-        if compiled_kernels() and self.box.symmetric:
-            from shields import constant_numba, sigma_numba
+    def _kernel_tables(self) -> tuple[Any, np.ndarray] | None:
+        """(packed robot, box parameters) the compiled steps take, or None where the numpy steps run.
 
-            packed = sigma_numba.pack(self.spec)  # the report's λ and σ: the exact boundary
-            box = constant_numba.box_params(self._vmax, self._amax, self._dmax, self.scale_velocities)
+        The kernels know mirrored bounds only: a one-sided box or a deadband runs the numpy steps.
+        """
+        if not (compiled_kernels() and self.box.symmetric):
+            return None
+        from shields import constant_numba, sigma_numba
+
+        packed = sigma_numba.pack(self.spec)  # the report's λ and σ: the exact boundary
+        return packed, constant_numba.box_params(self._vmax, self._amax, self._dmax, self.scale_velocities)
+
+    def _choose_paths(self) -> tuple[_Step, _Step]:
+        tables = self._kernel_tables()
+        if tables is not None:
+            from shields import constant_numba
+
             paths: tuple[_Step, _Step] = (
-                partial(constant_numba.box_one, packed, box),
-                partial(constant_numba.box_batch, packed, box),
+                partial(constant_numba.box_one, *tables),
+                partial(constant_numba.box_batch, *tables),
             )
         else:
             paths = (self._filter_numpy, self._filter_numpy)
@@ -356,14 +367,22 @@ class NoShield:
         paths = self.__dict__.get("_paths") or self._choose_paths()
         return paths[0 if nd_q == 1 and nd_c == 1 else 1](twist, wheel_speeds, command, dt)
 
-    def _choose_paths(self) -> tuple[_Step, _Step]:
-        if compiled_kernels():
-            from shields import constant_numba, sigma_numba
+    def _kernel_tables(self) -> tuple[Any] | None:
+        """(packed robot,) the compiled steps take, or None where the numpy steps run."""
+        if not compiled_kernels():
+            return None
+        from shields import sigma_numba
 
-            packed = sigma_numba.pack(self.spec)  # the report's λ and σ: the exact boundary
+        return (sigma_numba.pack(self.spec),)  # the report's λ and σ: the exact boundary
+
+    def _choose_paths(self) -> tuple[_Step, _Step]:
+        tables = self._kernel_tables()
+        if tables is not None:
+            from shields import constant_numba
+
             paths: tuple[_Step, _Step] = (
-                partial(constant_numba.none_one, packed),
-                partial(constant_numba.none_batch, packed),
+                partial(constant_numba.none_one, *tables),
+                partial(constant_numba.none_batch, *tables),
             )
         else:
             paths = (self._filter_numpy, self._filter_numpy)

@@ -119,20 +119,19 @@ class EstimatedShield:
         core = self.core
         fused: Any = False
         if self._jerk is None and compiled_kernels():
-            from shields import constant_numba, pipeline_numba, sigma_numba
+            from shields import pipeline_numba, sigma_numba
 
             exact = type(core) in (ReserveShield, ConstantLimitShield, NoShield)  # a subclass may filter otherwise
             if exact and isinstance(core, ReserveShield) and core.saturation == "line":
                 packed = sigma_numba.pack(core.spec, core.margins)
                 before: tuple = (packed.tab, packed.model)
                 fused = (pipeline_numba.reserve_step, before, (core.end_hold, core.recovery == "brake"))
-            elif exact and isinstance(core, ConstantLimitShield) and core.box.symmetric:
-                packed = sigma_numba.pack(core.spec)  # the report's λ and σ: the exact boundary, as the core's
-                box = constant_numba.box_params(core._vmax, core._amax, core._dmax, core.scale_velocities)
-                fused = (pipeline_numba.box_step, (packed.tab, packed.model, box), ())
-            elif exact and isinstance(core, NoShield):
-                packed = sigma_numba.pack(core.spec)
-                fused = (pipeline_numba.none_step, (packed.tab, packed.model), ())
+            elif exact and isinstance(core, ConstantLimitShield | NoShield):
+                tables = core._kernel_tables()  # what the core's own compiled step takes, if it has one
+                if tables is not None:
+                    packed, box = tables[0], tables[1:]
+                    kernel = pipeline_numba.box_step if box else pipeline_numba.none_step
+                    fused = (kernel, (packed.tab, packed.model, *box), ())
             if fused:
                 fused += (np.empty(packed.n), np.empty(3))  # the predicted wheel speeds and twist: scratch
         self._fused = fused
