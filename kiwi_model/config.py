@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import re
 import types
@@ -290,24 +291,23 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(str(p), "", f"cannot read the file as UTF-8 text: {exc}") from None
-    key = (str(p), text)
-    data = _PARSED.get(key)
+    return copy.deepcopy(_parsed_mapping(str(p), text))  # the caller's own: its changes do not reach the kept one
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed_mapping(source: str, text: str) -> dict[str, Any]:
+    """:func:`load_yaml`'s parse of a file's text, kept by (path, text).
+
+    Every env loads its robot's YAML anew, and parsing it (~2.5 ms) costs a
+    hundred times the copy; the text is read each time, so an edited file
+    parses anew.
+    """
+    data = parse_yaml(text, source)
     if data is None:
-        data = parse_yaml(text, str(p))
-        if data is None:
-            data = {}
-        if not isinstance(data, dict):
-            raise ConfigError(str(p), "", f"expected a mapping at top level, got {type(data).__name__}")
-        if len(_PARSED) >= _PARSED_KEPT:
-            _PARSED.pop(next(iter(_PARSED)))  # the oldest
-        _PARSED[key] = data
-    return copy.deepcopy(data)  # the caller's own: a mapping it changes does not change the kept one
-
-
-#: load_yaml's parsed files by (path, text), oldest first: every env loads its robot's YAML anew, and
-#: parsing it (~2.5 ms) costs a hundred times the copy. The text is read each time, so an edited file parses anew.
-_PARSED: dict[tuple[str, str], dict[str, Any]] = {}
-_PARSED_KEPT = 64
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(source, "", f"expected a mapping at top level, got {type(data).__name__}")
+    return data
 
 
 def _yaml_problem(exc: yaml.YAMLError) -> str:

@@ -37,6 +37,7 @@ deadband runs the numpy steps.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable
@@ -163,20 +164,12 @@ def _worst_sigma(spec: RobotSpec, vbox: np.ndarray, abox: np.ndarray, grid: int)
     return float(np.min(acceleration_reserve(spec, qq, xx)))
 
 
-#: safe_box's results by (robot, grid, margin), oldest first; at most _SAFE_BOXES_KEPT of them.
-_SAFE_BOXES: dict[tuple[RobotSpec, int, float], LimitBox] = {}
-_SAFE_BOXES_KEPT = 64
-
-
+@functools.lru_cache(maxsize=64)
 def safe_box(spec: RobotSpec, grid: int = 9, margin: float = 0.98) -> LimitBox:
     """The largest uniformly scaled box that never slips, tips or overloads (see module doc).
 
-    Kept per robot (its fields, not the object: every env loads its robot anew), grid and margin.
+    Kept per robot (a spec hashes by its fields: every env loads its robot anew), grid and margin.
     """
-    key = (spec, grid, margin)
-    cached = _SAFE_BOXES.get(key)
-    if cached is not None:
-        return cached
     vshape, ashape = axis_maxima(spec), _rest_accel_shape(spec)
     s_hi = float(np.min(velocity_reserve(spec, _corners(vshape))))
     if _worst_sigma(spec, s_hi * vshape, s_hi * ashape, grid) >= 1.0:
@@ -192,11 +185,7 @@ def safe_box(spec: RobotSpec, grid: int = 9, margin: float = 0.98) -> LimitBox:
         s = lo
     s *= margin
     v, a = (float(x) for x in s * vshape), [float(x) for x in s * ashape]
-    box = LimitBox(tuple(v), tuple(a), tuple(a))  # type: ignore[arg-type]
-    if len(_SAFE_BOXES) >= _SAFE_BOXES_KEPT:
-        _SAFE_BOXES.pop(next(iter(_SAFE_BOXES)))
-    _SAFE_BOXES[key] = box
-    return box
+    return LimitBox(tuple(v), tuple(a), tuple(a))  # type: ignore[arg-type]
 
 
 def datasheet_box(spec: RobotSpec) -> LimitBox:

@@ -38,14 +38,13 @@ def test_safe_box_is_kept_by_the_robots_fields():
     import dataclasses
 
     from kiwi_model.spec import load_robot
-    from shields import constant
 
-    constant._SAFE_BOXES.clear()
+    safe_box.cache_clear()
     first = safe_box(load_robot("kiwi_tall"))
     assert safe_box(load_robot("kiwi_tall")) is first
     higher = dataclasses.replace(load_robot("kiwi_tall"), cog_height=0.3)
     assert safe_box(higher) != first and safe_box(higher).max_accel[0] < first.max_accel[0]
-    constant._SAFE_BOXES.clear()
+    safe_box.cache_clear()
     assert safe_box(load_robot("kiwi_tall")) == first  # computed afresh: the same box
 
 
