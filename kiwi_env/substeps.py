@@ -19,6 +19,7 @@ resolves a contact, and grip patches.
 
 from __future__ import annotations
 
+import itertools
 import math
 import operator
 import os
@@ -35,6 +36,8 @@ from kiwi_env.flight import FreeFlight
 # times the cost of the raw call; the hot loop reads and writes the chassis state every substep.
 _cp = pymunk.cp
 _MAX_MODE_ITERS = 12
+#: The compiled period kernel's answers: its period is done; ``_SEARCH - k``: substep k's modes need the search.
+_OK, _SEARCH = -1, -2
 
 #: The environment variable that picks the kernels (shared with the shields' compiled kernels).
 KERNELS_ENV = "KIWI_KERNELS"
@@ -138,13 +141,14 @@ class SubstepKernels(FreeFlight):
         ]
         rep = np.empty(15 + 5 * n)
         flags = np.empty((2, n), dtype=bool)
-        self._run_kernel(nsub, rep, flags)
-        if self._can_fly and self._fly(self._k_vel, nsub, a0):
+        ran = self._run_kernel(nsub, rep, flags)
+        if ran == nsub and self._can_fly and self._fly(self._k_vel, nsub, a0):
             return rep, flags, self._commit(kf[o_out : self._k_vel].tolist(), ki[: 3 * n + 1].tolist())
         f = kf[o_out : self._k_end].tolist()
-        done = self._replay(f[2 * n + 4 :])
+        done = self._replay(f[2 * n + 4 : 2 * n + 4 + 3 * ran])
         if done < nsub:
-            self._run_kernel(done, rep, flags)
+            if done < ran:
+                self._run_kernel(done, rep, flags)
             self._commit(kf[o_out : self._k_end].tolist(), ki[: 3 * n + 1].tolist())
             carry = (flags[0].tolist(), flags[1].tolist(), rep[9 + 4 * n : 9 + 5 * n].tolist(), bool(ki[3 * n]))
             loop = self._simulate3 if self._unrolled else self._simulate
@@ -152,11 +156,21 @@ class SubstepKernels(FreeFlight):
         tipped = self._commit(f, ki[: 3 * n + 1].tolist())
         return rep, flags, tipped
 
-    def _run_kernel(self, limit: int, rep: np.ndarray, flags: np.ndarray) -> None:
-        """The kernel over ``limit`` substeps, adding the mode solves it asks for until it has them all."""
+    def _run_kernel(self, limit: int, rep: np.ndarray, flags: np.ndarray) -> int:
+        """The kernel over ``limit`` substeps, adding the mode solves it asks for until it has them all.
+
+        Returns the substeps it ran: ``limit``, or fewer when a substep's mode
+        iteration did not settle (the kernel then runs the substeps before it, and
+        the Python loop takes that one to :meth:`_search_modes`).
+        """
         kern = self._kernels.period  # type: ignore[union-attr]
         while (key := kern(self._kf, self._ki, self._k_keys, self._k_tab, limit, self._unrolled, rep, flags)) >= 0:
             self._add_solve(int(key))
+        if key == _OK:
+            return limit
+        ran = _SEARCH - int(key)
+        self._run_kernel(ran, rep, flags)
+        return ran
 
     def _add_solve(self, key: int) -> None:
         """Put the mode combination ``key`` (Σ code_i 5^i) into the kernels' table, solved by :meth:`_solver`."""
@@ -528,12 +542,16 @@ class SubstepKernels(FreeFlight):
         most overloaded rolling wheel (against its slip, with μ_k N dt), let a
         sliding wheel roll again when kinetic friction would reverse its slip
         within the substep, lift a wheel whose load is negative, move motors onto
-        or off the envelope, and repeat until nothing changes (at most
-        ``_MAX_MODE_ITERS`` solves). Returns (P, N, τ, tipped).
+        or off the envelope, and repeat until nothing changes. The iteration changes
+        several wheels in a pass, so it can cycle between mode sets next to the
+        consistent one: after ``_MAX_MODE_ITERS`` solves without settling,
+        :meth:`_search_modes` finds the consistent set nearest the last substep's
+        (if none is within its reach, the substep ends on the modes the iteration
+        reached, solved). Returns (P, N, τ, tipped).
         """
-        n, dt, r, kp, kidt, jw, j_unsat, inv_mdt = self._resolve_consts
+        n, dt, r, kp, kidt, *_ = self._resolve_consts
         rng = range(n)
-        A, Nc, L, inv_m, peak = self._A, self._Nc, self._L, self._inv_m, self._peak
+        peak = self._peak
         w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
         if self._patches:
             grip = self._grip()
@@ -559,35 +577,14 @@ class SubstepKernels(FreeFlight):
         Wr = self._Wrows
         P, N = [0.0] * n, [0.0] * n
         wfree, jeff, rhs = [0.0] * n, [0.0] * n, [0.0] * n
+        bounds = (lo, hi, mus_k, mus_s)
+        out = (P, N, wfree, jeff, rhs)
         for _ in range(_MAX_MODE_ITERS):
-            for i in rng:
-                c, sd = code[i], side[i]
-                if sd == 0:
-                    wfree[i] = (jw * w[i] + dt * (kp * sets[i] + integ[i])) / j_unsat
-                    jeff[i] = j_unsat
-                else:
-                    wfree[i] = w[i] + (hi[i] if sd > 0 else lo[i]) * dt / jw
-                    jeff[i] = jw
-                if c <= 1:
-                    rhs[i] = r * wfree[i] - s[i]
-                elif c <= 3:
-                    mu = mus_k[i] if c == 2 else -mus_k[i]
-                    rhs[i] = mu * (dt * Nc[i] + (L[i][0] * gx + L[i][1] * gy) * inv_m)
-                else:
-                    rhs[i] = 0.0
-            key = (tuple(code), mus_k)
-            inv = self._solves.get(key) or self._solver(key)
-            fx, fy = gx, gy
-            for i in rng:
-                P[i] = sum(map(operator.mul, inv[i], rhs))
-                fx += A[i][0] * P[i]
-                fy += A[i][1] * P[i]
-            ax, ay = fx * inv_mdt, fy * inv_mdt
+            self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
             changed = False
             worst, worst_i = 1.0, -1
             for i in rng:
-                Ni = Nc[i] + L[i][0] * ax + L[i][1] * ay
-                N[i] = Ni
+                Ni = N[i]
                 c = code[i]
                 if c <= 1:
                     # Still sliding from the last substep: kinetic friction must stop it.
@@ -627,6 +624,12 @@ class SubstepKernels(FreeFlight):
                 changed = True
             if not changed:
                 break
+        else:
+            found = self._search_modes(sets, s, gx, gy, bounds, out)
+            if found is None:
+                self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
+            else:
+                code, side = found
         tau = [0.0] * n
         tipped = False
         for i in rng:
@@ -650,5 +653,142 @@ class SubstepKernels(FreeFlight):
             if N[i] < 0.0:
                 tipped = True
         return P, N, tau, tipped
+
+    def _mode_solve(
+        self,
+        code: list[int],
+        side: list[int],
+        sets: list[float],
+        s: list[float],
+        gx: float,
+        gy: float,
+        bounds: tuple,
+        out: tuple[list[float], ...],
+    ) -> None:
+        """Solve the substep under one mode set: each wheel's free speed and inertia, the impulses P, the loads N.
+
+        ``code`` and ``side`` are the wheel modes and motor sides (:meth:`SubstepState._solver`'s
+        codes); ``bounds`` = (lo, hi, μ_k, μ_s) per wheel; ``out`` = (P, N, wfree, jeff, rhs),
+        written in place.
+        """
+        n, dt, r, kp, _, jw, j_unsat, inv_mdt = self._resolve_consts
+        A, Nc, L, inv_m = self._A, self._Nc, self._L, self._inv_m
+        w, integ = self._w, self._integ
+        lo, hi, mus_k, _ = bounds
+        P, N, wfree, jeff, rhs = out
+        for i in range(n):
+            c, sd = code[i], side[i]
+            if sd == 0:
+                wfree[i] = (jw * w[i] + dt * (kp * sets[i] + integ[i])) / j_unsat
+                jeff[i] = j_unsat
+            else:
+                wfree[i] = w[i] + (hi[i] if sd > 0 else lo[i]) * dt / jw
+                jeff[i] = jw
+            if c <= 1:
+                rhs[i] = r * wfree[i] - s[i]
+            elif c <= 3:
+                mu = mus_k[i] if c == 2 else -mus_k[i]
+                rhs[i] = mu * (dt * Nc[i] + (L[i][0] * gx + L[i][1] * gy) * inv_m)
+            else:
+                rhs[i] = 0.0
+        key = (tuple(code), mus_k)
+        inv = self._solves.get(key) or self._solver(key)
+        fx, fy = gx, gy
+        for i in range(n):
+            P[i] = sum(map(operator.mul, inv[i], rhs))
+            fx += A[i][0] * P[i]
+            fy += A[i][1] * P[i]
+        ax, ay = fx * inv_mdt, fy * inv_mdt
+        for i in range(n):
+            N[i] = Nc[i] + L[i][0] * ax + L[i][1] * ay
+
+    def _search_modes(
+        self, sets: list[float], s: list[float], gx: float, gy: float, bounds: tuple, out: tuple[list[float], ...]
+    ) -> tuple[list[int], list[int]] | None:
+        """A consistent mode set, the nearest the last substep's in the wheels' contacts, or None; its solve in ``out``.
+
+        Consistent: every condition the iteration of :meth:`_resolve` stops on holds
+        (:meth:`_mode_holds`). The contact sets (each wheel rolling, sliding either way
+        or lifted) are tried in order of how many wheels' contacts differ from the last
+        substep's, then wheel by wheel and contact by contact in a fixed order: all
+        4ⁿ of them. For each, the motor sides start from the last substep's and move
+        onto or off the envelope as the iteration moves them, until they stop moving
+        (at most ``_MAX_MODE_ITERS`` solves). The first consistent set is taken:
+        nearest first keeps the modes continuous where more than one is consistent.
+        """
+        n, _, r, kp, *_ = self._resolve_consts
+        lo, hi, _, _ = bounds
+        P, _, wfree, jeff, _ = out
+        integ = self._integ
+        start = [0 if c <= 1 else c - 1 for c in self._codes]
+        code = [0] * n
+        for d in range(n + 1):
+            for wheels in itertools.combinations(range(n), d):
+                for contacts in itertools.product(*([m for m in range(4) if m != start[i]] for i in wheels)):
+                    contact = list(start)
+                    for i, m in zip(wheels, contacts, strict=True):
+                        contact[i] = m
+                    side = list(self._sat_side)
+                    for _ in range(_MAX_MODE_ITERS):
+                        for i in range(n):
+                            code[i] = (0 if side[i] == 0 else 1) if contact[i] == 0 else contact[i] + 1
+                        try:
+                            self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
+                        except np.linalg.LinAlgError:
+                            break  # a singular impulse system: this contact set has no single solve
+                        if all(self._mode_holds(i, code, side, sets, s, bounds, out) for i in range(n)):
+                            return code, side
+                        moved = False
+                        for i in range(n):
+                            want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + integ[i]
+                            sd = side[i]
+                            if sd == 0:
+                                if want > hi[i] or want < lo[i]:
+                                    side[i] = 1 if want > hi[i] else -1
+                                    moved = True
+                            elif (want <= hi[i]) if sd > 0 else (want >= lo[i]):
+                                side[i] = 0
+                                moved = True
+                        if not moved:
+                            break  # the motors hold: the contacts are what fails
+        return None
+
+    def _mode_holds(
+        self,
+        i: int,
+        code: list[int],
+        side: list[int],
+        sets: list[float],
+        s: list[float],
+        bounds: tuple,
+        out: tuple[list[float], ...],
+    ) -> bool:
+        """Wheel ``i`` meets, in the solve ``out`` of mode set (``code``, ``side``), what :meth:`_resolve` stops on.
+
+        Rolling within its friction (μ_k after a slide, else μ_s); sliding loaded and
+        the way its friction acts; lifted and unloaded; its motor free within the
+        envelope, or held on the side its PI torque is beyond. Each test is the
+        negation of the iteration's, so a NaN falls the same way.
+        """
+        _, dt, r, kp, _, _, _, _ = self._resolve_consts
+        lo, hi, mus_k, mus_s = bounds
+        P, N, wfree, jeff, _ = out
+        c, sd = code[i], side[i]
+        wn = wfree[i] - r * P[i] / jeff[i]
+        if c <= 1:
+            if abs(P[i]) > (mus_k[i] if self._was_sliding[i] else mus_s[i]) * N[i] * dt:
+                return False
+        elif c <= 3:
+            if N[i] < 0.0:
+                return False
+            slip = r * wn - s[i] - sum(map(operator.mul, self._Wrows[i], P))
+            if (slip < 0.0) if c == 2 else (slip > 0.0):
+                return False
+        elif N[i] > 0.0:
+            return False
+        want = kp * (sets[i] - wn) + self._integ[i]
+        if sd == 0:
+            return not (want > hi[i] or want < lo[i])
+        return not ((want <= hi[i]) if sd > 0 else (want >= lo[i]))
 
     # ------------------------------------------------------------ sensing

@@ -48,14 +48,16 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from kiwi_env.substeps import _MAX_MODE_ITERS
+from kiwi_env.substeps import _MAX_MODE_ITERS, _OK, _SEARCH
 
 # Scalars at the head of kf (see pack_constants).
 C_N, C_NSUB, C_DT, C_INV_M, C_INV_I, C_R, C_JW, C_J_UNSAT = 0, 1, 2, 3, 4, 5, 6, 7
 C_KP, C_KIDT, C_MU_S, C_MU_K, C_TAU_S, C_INV_W0, C_INV_JU, C_R_JU = 8, 9, 10, 11, 12, 13, 14, 15
 C_MUS_DT, C_INV_MDT, C_HALF_DT, C_INV_DT, C_HAS_G = 16, 17, 18, 19, 20
 N_SCALARS = 21
-OK = -1  # a kernel's return value when the period is done
+OK = _OK  # a kernel's return value when the period is done
+#: ``resolve``'s when its iteration does not settle; ``period`` then returns ``SEARCH - k`` for substep k.
+SEARCH = _SEARCH
 _INF = float("inf")
 # Scratch per wheel: the period kernel's (14 rows of n) and then resolve's (5 rows).
 _WORK_PERIOD, _WORK_ROWS = 14, 19
@@ -157,32 +159,21 @@ def _mode_key(ki: np.ndarray, o: int, n: int, base: int) -> int:
 
 
 @njit(cache=True, nogil=True)
-def _skip_cycle(ki: np.ndarray, n: int, t: int) -> int:
-    """After the ``t``-th mode iteration: record its modes, and on a repeat jump to the last iteration's start.
+def _repeats(ki: np.ndarray, n: int, t: int) -> bool:
+    """After the ``t``-th mode iteration: whether its modes were met before (else they are recorded).
 
     An iteration's outcome depends only on the wheel modes and motor sides it
     starts from (every other input is fixed within the substep), and it changes
     them whenever it does not stop. So modes seen before mean a cycle that runs
-    to the iteration cap: the modes the last iteration starts from are found
-    along the cycle, written back, and the returned count makes the caller run
-    only that iteration, with the same floats the full run ends with.
+    to the iteration cap without settling: the substep needs the mode search.
     """
-    o_code, o_side = 3 * n + 1, 4 * n + 1
     o_hc, o_hs = 5 * n + 1, 5 * n + 2 + _MAX_MODE_ITERS
-    ck, sk = _mode_key(ki, o_code, n, 5), _mode_key(ki, o_side, n, 3)
+    ck, sk = _mode_key(ki, 3 * n + 1, n, 5), _mode_key(ki, 4 * n + 1, n, 3)
     for j in range(t):
         if ki[o_hc + j] == ck and ki[o_hs + j] == sk:
-            last = _MAX_MODE_ITERS - 1
-            at = j + (last - j) % (t - j)
-            ck, sk = ki[o_hc + at], ki[o_hs + at]
-            for i in range(n):
-                ki[o_code + i] = ck % 5
-                ki[o_side + i] = sk % 3 - 1
-                ck //= 5
-                sk //= 3
-            return last
+            return True
     ki[o_hc + t], ki[o_hs + t] = ck, sk
-    return t
+    return False
 
 
 @njit(cache=True, nogil=True)
@@ -201,7 +192,8 @@ def resolve(
     scratch, updates the wheel state (ω, the integrators, the saturation sides,
     the modes, the slid flags; ``flags``) and writes P, N and τ there; returns
     (tipped, missing): ``missing`` is the key of a mode combination the table
-    lacks (the wheel state is then left as it was) or -1. Every array is read
+    lacks, or :data:`SEARCH` when the iteration does not settle (the wheel state
+    is then left as it was), or -1. Every array is read
     and written by index: a slice is a view with two atomic reference counts,
     which cost more than the arithmetic here.
     """
@@ -317,8 +309,8 @@ def resolve(
             changed = True
         if not changed:
             break
-        if t < _MAX_MODE_ITERS:
-            t = _skip_cycle(ki, n, t)
+        if t == _MAX_MODE_ITERS or _repeats(ki, n, t):
+            return False, SEARCH  # not settled: the Python loop searches (SubstepKernels._search_modes)
     tipped = False
     for i in range(n):
         wn = kf[o_wfree + i] - r * kf[o_P + i] / kf[o_jeff + i]
@@ -359,7 +351,9 @@ def period(
     ``unrolled`` takes ``SubstepKernels._simulate3``'s order of operations (three
     wheels), else ``_simulate``'s: they differ in how a few sums associate, in a
     division by dt against a product with 1/dt, and in how a NaN falls through
-    the fast path's checks. The key returned is a mode combination missing from the table.
+    the fast path's checks. A key returned is a mode combination missing from the
+    table; ``SEARCH - k`` says that substep k's modes need the search of the Python
+    loop (the substeps before it settled: running them, ``limit`` = k, returns OK).
     Arrays are read and written by index, as in :func:`resolve`.
     """
     n = int(kf[C_N])
@@ -466,6 +460,8 @@ def period(
             tip, missing = resolve(kf, ki, keys, tab, flags, gx, gy)
             if missing >= 0:
                 return missing
+            if missing == SEARCH:
+                return SEARCH - k
             tipped = tipped or tip
             o_v = o_P
         for i in range(n):

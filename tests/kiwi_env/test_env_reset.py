@@ -8,6 +8,7 @@ payload fault, so a reset meets every state an episode can leave behind.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -15,6 +16,10 @@ import numpy as np
 import pytest
 
 import kiwi_env  # noqa: F401  (registers the envs)
+from kiwi_model import load_robot
+
+#: kiwi_tall with its centre of gravity raised to 0.4 m: its wheels' grip can tip it (kiwi_tall's only just cannot).
+TALLER = dataclasses.replace(load_robot("kiwi_tall"), cog_height=0.4)
 
 
 def _bits(info: dict) -> list:
@@ -46,7 +51,7 @@ def _episode(env: gym.Env, seed: int, steps: int) -> tuple[list, dict[str, int]]
 @pytest.mark.parametrize(
     ("env_id", "make"),
     [
-        ("KiwiDrive-v0", {"robot": "kiwi_tall", "shield": "none"}),  # tips over every few steps
+        ("KiwiDrive-v0", {"robot": TALLER, "shield": "none"}),  # tips over in every episode
         ("KiwiDrive-v0", {"robot": "kiwi", "shield": "reserve", "arena_size": (2.0, 2.0), "goal_distance": (0.3, 0.8)}),
         ("KiwiDrive-v0", {"robot": "kiwi", "shield": "reserve", "faults": {"payload_time": 0.1}}),
         ("KiwiDriveObstacles-v0", {"robot": "kiwi", "shield": "none"}),
@@ -64,7 +69,7 @@ def test_a_reused_env_gives_what_a_new_env_gives(env_id, make):
         assert got == expected, f"episode {episode}"
         totals = {k: totals[k] + counts[k] for k in totals}
     reused.close()
-    if make["robot"] == "kiwi_tall":
+    if make["robot"] is TALLER:
         assert totals["tipped"] >= 20
     elif "arena_size" in make:
         assert totals["collided"] >= 5

@@ -20,7 +20,7 @@ import pytest
 import kiwi_env  # noqa: F401  (registers the envs)
 from kiwi_env import substep_state
 from kiwi_env.sim import BoxObstacle, CircleObstacle, SimConfig, Simulator
-from kiwi_env.substeps import _MAX_MODE_ITERS, compiled_kernels
+from kiwi_env.substeps import compiled_kernels
 from kiwi_model.generate import random_robots
 from kiwi_model.spec import RobotSpec, load_robot
 
@@ -103,7 +103,7 @@ def test_presets_bit_identical(name, model_matching, monkeypatch):
     config = dataclasses.replace(ARENA, model_matching=model_matching, bumper_stop=not model_matching)
     counts = _compare(load_robot(name), 1500, 7, monkeypatch, config, faults=True)
     assert counts["slid"] > 100 and counts["saturated"] > 100
-    assert counts["collided"] > 5 and counts["resumed"] > 5  # contacts handed the period back to Python
+    assert counts["collided"] > 0 and counts["resumed"] > 5  # contacts and mode searches handed periods to Python
     assert counts["tipped"] > 0 or name != "kiwi_tall"
 
 
@@ -179,43 +179,34 @@ def test_a_new_simulator_starts_with_the_solves_of_the_last(monkeypatch):
     _assert_same_reports(again, reports)
 
 
-class _CountedSolves(dict):
-    """The mode-solve cache, counting lookups: ``_resolve`` looks one up per mode iteration."""
+def _counted_searches(sim: Simulator) -> list[bool]:
+    """Wrap ``sim._search_modes``; the list gets, per search, whether it found a consistent set."""
+    search, found = sim._search_modes, []
 
-    lookups = 0
-
-    def get(self, key, default=None):
-        self.lookups += 1
-        return super().get(key, default)
-
-
-def test_mode_cycles_to_the_cap_agree(monkeypatch):
-    """Mode iterations that cycle up to the cap (the kernel skips along the cycle): the same floats.
-
-    kiwi_tall under setpoints beyond its motors slides, saturates and tips; some of
-    its substeps' mode iterations never settle. The reference counts them.
-    """
-    spec = load_robot("kiwi_tall")
-    reference = _sim(spec, "reference", monkeypatch)
-    solves = reference._solves = _CountedSolves(reference._solves)
-    solver, resolve = reference._solver, reference._resolve
-    per_call = []
-
-    def counted_solver(key):
-        solves.lookups -= 1  # the solver looks the key up once more itself
-        return solver(key)
-
-    def counted_resolve(*args):
-        before = solves.lookups
-        out = resolve(*args)
-        per_call.append(solves.lookups - before)
+    def counted(*args):
+        out = search(*args)
+        found.append(out is not None)
         return out
 
-    reference._solver, reference._resolve = counted_solver, counted_resolve
+    sim._search_modes = counted  # type: ignore[method-assign]
+    return found
+
+
+@pytest.mark.parametrize("k", [None, 1, 5, 6])
+def test_unsettled_mode_iterations_agree(k, monkeypatch):
+    """Mode iterations that never settle (they cycle): the kernel hands the substep to the Python loop's search.
+
+    kiwi_tall (and two generated robots) under setpoints beyond their motors slide
+    and saturate; some substeps' iterations cycle. Both paths search the same
+    substeps, find a consistent mode set in each, and give the same floats.
+    """
+    spec = load_robot("kiwi_tall") if k is None else random_robots(11, 8)[k]
+    reference, compiled = _sim(spec, "reference", monkeypatch), _sim(spec, "numba", monkeypatch)
+    ref_found, found = _counted_searches(reference), _counted_searches(compiled)
     expected, _ = _drive(reference, 600, 4)
-    compiled, _ = _drive(_sim(spec, "numba", monkeypatch), 600, 4)
-    _assert_same_reports(compiled, expected)
-    assert per_call.count(_MAX_MODE_ITERS) > 50 and max(per_call) == _MAX_MODE_ITERS
+    got, _ = _drive(compiled, 600, 4)
+    _assert_same_reports(got, expected)
+    assert found == ref_found and len(found) > 5 and all(found)
 
 
 # ------------------------------------------------------------------ the envs, bit for bit

@@ -76,7 +76,8 @@ def test_a_reset_steps_as_a_rebuilt_world_off_centre(k):
 
 
 def test_a_reset_after_tipping_steps_as_a_rebuilt_world():
-    reports = _compare(load_robot("kiwi_tall"), SimConfig(arena_size=(5.0, 5.0)), (), episodes=60)
+    taller = dataclasses.replace(load_robot("kiwi_tall"), cog_height=0.4)  # its grip can tip it; kiwi_tall's cannot
+    reports = _compare(taller, SimConfig(arena_size=(5.0, 5.0)), (), episodes=60)
     assert sum(1 for report in reports if report[10]) > 20  # tipovers
 
 
