@@ -553,31 +553,14 @@ class SubstepKernels(FreeFlight):
         rng = range(n)
         peak = self._peak
         w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
-        if self._patches:
-            grip = self._grip()
-            mus_k = tuple(self._mu_k * g for g in grip)
-            mus_s = tuple(self._mu_s * g for g in grip)
-        else:
-            mus_k, mus_s = self._mus_nominal
-        tau_s, inv_w0 = self._line
-        lo, hi = [0.0] * n, [0.0] * n
-        for i in rng:
-            # Motor envelope at the substep's start speed (mechanics.torque_bounds, per wheel).
-            wi, pk = w[i], peak[i]
-            line = tau_s * (1.0 - abs(wi) * inv_w0)
-            if line > pk:
-                line = pk
-            if wi >= 0:
-                hi[i], lo[i] = line, -pk
-            else:
-                hi[i], lo[i] = pk, -line
+        bounds = self._mode_bounds()
+        lo, hi, mus_k, mus_s = bounds
         # Warm start: the last substep's modes (a sliding wheel keeps sliding unless its slip reverses).
         side = list(sat_side)
         code = [c if c >= 2 else (0 if sd == 0 else 1) for c, sd in zip(self._codes, side, strict=True)]
         Wr = self._Wrows
         P, N = [0.0] * n, [0.0] * n
         wfree, jeff, rhs = [0.0] * n, [0.0] * n, [0.0] * n
-        bounds = (lo, hi, mus_k, mus_s)
         out = (P, N, wfree, jeff, rhs)
         for _ in range(_MAX_MODE_ITERS):
             self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
@@ -653,6 +636,29 @@ class SubstepKernels(FreeFlight):
             if N[i] < 0.0:
                 tipped = True
         return P, N, tau, tipped
+
+    def _mode_bounds(self) -> tuple[list[float], list[float], tuple[float, ...], tuple[float, ...]]:
+        """The substep's (lo, hi, μ_k, μ_s) per wheel: the motor envelope at the wheel's speed, the grip under it."""
+        n, peak, w = self._n, self._peak, self._w
+        if self._patches:
+            grip = self._grip()
+            mus_k = tuple(self._mu_k * g for g in grip)
+            mus_s = tuple(self._mu_s * g for g in grip)
+        else:
+            mus_k, mus_s = self._mus_nominal
+        tau_s, inv_w0 = self._line
+        lo, hi = [0.0] * n, [0.0] * n
+        for i in range(n):
+            # Motor envelope at the substep's start speed (mechanics.torque_bounds, per wheel).
+            wi, pk = w[i], peak[i]
+            line = tau_s * (1.0 - abs(wi) * inv_w0)
+            if line > pk:
+                line = pk
+            if wi >= 0:
+                hi[i], lo[i] = line, -pk
+            else:
+                hi[i], lo[i] = pk, -line
+        return lo, hi, mus_k, mus_s
 
     def _mode_solve(
         self,
