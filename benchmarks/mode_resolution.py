@@ -109,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         c = watch.counts
         share = 100.0 * c["searches"] / max(c["resolutions"], 1)
         print(f"{args.robot} {shield}: {episodes} episodes, {successes} reached the goal")
-        print(f"  {c['resolutions']} substeps took the mode resolution; {c['searches']} ({share:.1f} %) did not "
+        print(f"  {c['resolutions']} substeps took the mode resolution; {c['searches']} ({share:.2f} %) did not "
               f"settle in {substeps._MAX_MODE_ITERS} solves, and the search found a consistent set in "
               f"{c['found']} of them")  # fmt: skip
         print(

@@ -13,9 +13,10 @@ N_i < 0 in a substep, MODEL.md's rule), and the lowest load of any substep.
 The shield does not model walls (the stop guard keeps the robot away from
 them), so this is the simulator's answer to a crash: at the impact the
 chassis stops within a substep, the wheels (coasting after the bumper stop)
-are braked by the floor, and that friction pushes the robot into the wall at
-floor level while the wall pushes back at CoG height (docs/simulator.md,
-"Pushing a wall can tip kiwi_tall"). A diagnosis, not a CI test.
+are braked by the floor, and that friction, bounded by the grip, pushes the
+robot into the wall at floor level while the wall pushes back at CoG height
+(docs/simulator.md, "A mode iteration that cycles ends on a consistent mode
+set"). A diagnosis, not a CI test.
 """
 
 from __future__ import annotations

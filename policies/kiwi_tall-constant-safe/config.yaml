@@ -38,4 +38,4 @@ run:
   seed: 1
   sb3_zip: model.zip
   weights: policy.safetensors
-  weights_sha256: 42e28f51d853447eed0efe7b5d7bf6b3d16b1a32d43e9f2d12e5cdc1af48ffef
+  weights_sha256: d1f4213719f8862289b2027f5c34ef7f6253206c0d502a356c2dd559b18745df

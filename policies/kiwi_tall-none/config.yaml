@@ -38,4 +38,4 @@ run:
   seed: 1
   sb3_zip: model.zip
   weights: policy.safetensors
-  weights_sha256: ed389eb8062ff2db357d43caee165714573b1bfe0ee156374f0da53cb26fbaa8
+  weights_sha256: bd42de12005438cb924cc8c95caec13f724f479c39556d7b2e6c6e5254459f51

@@ -38,4 +38,4 @@ run:
   seed: 1
   sb3_zip: model.zip
   weights: policy.safetensors
-  weights_sha256: bce2ff5853ec76d76d3bc297c409e1f3afe61656d2cff7cebacfe9ce822624b1
+  weights_sha256: 57890262496b29e7ae95d7c8aa829328d8783f0b0f8f26db078541be3cfe9713

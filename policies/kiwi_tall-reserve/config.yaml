@@ -38,4 +38,4 @@ run:
   seed: 1
   sb3_zip: model.zip
   weights: policy.safetensors
-  weights_sha256: 5e304c0a304ae7d84329fdc10ab0896af6cebb1bc672027613d5096a82facda8
+  weights_sha256: f97cf22ea8db12377d3a7a742d4abb77a5871bf35ad1ae00e8ede33960850c13

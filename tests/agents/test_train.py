@@ -174,19 +174,16 @@ def test_shipped_policy_reaches_the_goal(shield):
     r = evaluate_model(folder / "model.zip", episodes=20, seed=0)
     assert r["shield"] == shield and r["robot"] == "kiwi_tall"
     record = json.loads((folder / "safety_record.json").read_text())
-    if shield == "none":
-        # Without a shield PPO never learned to reach a goal on kiwi_tall: from rest, a command in a
-        # rear-wheel-driven direction tips the tall robot on the first step, and the policy learned to
-        # end episodes that way (docs/training.md). The shipped policy must be what its record says.
-        assert record["final_eval"]["success_rate"] == 0.0 and record["training"]["successes"] == 0
-        assert r["success_rate"] == 0.0 and r["tipovers"] == 20, r
-        return
     assert r["success_rate"] >= 0.9, r
     assert r["tipovers"] == 0, r
+    training = record["training"]
+    if shield == "none":
+        # Unshielded, PPO learns to reach the goal, with a sliding wheel on almost every step.
+        assert training["slip_steps"] >= 0.9 * training["timesteps"] and training["tipovers"] == 0
     if shield == "reserve":
-        # Every training tipover was a wall crash (the shield does not model walls; the stopping guard will).
-        assert record["training"]["tipovers"] == record["training"]["tipovers_on_collision"]
-        assert record["training"]["slip_steps"] <= 0.0005 * record["training"]["timesteps"]
+        # The shield's promise over training: no tipover, sliding wheels on at most 0.05 % of the steps.
+        assert training["tipovers"] == 0
+        assert training["slip_steps"] <= 0.0005 * training["timesteps"]
 
 
 def test_config_defaults_are_the_shipped_yaml():
