@@ -16,7 +16,9 @@ Coulomb friction resolved at velocity level every substep:
   sliding) slides with μ_k N_i dt against the slip and the rest are re-solved;
   a sliding wheel rolls again once kinetic friction would reverse its slip;
 * a motor whose PI torque leaves the envelope is held at the envelope (its
-  wheel then has its bare inertia J_w) and the rest are re-solved.
+  wheel then has its bare inertia J_w) and the rest are re-solved;
+* where that iteration cycles, a search finds the consistent mode set nearest
+  the last substep's (``SubstepKernels._search_modes``).
 
 Across the roller axis each wheel rolls freely, with a small viscous force.
 Normal loads come from MODEL.md's load-transfer equations with the chassis'

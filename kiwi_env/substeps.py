@@ -4,7 +4,8 @@
 integrates one control period in 2 ms substeps (see that module's docstring
 for the physics): ``_simulate3`` is the unrolled fast path for three wheels,
 ``_simulate`` the general one, ``_resolve`` settles the wheel modes of a
-substep that leaves the all-rolling fast path. They work on the plain floats
+substep that leaves the all-rolling fast path (``_search_modes`` where its
+iteration cycles). They work on the plain floats
 and tuples that ``Simulator._prepare`` precomputes (declared, with the cached
 mode solves and the grip lookup the kernels call, in
 :mod:`kiwi_env.substep_state`); the world itself (the pymunk space, contacts,
@@ -14,7 +15,7 @@ These Python loops are the specification. ``_advance`` runs a period through
 their compiled twins in :mod:`kiwi_env.substeps_numba` when numba is there
 (:func:`compiled_kernels`, ``KIWI_KERNELS``), bit for bit the same, and hands
 back to them what the twins leave out: the rest of a period once pymunk
-resolves a contact, and grip patches.
+resolves a contact or a substep needs the mode search, and grip patches.
 """
 
 from __future__ import annotations
