@@ -15,7 +15,7 @@ These Python loops are the specification. ``_advance`` runs a period through
 their compiled twins in :mod:`kiwi_env.substeps_numba` when numba is there
 (:func:`compiled_kernels`, ``KIWI_KERNELS``), bit for bit the same, and hands
 back to them what the twins leave out: the rest of a period once pymunk
-resolves a contact or a substep needs the mode search, and grip patches.
+resolves a contact, and grip patches.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import os
 import warnings
 from collections.abc import Sequence
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -37,8 +38,8 @@ from kiwi_env.flight import FreeFlight
 # times the cost of the raw call; the hot loop reads and writes the chassis state every substep.
 _cp = pymunk.cp
 _MAX_MODE_ITERS = 12
-#: The compiled period kernel's answers: its period is done; ``_SEARCH - k``: substep k's modes need the search.
-_OK, _SEARCH = -1, -2
+#: The compiled period kernel's answers: its period is done; ``_HANDOVER - k``: substep k needs the Python loop.
+_OK, _HANDOVER = -1, -2
 
 #: The environment variable that picks the kernels (shared with the shields' compiled kernels).
 KERNELS_ENV = "KIWI_KERNELS"
@@ -160,16 +161,17 @@ class SubstepKernels(FreeFlight):
     def _run_kernel(self, limit: int, rep: np.ndarray, flags: np.ndarray) -> int:
         """The kernel over ``limit`` substeps, adding the mode solves it asks for until it has them all.
 
-        Returns the substeps it ran: ``limit``, or fewer when a substep's mode
-        iteration did not settle (the kernel then runs the substeps before it, and
-        the Python loop takes that one to :meth:`_search_modes`).
+        Returns the substeps it ran: ``limit``, or fewer when a substep has no mode
+        set to end on (the search found none and the iteration's own modes have a
+        singular solve): the kernel then runs the substeps before it, and the
+        Python loop takes that one, where :meth:`SubstepState._solver` says why.
         """
         kern = self._kernels.period  # type: ignore[union-attr]
         while (key := kern(self._kf, self._ki, self._k_keys, self._k_tab, limit, self._unrolled, rep, flags)) >= 0:
             self._add_solve(int(key))
         if key == _OK:
             return limit
-        ran = _SEARCH - int(key)
+        ran = _HANDOVER - int(key)
         self._run_kernel(ran, rep, flags)
         return ran
 
@@ -177,7 +179,10 @@ class SubstepKernels(FreeFlight):
         """Put the mode combination ``key`` (Σ code_i 5^i) into the kernels' table, solved by :meth:`_solver`."""
         n = self._n
         codes = tuple((key // 5**i) % 5 for i in range(n))
-        inv = self._solver((codes, self._mus_nominal[0]))
+        try:
+            inv: Any = self._solver((codes, self._mus_nominal[0]))
+        except np.linalg.LinAlgError:
+            inv = np.full((n, n), np.nan)  # singular: the kernels skip it in the search, else hand over
         free = np.flatnonzero(self._k_keys < 0)
         if free.size <= 1:  # keep one -1 after the last entry: it ends the kernels' search
             size = len(self._k_keys)
@@ -545,10 +550,10 @@ class SubstepKernels(FreeFlight):
         within the substep, lift a wheel whose load is negative, move motors onto
         or off the envelope, and repeat until nothing changes. The iteration changes
         several wheels in a pass, so it can cycle between mode sets next to the
-        consistent one: after ``_MAX_MODE_ITERS`` solves without settling,
-        :meth:`_search_modes` finds the consistent set nearest the last substep's
-        (if none is within its reach, the substep ends on the modes the iteration
-        reached, solved). Returns (P, N, τ, tipped).
+        consistent one: after ``_MAX_MODE_ITERS`` solves without settling (or at a
+        singular solve), :meth:`_search_modes` finds the consistent set nearest the
+        last substep's (if it finds none, the substep ends on the modes the
+        iteration reached, solved). Returns (P, N, τ, tipped).
         """
         n, dt, r, kp, kidt, *_ = self._resolve_consts
         rng = range(n)
@@ -563,8 +568,12 @@ class SubstepKernels(FreeFlight):
         P, N = [0.0] * n, [0.0] * n
         wfree, jeff, rhs = [0.0] * n, [0.0] * n, [0.0] * n
         out = (P, N, wfree, jeff, rhs)
+        settled = False
         for _ in range(_MAX_MODE_ITERS):
-            self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
+            try:
+                self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
+            except np.linalg.LinAlgError:
+                break  # a singular impulse system (special parameters only): the search skips it
             changed = False
             worst, worst_i = 1.0, -1
             for i in rng:
@@ -607,11 +616,12 @@ class SubstepKernels(FreeFlight):
                 code[worst_i] = 4 if N[worst_i] <= 0.0 else (2 if P[worst_i] > 0 else 3)
                 changed = True
             if not changed:
+                settled = True
                 break
-        else:
+        if not settled:
             found = self._search_modes(sets, s, gx, gy, bounds, out)
             if found is None:
-                self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
+                self._mode_solve(code, side, sets, s, gx, gy, bounds, out)  # raises if these are singular
             else:
                 code, side = found
         tau = [0.0] * n

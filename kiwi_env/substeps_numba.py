@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from kiwi_env.substeps import _MAX_MODE_ITERS, _OK, _SEARCH
+from kiwi_env.substeps import _HANDOVER, _MAX_MODE_ITERS, _OK
 
 # Scalars at the head of kf (see pack_constants).
 C_N, C_NSUB, C_DT, C_INV_M, C_INV_I, C_R, C_JW, C_J_UNSAT = 0, 1, 2, 3, 4, 5, 6, 7
@@ -56,8 +56,8 @@ C_KP, C_KIDT, C_MU_S, C_MU_K, C_TAU_S, C_INV_W0, C_INV_JU, C_R_JU = 8, 9, 10, 11
 C_MUS_DT, C_INV_MDT, C_HALF_DT, C_INV_DT, C_HAS_G = 16, 17, 18, 19, 20
 N_SCALARS = 21
 OK = _OK  # a kernel's return value when the period is done
-#: ``resolve``'s when its iteration does not settle; ``period`` then returns ``SEARCH - k`` for substep k.
-SEARCH = _SEARCH
+#: ``resolve``'s when a mode solve is singular; ``period`` then returns ``HANDOVER - k`` for substep k.
+HANDOVER = _HANDOVER
 _INF = float("inf")
 # Scratch per wheel: the period kernel's (14 rows of n) and then resolve's (5 rows).
 _WORK_PERIOD, _WORK_ROWS = 14, 19
@@ -81,7 +81,7 @@ def offsets(n: int, nsub: int) -> tuple[int, int, int, int, int, int, int, int, 
 
 def sizes(n: int, nsub: int) -> tuple[int, int]:
     """Lengths of ``kf`` and ``ki`` for ``n`` wheels and ``nsub`` substeps."""
-    return offsets.py_func(n, nsub)[-1] + _WORK_ROWS * n, 5 * n + 3 + 2 * _MAX_MODE_ITERS
+    return offsets.py_func(n, nsub)[-1] + _WORK_ROWS * n, 11 * n + 3 + 2 * _MAX_MODE_ITERS
 
 
 def pack_constants(sim: Any, kf: np.ndarray) -> None:
@@ -177,6 +177,192 @@ def _repeats(ki: np.ndarray, n: int, t: int) -> bool:
 
 
 @njit(cache=True, nogil=True)
+def _resolve_offsets(n: int, nsub: int) -> tuple[int, ...]:
+    """Where :func:`resolve` and its helpers find things in ``kf``.
+
+    Aᵀ's x and y rows, Lᵀ's x and y rows, Nc, W, ω (the state, in the outputs),
+    the integrators, the peak torques; the period's P, N, τ, setpoints and
+    contact speeds; resolve's lo, hi, ω_free, J_eff and right-hand sides.
+    """
+    o_a, o_l, o_nc, _, o_w, _, o_in, o_out, _, o_work = offsets(n, nsub)
+    o = o_work + _WORK_PERIOD * n
+    return (
+        o_a, o_a + n, o_l, o_l + n, o_nc, o_w, o_out, o_out + n, o_in + 4 * n + 4,
+        o_work, o_work + n, o_work + 2 * n, o_work + 10 * n, o_work + 11 * n,
+        o, o + n, o + 2 * n, o + 3 * n, o + 4 * n,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _solve_modes(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, gx: float, gy: float) -> int:
+    """``SubstepKernels._mode_solve`` for the modes in ``ki``'s scratch: ω_free, J_eff, the right sides, P and N.
+
+    Returns the table slot of the modes' solve; -1 if that solve is singular (a
+    NaN entry: ``SubstepKernels._add_solve``), -2 - key if the table lacks it.
+    """
+    n = int(kf[C_N])
+    o_a, o_ay, o_l, o_ly, o_nc, _, o_om, o_integ, _, o_P, o_N, _, o_sets, o_s, o_lo, o_hi, o_wfree, o_jeff, o_rhs = (
+        _resolve_offsets(n, int(kf[C_NSUB]))
+    )
+    o_code, o_side = 3 * n + 1, 4 * n + 1
+    dt, r, kp, jw, j_unsat = kf[C_DT], kf[C_R], kf[C_KP], kf[C_JW], kf[C_J_UNSAT]
+    inv_mdt, inv_m, mu_k = kf[C_INV_MDT], kf[C_INV_M], kf[C_MU_K]
+    key = 0
+    mult = 1
+    for i in range(n):
+        c, sd = ki[o_code + i], ki[o_side + i]
+        wi = kf[o_om + i]
+        if sd == 0:
+            kf[o_wfree + i] = (jw * wi + dt * (kp * kf[o_sets + i] + kf[o_integ + i])) / j_unsat
+            kf[o_jeff + i] = j_unsat
+        else:
+            kf[o_wfree + i] = wi + (kf[o_hi + i] if sd > 0 else kf[o_lo + i]) * dt / jw
+            kf[o_jeff + i] = jw
+        if c <= 1:
+            kf[o_rhs + i] = r * kf[o_wfree + i] - kf[o_s + i]
+        elif c <= 3:
+            mu = mu_k if c == 2 else -mu_k
+            kf[o_rhs + i] = mu * (dt * kf[o_nc + i] + (kf[o_l + i] * gx + kf[o_ly + i] * gy) * inv_m)
+        else:
+            kf[o_rhs + i] = 0.0
+        key += c * mult
+        mult *= 5
+    slot = -1
+    for j in range(keys.shape[0]):
+        if keys[j] == key:
+            slot = j
+            break
+        if keys[j] < 0:
+            break
+    if slot < 0:
+        return -2 - key
+    if tab[slot, 0, 0] != tab[slot, 0, 0]:
+        return -1
+    fx, fy = gx, gy
+    for i in range(n):
+        p = _row_sum(tab, slot, i, kf, o_rhs, n)
+        kf[o_P + i] = p
+        fx += kf[o_a + i] * p
+        fy += kf[o_ay + i] * p
+    ax, ay = fx * inv_mdt, fy * inv_mdt
+    for i in range(n):
+        kf[o_N + i] = kf[o_nc + i] + kf[o_l + i] * ax + kf[o_ly + i] * ay
+    return slot
+
+
+@njit(cache=True, nogil=True)
+def _holds(kf: np.ndarray, ki: np.ndarray, i: int) -> bool:
+    """``SubstepKernels._mode_holds``: wheel ``i`` meets, in the last solve, what the iteration stops on."""
+    n = int(kf[C_N])
+    _, _, _, _, _, o_wm, _, o_integ, _, o_P, o_N, _, o_sets, o_s, o_lo, o_hi, o_wfree, o_jeff, _ = _resolve_offsets(
+        n, int(kf[C_NSUB])
+    )
+    dt, r, kp = kf[C_DT], kf[C_R], kf[C_KP]
+    c, sd = ki[3 * n + 1 + i], ki[4 * n + 1 + i]
+    p, Ni = kf[o_P + i], kf[o_N + i]
+    wn = kf[o_wfree + i] - r * p / kf[o_jeff + i]
+    if c <= 1:
+        if abs(p) > (kf[C_MU_K] if ki[2 * n + i] != 0 else kf[C_MU_S]) * Ni * dt:
+            return False
+    elif c <= 3:
+        if Ni < 0.0:
+            return False
+        slip = r * wn - kf[o_s + i] - _sum(0.0, kf, o_wm + n * i, kf, o_P, n)
+        if (slip < 0.0) if c == 2 else (slip > 0.0):
+            return False
+    elif Ni > 0.0:
+        return False
+    want = kp * (kf[o_sets + i] - wn) + kf[o_integ + i]
+    if sd == 0:
+        return not (want > kf[o_hi + i] or want < kf[o_lo + i])
+    return not ((want <= kf[o_hi + i]) if sd > 0 else (want >= kf[o_lo + i]))
+
+
+@njit(cache=True, nogil=True)
+def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, gx: float, gy: float) -> int:
+    """``SubstepKernels._search_modes``, the same sets in the same order.
+
+    Returns 1 when a consistent set is found (its modes in ``ki``'s scratch,
+    its solve in ``kf``'s), 0 when none is, or -2 - key for a solve the table
+    lacks. Its own scratch in ``ki`` (after the iteration's history): the last
+    substep's contacts, the candidate's contacts, the chosen wheels, their digits.
+    """
+    n = int(kf[C_N])
+    o_code, o_side = 3 * n + 1, 4 * n + 1
+    o_start = 5 * n + 3 + 2 * _MAX_MODE_ITERS  # after the iteration's mode history
+    o_cont, o_comb, o_dig = o_start + n, o_start + 2 * n, o_start + 3 * n
+    _, _, _, _, _, _, _, o_integ, _, o_P, _, _, o_sets, _, o_lo, o_hi, o_wfree, o_jeff, _ = _resolve_offsets(
+        n, int(kf[C_NSUB])
+    )
+    r, kp = kf[C_R], kf[C_KP]
+    for i in range(n):
+        c = ki[n + i]
+        ki[o_start + i] = 0 if c <= 1 else c - 1
+    for d in range(n + 1):
+        for j in range(d):
+            ki[o_comb + j] = j
+        while True:  # the d-wheel combinations, lexicographic
+            for j in range(d):
+                ki[o_dig + j] = 0
+            while True:  # each chosen wheel's other contacts, the last wheel fastest
+                for i in range(n):
+                    ki[o_cont + i] = ki[o_start + i]
+                for j in range(d):
+                    i, dg = ki[o_comb + j], ki[o_dig + j]
+                    ki[o_cont + i] = dg if dg < ki[o_start + i] else dg + 1
+                for i in range(n):
+                    ki[o_side + i] = ki[i]
+                for _ in range(_MAX_MODE_ITERS):
+                    for i in range(n):
+                        m = ki[o_cont + i]
+                        ki[o_code + i] = (0 if ki[o_side + i] == 0 else 1) if m == 0 else m + 1
+                    slot = _solve_modes(kf, ki, keys, tab, gx, gy)
+                    if slot < -1:
+                        return slot
+                    if slot == -1:
+                        break  # a singular impulse system: this contact set has no single solve
+                    held = True
+                    for i in range(n):
+                        if not _holds(kf, ki, i):
+                            held = False
+                            break
+                    if held:
+                        return 1
+                    moved = False
+                    for i in range(n):
+                        want = kp * (kf[o_sets + i] - (kf[o_wfree + i] - r * kf[o_P + i] / kf[o_jeff + i]))
+                        want += kf[o_integ + i]
+                        sd = ki[o_side + i]
+                        if sd == 0:
+                            if want > kf[o_hi + i] or want < kf[o_lo + i]:
+                                ki[o_side + i] = 1 if want > kf[o_hi + i] else -1
+                                moved = True
+                        elif (want <= kf[o_hi + i]) if sd > 0 else (want >= kf[o_lo + i]):
+                            ki[o_side + i] = 0
+                            moved = True
+                    if not moved:
+                        break  # the motors hold: the contacts are what fails
+                j = d - 1
+                while j >= 0:
+                    ki[o_dig + j] += 1
+                    if ki[o_dig + j] < 3:
+                        break
+                    ki[o_dig + j] = 0
+                    j -= 1
+                if j < 0:
+                    break
+            j = d - 1
+            while j >= 0 and ki[o_comb + j] == n - d + j:
+                j -= 1
+            if j < 0:
+                break
+            ki[o_comb + j] += 1
+            for k in range(j + 1, d):
+                ki[o_comb + k] = ki[o_comb + k - 1] + 1
+    return 0
+
+
+@njit(cache=True, nogil=True)
 def resolve(
     kf: np.ndarray,
     ki: np.ndarray,
@@ -186,28 +372,25 @@ def resolve(
     gx: float,
     gy: float,
 ) -> tuple[bool, int]:
-    """``SubstepKernels._resolve``: one substep's wheel modes by active-set iteration.
+    """``SubstepKernels._resolve``: one substep's wheel modes by active-set iteration, then the search if it cycles.
 
     Reads the substep's ramped setpoints and contact speeds from the period's
     scratch, updates the wheel state (ω, the integrators, the saturation sides,
     the modes, the slid flags; ``flags``) and writes P, N and τ there; returns
     (tipped, missing): ``missing`` is the key of a mode combination the table
-    lacks, or :data:`SEARCH` when the iteration does not settle (the wheel state
-    is then left as it was), or -1. Every array is read
-    and written by index: a slice is a view with two atomic reference counts,
-    which cost more than the arithmetic here.
+    lacks (the wheel state is then left as it was), :data:`HANDOVER` when the
+    search found no set and the iteration's own modes are singular (the Python
+    loop then meets the same error), or -1. Every array
+    is read and written by index: a slice is a view with two atomic reference
+    counts, which cost more than the arithmetic here.
     """
     n = int(kf[C_N])
-    o_a, o_l, o_nc, _, o_w, _, o_in, o_out, _, o_work = offsets(n, int(kf[C_NSUB]))
-    o_ay, o_ly = o_a + n, o_l + n
-    o_P, o_N, o_tau = o_work, o_work + n, o_work + 2 * n
-    o_sets, o_s, o_peak = o_work + 10 * n, o_work + 11 * n, o_in + 4 * n + 4
-    o_integ = o_out + n
-    o = o_work + _WORK_PERIOD * n
-    o_lo, o_hi, o_wfree, o_jeff, o_rhs = o, o + n, o + 2 * n, o + 3 * n, o + 4 * n
-    o_code, o_side, o_hc, o_hs = 3 * n + 1, 4 * n + 1, 5 * n + 1, 5 * n + 2 + _MAX_MODE_ITERS
+    _, _, _, _, _, o_w, o_out, o_integ, o_peak, o_P, o_N, o_tau, o_sets, o_s, o_lo, o_hi, o_wfree, o_jeff, _ = (
+        _resolve_offsets(n, int(kf[C_NSUB]))
+    )
+    o_code, o_side, o_hc = 3 * n + 1, 4 * n + 1, 5 * n + 1
+    o_hs = 5 * n + 2 + _MAX_MODE_ITERS
     dt, r, kp, kidt = kf[C_DT], kf[C_R], kf[C_KP], kf[C_KIDT]
-    jw, j_unsat, inv_mdt, inv_m = kf[C_JW], kf[C_J_UNSAT], kf[C_INV_MDT], kf[C_INV_M]
     mu_k, mu_s, tau_s, inv_w0 = kf[C_MU_K], kf[C_MU_S], kf[C_TAU_S], kf[C_INV_W0]
     for i in range(n):
         wi, pk = kf[o_out + i], kf[o_peak + i]
@@ -222,52 +405,20 @@ def resolve(
         c = ki[n + i]
         ki[o_code + i] = c if c >= 2 else (0 if ki[o_side + i] == 0 else 1)
     ki[o_hs] = _mode_key(ki, o_side, n, 3)
+    ki[o_hc] = _mode_key(ki, o_code, n, 5)
     t = 0
+    settled = False
     while t < _MAX_MODE_ITERS:
         t += 1
-        key = 0
-        mult = 1
-        for i in range(n):
-            c, sd = ki[o_code + i], ki[o_side + i]
-            wi = kf[o_out + i]
-            if sd == 0:
-                kf[o_wfree + i] = (jw * wi + dt * (kp * kf[o_sets + i] + kf[o_integ + i])) / j_unsat
-                kf[o_jeff + i] = j_unsat
-            else:
-                kf[o_wfree + i] = wi + (kf[o_hi + i] if sd > 0 else kf[o_lo + i]) * dt / jw
-                kf[o_jeff + i] = jw
-            if c <= 1:
-                kf[o_rhs + i] = r * kf[o_wfree + i] - kf[o_s + i]
-            elif c <= 3:
-                mu = mu_k if c == 2 else -mu_k
-                kf[o_rhs + i] = mu * (dt * kf[o_nc + i] + (kf[o_l + i] * gx + kf[o_ly + i] * gy) * inv_m)
-            else:
-                kf[o_rhs + i] = 0.0
-            key += c * mult
-            mult *= 5
-        slot = -1
-        for j in range(keys.shape[0]):
-            if keys[j] == key:
-                slot = j
-                break
-            if keys[j] < 0:
-                break
-        if slot < 0:
-            return False, key
-        if t == 1:
-            ki[o_hc] = key
-        fx, fy = gx, gy
-        for i in range(n):
-            p = _row_sum(tab, slot, i, kf, o_rhs, n)
-            kf[o_P + i] = p
-            fx += kf[o_a + i] * p
-            fy += kf[o_ay + i] * p
-        ax, ay = fx * inv_mdt, fy * inv_mdt
+        slot = _solve_modes(kf, ki, keys, tab, gx, gy)
+        if slot < -1:
+            return False, -2 - slot
+        if slot == -1:
+            break  # a singular impulse system (special parameters only): the search skips it
         changed = False
         worst, worst_i = 1.0, -1
         for i in range(n):
-            Ni = kf[o_nc + i] + kf[o_l + i] * ax + kf[o_ly + i] * ay
-            kf[o_N + i] = Ni
+            Ni = kf[o_N + i]
             p = kf[o_P + i]
             c = ki[o_code + i]
             if c <= 1:
@@ -308,9 +459,25 @@ def resolve(
             ki[o_code + worst_i] = 4 if kf[o_N + worst_i] <= 0.0 else (2 if kf[o_P + worst_i] > 0 else 3)
             changed = True
         if not changed:
+            settled = True
             break
-        if t == _MAX_MODE_ITERS or _repeats(ki, n, t):
-            return False, SEARCH  # not settled: the Python loop searches (SubstepKernels._search_modes)
+        if t < _MAX_MODE_ITERS and _repeats(ki, n, t):
+            break  # a cycle: it would run to the cap without settling
+    if not settled:
+        o_keep = 9 * n + 3 + 2 * _MAX_MODE_ITERS  # after the search's scratch
+        for i in range(n):  # the modes the iteration reached, for when the search finds nothing
+            ki[o_keep + i], ki[o_keep + n + i] = ki[o_code + i], ki[o_side + i]
+        found = _search(kf, ki, keys, tab, gx, gy)
+        if found < 0:
+            return False, -2 - found
+        if found == 0:
+            for i in range(n):
+                ki[o_code + i], ki[o_side + i] = ki[o_keep + i], ki[o_keep + n + i]
+            slot = _solve_modes(kf, ki, keys, tab, gx, gy)
+            if slot < -1:
+                return False, -2 - slot
+            if slot == -1:
+                return False, HANDOVER
     tipped = False
     for i in range(n):
         wn = kf[o_wfree + i] - r * kf[o_P + i] / kf[o_jeff + i]
@@ -352,8 +519,8 @@ def period(
     wheels), else ``_simulate``'s: they differ in how a few sums associate, in a
     division by dt against a product with 1/dt, and in how a NaN falls through
     the fast path's checks. A key returned is a mode combination missing from the
-    table; ``SEARCH - k`` says that substep k's modes need the search of the Python
-    loop (the substeps before it settled: running them, ``limit`` = k, returns OK).
+    table; ``HANDOVER - k`` says that substep k needs the Python loop, for a
+    singular mode solve (running the substeps before it, ``limit`` = k, returns OK).
     Arrays are read and written by index, as in :func:`resolve`.
     """
     n = int(kf[C_N])
@@ -460,8 +627,8 @@ def period(
             tip, missing = resolve(kf, ki, keys, tab, flags, gx, gy)
             if missing >= 0:
                 return missing
-            if missing == SEARCH:
-                return SEARCH - k
+            if missing == HANDOVER:
+                return HANDOVER - k
             tipped = tipped or tip
             o_v = o_P
         for i in range(n):

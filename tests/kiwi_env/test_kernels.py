@@ -103,7 +103,7 @@ def test_presets_bit_identical(name, model_matching, monkeypatch):
     config = dataclasses.replace(ARENA, model_matching=model_matching, bumper_stop=not model_matching)
     counts = _compare(load_robot(name), 1500, 7, monkeypatch, config, faults=True)
     assert counts["slid"] > 100 and counts["saturated"] > 100
-    assert counts["collided"] > 0 and counts["resumed"] > 5  # contacts and mode searches handed periods to Python
+    assert counts["collided"] > 0 and counts["resumed"] > 0  # contacts handed the period back to Python
     assert counts["tipped"] > 0 or name != "kiwi_tall"
 
 
@@ -194,19 +194,48 @@ def _counted_searches(sim: Simulator) -> list[bool]:
 
 @pytest.mark.parametrize("k", [None, 1, 5, 6])
 def test_unsettled_mode_iterations_agree(k, monkeypatch):
-    """Mode iterations that never settle (they cycle): the kernel hands the substep to the Python loop's search.
+    """Mode iterations that never settle (they cycle): the kernel's search gives the Python search's floats.
 
-    kiwi_tall (and two generated robots) under setpoints beyond their motors slide
-    and saturate; some substeps' iterations cycle. Both paths search the same
-    substeps, find a consistent mode set in each, and give the same floats.
+    kiwi_tall (and three generated robots, 4 to 6 wheels) under setpoints beyond
+    their motors slide and saturate; some substeps' iterations cycle. The
+    reference searches them (counted: each finds a consistent mode set), the
+    compiled kernel runs its twin of the search, and every report is the same.
     """
     spec = load_robot("kiwi_tall") if k is None else random_robots(11, 8)[k]
     reference, compiled = _sim(spec, "reference", monkeypatch), _sim(spec, "numba", monkeypatch)
-    ref_found, found = _counted_searches(reference), _counted_searches(compiled)
+    found = _counted_searches(reference)
     expected, _ = _drive(reference, 600, 4)
     got, _ = _drive(compiled, 600, 4)
     _assert_same_reports(got, expected)
-    assert found == ref_found and len(found) > 5 and all(found)
+    assert len(found) > 5 and all(found)
+
+
+def test_singular_mode_solves_are_skipped_alike(monkeypatch):
+    """A mode combination whose impulse system is singular: both searches skip it, the same floats follow.
+
+    Such systems are exactly singular only for special parameters; here every
+    combination with two wheels lifted is made singular (its solver raises, as
+    ``np.linalg.inv`` does), and the cycling substeps' searches meet them.
+    """
+    spec = load_robot("kiwi_tall")
+    runs = []
+    for kernels in ("reference", "numba"):
+        sim = _sim(spec, kernels, monkeypatch)
+        sim._solves = {}  # not the shared cache: the made-up singular rows must not leak
+        solver, met = sim._solver, []
+
+        def singular(key, solver=solver, met=met):
+            if list(key[0]).count(4) >= 2:
+                met.append(key)
+                raise np.linalg.LinAlgError("singular matrix")
+            return solver(key)
+
+        sim._solver = singular  # type: ignore[method-assign]
+        sim._setup_kernels()  # the compiled table again, without the shared cache's entries
+        runs.append((_drive(sim, 300, 4)[0], met))
+    (expected, ref_met), (got, met) = runs
+    _assert_same_reports(got, expected)
+    assert ref_met and met  # both met singular systems (the reference each time, the kernel's table once each)
 
 
 # ------------------------------------------------------------------ the envs, bit for bit
