@@ -599,15 +599,7 @@ class SubstepKernels(FreeFlight):
                 elif Ni > 0.0:
                     code[i] = 0 if side[i] == 0 else 1  # back on the ground
                     changed = True
-                # The motor: the torque the PI asks for at the new wheel speed.
-                want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + integ[i]
-                sd = side[i]
-                if sd == 0:
-                    if want > hi[i] or want < lo[i]:
-                        side[i] = 1 if want > hi[i] else -1
-                        changed = True
-                elif (want <= hi[i]) if sd > 0 else (want >= lo[i]):
-                    side[i] = 0
+                if self._move_motor(i, side, sets, bounds, out):
                     changed = True
                 if code[i] <= 1:
                     code[i] = 0 if side[i] == 0 else 1
@@ -733,10 +725,7 @@ class SubstepKernels(FreeFlight):
         (at most ``_MAX_MODE_ITERS`` solves). The first consistent set is taken:
         nearest first keeps the modes continuous where more than one is consistent.
         """
-        n, _, r, kp, *_ = self._resolve_consts
-        lo, hi, _, _ = bounds
-        P, _, wfree, jeff, _ = out
-        integ = self._integ
+        n = self._n
         start = [0 if c <= 1 else c - 1 for c in self._codes]
         code = [0] * n
         for d in range(n + 1):
@@ -757,18 +746,29 @@ class SubstepKernels(FreeFlight):
                             return code, side
                         moved = False
                         for i in range(n):
-                            want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + integ[i]
-                            sd = side[i]
-                            if sd == 0:
-                                if want > hi[i] or want < lo[i]:
-                                    side[i] = 1 if want > hi[i] else -1
-                                    moved = True
-                            elif (want <= hi[i]) if sd > 0 else (want >= lo[i]):
-                                side[i] = 0
+                            if self._move_motor(i, side, sets, bounds, out):
                                 moved = True
                         if not moved:
                             break  # the motors hold: the contacts are what fails
         return None
+
+    def _move_motor(
+        self, i: int, side: list[int], sets: list[float], bounds: tuple, out: tuple[list[float], ...]
+    ) -> bool:
+        """Move motor ``i`` onto or off its envelope by the torque its PI asks for in the solve ``out``; moved?"""
+        _, _, r, kp, *_ = self._resolve_consts
+        lo, hi, _, _ = bounds
+        P, _, wfree, jeff, _ = out
+        want = kp * (sets[i] - (wfree[i] - r * P[i] / jeff[i])) + self._integ[i]
+        sd = side[i]
+        if sd == 0:
+            if want > hi[i] or want < lo[i]:
+                side[i] = 1 if want > hi[i] else -1
+                return True
+        elif (want <= hi[i]) if sd > 0 else (want >= lo[i]):
+            side[i] = 0
+            return True
+        return False
 
     def _mode_holds(
         self,

@@ -279,6 +279,26 @@ def _holds(kf: np.ndarray, ki: np.ndarray, i: int) -> bool:
 
 
 @njit(cache=True, nogil=True)
+def _move_motor(kf: np.ndarray, ki: np.ndarray, i: int) -> bool:
+    """``SubstepKernels._move_motor``: motor ``i`` onto or off its envelope by its PI torque in the last solve."""
+    n = int(kf[C_N])
+    _, _, _, _, _, _, _, o_integ, _, o_P, _, _, o_sets, _, o_lo, o_hi, o_wfree, o_jeff, _ = _resolve_offsets(
+        n, int(kf[C_NSUB])
+    )
+    o_side = 4 * n + 1
+    want = kf[C_KP] * (kf[o_sets + i] - (kf[o_wfree + i] - kf[C_R] * kf[o_P + i] / kf[o_jeff + i])) + kf[o_integ + i]
+    sd = ki[o_side + i]
+    if sd == 0:
+        if want > kf[o_hi + i] or want < kf[o_lo + i]:
+            ki[o_side + i] = 1 if want > kf[o_hi + i] else -1
+            return True
+    elif (want <= kf[o_hi + i]) if sd > 0 else (want >= kf[o_lo + i]):
+        ki[o_side + i] = 0
+        return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, gx: float, gy: float) -> int:
     """``SubstepKernels._search_modes``, the same sets in the same order.
 
@@ -291,10 +311,6 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
     o_code, o_side = 3 * n + 1, 4 * n + 1
     o_start = 5 * n + 3 + 2 * _MAX_MODE_ITERS  # after the iteration's mode history
     o_cont, o_comb, o_dig = o_start + n, o_start + 2 * n, o_start + 3 * n
-    _, _, _, _, _, _, _, o_integ, _, o_P, _, _, o_sets, _, o_lo, o_hi, o_wfree, o_jeff, _ = _resolve_offsets(
-        n, int(kf[C_NSUB])
-    )
-    r, kp = kf[C_R], kf[C_KP]
     for i in range(n):
         c = ki[n + i]
         ki[o_start + i] = 0 if c <= 1 else c - 1
@@ -330,15 +346,7 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
                         return 1
                     moved = False
                     for i in range(n):
-                        want = kp * (kf[o_sets + i] - (kf[o_wfree + i] - r * kf[o_P + i] / kf[o_jeff + i]))
-                        want += kf[o_integ + i]
-                        sd = ki[o_side + i]
-                        if sd == 0:
-                            if want > kf[o_hi + i] or want < kf[o_lo + i]:
-                                ki[o_side + i] = 1 if want > kf[o_hi + i] else -1
-                                moved = True
-                        elif (want <= kf[o_hi + i]) if sd > 0 else (want >= kf[o_lo + i]):
-                            ki[o_side + i] = 0
+                        if _move_motor(kf, ki, i):
                             moved = True
                     if not moved:
                         break  # the motors hold: the contacts are what fails
@@ -444,14 +452,7 @@ def resolve(
             elif Ni > 0.0:
                 ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
                 changed = True
-            want = kp * (kf[o_sets + i] - (kf[o_wfree + i] - r * p / kf[o_jeff + i])) + kf[o_integ + i]
-            sd = ki[o_side + i]
-            if sd == 0:
-                if want > kf[o_hi + i] or want < kf[o_lo + i]:
-                    ki[o_side + i] = 1 if want > kf[o_hi + i] else -1
-                    changed = True
-            elif (want <= kf[o_hi + i]) if sd > 0 else (want >= kf[o_lo + i]):
-                ki[o_side + i] = 0
+            if _move_motor(kf, ki, i):
                 changed = True
             if ki[o_code + i] <= 1:
                 ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
