@@ -121,7 +121,7 @@ def test_the_search_starts_from_the_last_substeps_modes(monkeypatch):
 
 
 def test_kiwi_tall_cannot_tip_on_its_grip_a_taller_robot_can():
-    """kiwi_tall: μ_s cos 30° g = 0.520 g of traction away from a wheel, 0.521 g to tip; at 0.4 m CoG, 0.31 g.
+    """kiwi_tall: μ_s cos 30° g = 0.520 g of traction toward a wheel, 0.521 g to tip; at 0.4 m CoG, 0.31 g.
 
     Driven hard in open space (no wall to push), kiwi_tall never tips; with its
     CoG raised to 0.4 m it does. Before the search, a cycling iteration's last
