@@ -38,8 +38,9 @@ from kiwi_env.flight import FreeFlight
 # times the cost of the raw call; the hot loop reads and writes the chassis state every substep.
 _cp = pymunk.cp
 _MAX_MODE_ITERS = 12
-#: The compiled period kernel's answers: its period is done; ``_HANDOVER - k``: substep k needs the Python loop.
-_OK, _HANDOVER = -1, -2
+#: The compiled period kernel's answers besides a missing mode solve's key: the period is done; a substep had no
+#: mode set to end on (the search found none and the iteration's own modes have a singular solve).
+_OK, _SINGULAR = -1, -2
 
 #: The environment variable that picks the kernels (shared with the shields' compiled kernels).
 KERNELS_ENV = "KIWI_KERNELS"
@@ -143,14 +144,13 @@ class SubstepKernels(FreeFlight):
         ]
         rep = np.empty(15 + 5 * n)
         flags = np.empty((2, n), dtype=bool)
-        ran = self._run_kernel(nsub, rep, flags)
-        if ran == nsub and self._can_fly and self._fly(self._k_vel, nsub, a0):
+        self._run_kernel(nsub, rep, flags)
+        if self._can_fly and self._fly(self._k_vel, nsub, a0):
             return rep, flags, self._commit(kf[o_out : self._k_vel].tolist(), ki[: 3 * n + 1].tolist())
         f = kf[o_out : self._k_end].tolist()
-        done = self._replay(f[2 * n + 4 : 2 * n + 4 + 3 * ran])
+        done = self._replay(f[2 * n + 4 :])
         if done < nsub:
-            if done < ran:
-                self._run_kernel(done, rep, flags)
+            self._run_kernel(done, rep, flags)
             self._commit(kf[o_out : self._k_end].tolist(), ki[: 3 * n + 1].tolist())
             carry = (flags[0].tolist(), flags[1].tolist(), rep[9 + 4 * n : 9 + 5 * n].tolist(), bool(ki[3 * n]))
             loop = self._simulate3 if self._unrolled else self._simulate
@@ -158,22 +158,19 @@ class SubstepKernels(FreeFlight):
         tipped = self._commit(f, ki[: 3 * n + 1].tolist())
         return rep, flags, tipped
 
-    def _run_kernel(self, limit: int, rep: np.ndarray, flags: np.ndarray) -> int:
+    def _run_kernel(self, limit: int, rep: np.ndarray, flags: np.ndarray) -> None:
         """The kernel over ``limit`` substeps, adding the mode solves it asks for until it has them all.
 
-        Returns the substeps it ran: ``limit``, or fewer when a substep has no mode
-        set to end on (the search found none and the iteration's own modes have a
-        singular solve): the kernel then runs the substeps before it, and the
-        Python loop takes that one, where :meth:`SubstepState._solver` says why.
+        Raises:
+            numpy.linalg.LinAlgError: a substep had no mode set to end on (the search
+                found none and the iteration's own modes have a singular solve), where
+                the Python loop raises it too.
         """
         kern = self._kernels.period  # type: ignore[union-attr]
         while (key := kern(self._kf, self._ki, self._k_keys, self._k_tab, limit, self._unrolled, rep, flags)) >= 0:
             self._add_solve(int(key))
-        if key == _OK:
-            return limit
-        ran = _HANDOVER - int(key)
-        self._run_kernel(ran, rep, flags)
-        return ran
+        if key == _SINGULAR:
+            raise np.linalg.LinAlgError("Singular matrix (no wheel-mode set holds, and the iteration's is singular)")
 
     def _add_solve(self, key: int) -> None:
         """Put the mode combination ``key`` (Σ code_i 5^i) into the kernels' table, solved by :meth:`_solver`."""
@@ -182,7 +179,7 @@ class SubstepKernels(FreeFlight):
         try:
             inv: Any = self._solver((codes, self._mus_nominal[0]))
         except np.linalg.LinAlgError:
-            inv = np.full((n, n), np.nan)  # singular: the kernels skip it in the search, else hand over
+            inv = np.full((n, n), np.nan)  # singular: the kernels' iteration and search skip it
         free = np.flatnonzero(self._k_keys < 0)
         if free.size <= 1:  # keep one -1 after the last entry: it ends the kernels' search
             size = len(self._k_keys)
@@ -555,16 +552,15 @@ class SubstepKernels(FreeFlight):
         last substep's (if it finds none, the substep ends on the modes the
         iteration reached, solved). Returns (P, N, τ, tipped).
         """
-        n, dt, r, kp, kidt, *_ = self._resolve_consts
+        n, _, r, kp, kidt, *_ = self._resolve_consts
         rng = range(n)
         peak = self._peak
         w, integ, sat_side, was = self._w, self._integ, self._sat_side, self._was_sliding
         bounds = self._mode_bounds()
-        lo, hi, mus_k, mus_s = bounds
+        lo, hi, _, _ = bounds
         # Warm start: the last substep's modes (a sliding wheel keeps sliding unless its slip reverses).
         side = list(sat_side)
         code = [c if c >= 2 else (0 if sd == 0 else 1) for c, sd in zip(self._codes, side, strict=True)]
-        Wr = self._Wrows
         P, N = [0.0] * n, [0.0] * n
         wfree, jeff, rhs = [0.0] * n, [0.0] * n, [0.0] * n
         out = (P, N, wfree, jeff, rhs)
@@ -575,29 +571,15 @@ class SubstepKernels(FreeFlight):
             except np.linalg.LinAlgError:
                 break  # a singular impulse system (special parameters only): the search skips it
             changed = False
-            worst, worst_i = 1.0, -1
+            worst, worst_i, worst_code = 1.0, -1, 0
             for i in rng:
-                Ni = N[i]
                 c = code[i]
+                nxt, ratio = self._contact_move(i, code, side, s, bounds, out)
                 if c <= 1:
-                    # Still sliding from the last substep: kinetic friction must stop it.
-                    cap = (mus_k[i] if was[i] else mus_s[i]) * Ni * dt
-                    if abs(P[i]) > cap:
-                        ratio = abs(P[i]) / cap if cap > 0.0 else math.inf
-                        if ratio > worst or worst_i < 0:
-                            worst, worst_i = ratio, i
-                elif c <= 3:
-                    if Ni < 0.0:
-                        code[i] = 4  # the wheel lifts: no traction
-                        changed = True
-                    else:
-                        # Kinetic friction would stop the slip within this substep: try rolling.
-                        slip = r * (wfree[i] - r * P[i] / jeff[i]) - s[i] - sum(map(operator.mul, Wr[i], P))
-                        if (slip < 0.0) if c == 2 else (slip > 0.0):
-                            code[i] = 0 if side[i] == 0 else 1
-                            changed = True
-                elif Ni > 0.0:
-                    code[i] = 0 if side[i] == 0 else 1  # back on the ground
+                    if nxt != c and (ratio > worst or worst_i < 0):
+                        worst, worst_i, worst_code = ratio, i, nxt
+                elif nxt != c:
+                    code[i] = nxt
                     changed = True
                 if self._move_motor(i, side, sets, bounds, out):
                     changed = True
@@ -605,7 +587,7 @@ class SubstepKernels(FreeFlight):
                     code[i] = 0 if side[i] == 0 else 1
             if worst_i >= 0:
                 # Slide the most overloaded wheel, against the slip (the others may then hold).
-                code[worst_i] = 4 if N[worst_i] <= 0.0 else (2 if P[worst_i] > 0 else 3)
+                code[worst_i] = worst_code
                 changed = True
             if not changed:
                 settled = True
@@ -716,9 +698,10 @@ class SubstepKernels(FreeFlight):
     ) -> tuple[list[int], list[int]] | None:
         """A consistent mode set, the nearest the last substep's in the wheels' contacts, or None; its solve in ``out``.
 
-        Consistent: every condition the iteration of :meth:`_resolve` stops on holds
-        (:meth:`_mode_holds`). The contact sets (each wheel rolling, sliding either way
-        or lifted) are tried in order of how many wheels' contacts differ from the last
+        Consistent: no wheel's contact (:meth:`_contact_move`) and no motor
+        (:meth:`_move_motor`) would move, what the iteration of :meth:`_resolve`
+        stops on. The contact sets (each wheel rolling, sliding either way or
+        lifted) are tried in order of how many wheels' contacts differ from the last
         substep's, then wheel by wheel and contact by contact in a fixed order: all
         4ⁿ of them. For each, the motor sides start from the last substep's and move
         onto or off the envelope as the iteration moves them, until they stop moving
@@ -742,13 +725,14 @@ class SubstepKernels(FreeFlight):
                             self._mode_solve(code, side, sets, s, gx, gy, bounds, out)
                         except np.linalg.LinAlgError:
                             break  # a singular impulse system: this contact set has no single solve
-                        if all(self._mode_holds(i, code, side, sets, s, bounds, out) for i in range(n)):
-                            return code, side
+                        held = all(self._contact_move(i, code, side, s, bounds, out)[0] == code[i] for i in range(n))
                         moved = False
                         for i in range(n):
                             if self._move_motor(i, side, sets, bounds, out):
                                 moved = True
                         if not moved:
+                            if held:
+                                return code, side
                             break  # the motors hold: the contacts are what fails
         return None
 
@@ -770,6 +754,37 @@ class SubstepKernels(FreeFlight):
             return True
         return False
 
+    def _contact_move(
+        self, i: int, code: list[int], side: list[int], s: list[float], bounds: tuple, out: tuple[list[float], ...]
+    ) -> tuple[int, float]:
+        """Where the iteration moves wheel ``i``'s contact, from the solve ``out``: (its code next, how overloaded).
+
+        A rolling wheel past its friction (μ_k N dt after a slide, else μ_s N dt)
+        slides against its impulse, or lifts at N ≤ 0; the second value is |P| over
+        that cap (inf for a cap ≤ 0), and the iteration moves only the most overloaded
+        rolling wheel a pass. A sliding wheel lifts at N < 0 and rolls again when
+        kinetic friction would reverse its slip within the substep; a lifted wheel
+        lands at N > 0. A contact that holds returns (``code[i]``, 0.0).
+        """
+        _, dt, r, *_ = self._resolve_consts
+        _, _, mus_k, mus_s = bounds
+        P, N, wfree, jeff, _ = out
+        c, Ni = code[i], N[i]
+        if c <= 1:
+            # Still sliding from the last substep: kinetic friction must stop it.
+            cap = (mus_k[i] if self._was_sliding[i] else mus_s[i]) * Ni * dt
+            if abs(P[i]) > cap:
+                return (4 if Ni <= 0.0 else (2 if P[i] > 0 else 3)), (abs(P[i]) / cap if cap > 0.0 else math.inf)
+        elif c <= 3:
+            if Ni < 0.0:
+                return 4, 0.0  # the wheel lifts: no traction
+            slip = r * (wfree[i] - r * P[i] / jeff[i]) - s[i] - sum(map(operator.mul, self._Wrows[i], P))
+            if (slip < 0.0) if c == 2 else (slip > 0.0):
+                return (0 if side[i] == 0 else 1), 0.0
+        elif Ni > 0.0:
+            return (0 if side[i] == 0 else 1), 0.0  # back on the ground
+        return c, 0.0
+
     def _mode_holds(
         self,
         i: int,
@@ -782,30 +797,11 @@ class SubstepKernels(FreeFlight):
     ) -> bool:
         """Wheel ``i`` meets, in the solve ``out`` of mode set (``code``, ``side``), what :meth:`_resolve` stops on.
 
-        Rolling within its friction (μ_k after a slide, else μ_s); sliding loaded and
-        the way its friction acts; lifted and unloaded; its motor free within the
-        envelope, or held on the side its PI torque is beyond. Each test is the
-        negation of the iteration's, so a NaN falls the same way.
+        Neither its contact (:meth:`_contact_move`) nor its motor (:meth:`_move_motor`)
+        would move.
         """
-        _, dt, r, kp, _, _, _, _ = self._resolve_consts
-        lo, hi, mus_k, mus_s = bounds
-        P, N, wfree, jeff, _ = out
-        c, sd = code[i], side[i]
-        wn = wfree[i] - r * P[i] / jeff[i]
-        if c <= 1:
-            if abs(P[i]) > (mus_k[i] if self._was_sliding[i] else mus_s[i]) * N[i] * dt:
-                return False
-        elif c <= 3:
-            if N[i] < 0.0:
-                return False
-            slip = r * wn - s[i] - sum(map(operator.mul, self._Wrows[i], P))
-            if (slip < 0.0) if c == 2 else (slip > 0.0):
-                return False
-        elif N[i] > 0.0:
+        if self._contact_move(i, code, side, s, bounds, out)[0] != code[i]:
             return False
-        want = kp * (sets[i] - wn) + self._integ[i]
-        if sd == 0:
-            return not (want > hi[i] or want < lo[i])
-        return not ((want <= hi[i]) if sd > 0 else (want >= lo[i]))
+        return not self._move_motor(i, list(side), sets, bounds, out)
 
     # ------------------------------------------------------------ sensing

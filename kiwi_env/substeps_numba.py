@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from kiwi_env.substeps import _HANDOVER, _MAX_MODE_ITERS, _OK
+from kiwi_env.substeps import _MAX_MODE_ITERS, _OK, _SINGULAR
 
 # Scalars at the head of kf (see pack_constants).
 C_N, C_NSUB, C_DT, C_INV_M, C_INV_I, C_R, C_JW, C_J_UNSAT = 0, 1, 2, 3, 4, 5, 6, 7
@@ -56,8 +56,8 @@ C_KP, C_KIDT, C_MU_S, C_MU_K, C_TAU_S, C_INV_W0, C_INV_JU, C_R_JU = 8, 9, 10, 11
 C_MUS_DT, C_INV_MDT, C_HALF_DT, C_INV_DT, C_HAS_G = 16, 17, 18, 19, 20
 N_SCALARS = 21
 OK = _OK  # a kernel's return value when the period is done
-#: ``resolve``'s when a mode solve is singular; ``period`` then returns ``HANDOVER - k`` for substep k.
-HANDOVER = _HANDOVER
+#: ``resolve``'s and ``period``'s when a substep has no mode set to end on (the caller raises).
+SINGULAR = _SINGULAR
 _INF = float("inf")
 # Scratch per wheel: the period kernel's (14 rows of n) and then resolve's (5 rows).
 _WORK_PERIOD, _WORK_ROWS = 14, 19
@@ -251,31 +251,27 @@ def _solve_modes(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarr
 
 
 @njit(cache=True, nogil=True)
-def _holds(kf: np.ndarray, ki: np.ndarray, i: int) -> bool:
-    """``SubstepKernels._mode_holds``: wheel ``i`` meets, in the last solve, what the iteration stops on."""
+def _contact_move(kf: np.ndarray, ki: np.ndarray, i: int) -> tuple[int, float]:
+    """``SubstepKernels._contact_move``: wheel ``i``'s contact code next, and how overloaded, from the last solve."""
     n = int(kf[C_N])
-    _, _, _, _, _, o_wm, _, o_integ, _, o_P, o_N, _, o_sets, o_s, o_lo, o_hi, o_wfree, o_jeff, _ = _resolve_offsets(
-        n, int(kf[C_NSUB])
-    )
-    dt, r, kp = kf[C_DT], kf[C_R], kf[C_KP]
-    c, sd = ki[3 * n + 1 + i], ki[4 * n + 1 + i]
+    _, _, _, _, _, o_wm, _, _, _, o_P, o_N, _, _, o_s, _, _, o_wfree, o_jeff, _ = _resolve_offsets(n, int(kf[C_NSUB]))
+    dt, r = kf[C_DT], kf[C_R]
+    c = ki[3 * n + 1 + i]
     p, Ni = kf[o_P + i], kf[o_N + i]
-    wn = kf[o_wfree + i] - r * p / kf[o_jeff + i]
     if c <= 1:
-        if abs(p) > (kf[C_MU_K] if ki[2 * n + i] != 0 else kf[C_MU_S]) * Ni * dt:
-            return False
+        # Still sliding from the last substep: kinetic friction must stop it.
+        cap = (kf[C_MU_K] if ki[2 * n + i] != 0 else kf[C_MU_S]) * Ni * dt
+        if abs(p) > cap:
+            return (4 if Ni <= 0.0 else (2 if p > 0 else 3)), (abs(p) / cap if cap > 0.0 else _INF)
     elif c <= 3:
         if Ni < 0.0:
-            return False
-        slip = r * wn - kf[o_s + i] - _sum(0.0, kf, o_wm + n * i, kf, o_P, n)
+            return 4, 0.0
+        slip = r * (kf[o_wfree + i] - r * p / kf[o_jeff + i]) - kf[o_s + i] - _sum(0.0, kf, o_wm + n * i, kf, o_P, n)
         if (slip < 0.0) if c == 2 else (slip > 0.0):
-            return False
+            return (0 if ki[4 * n + 1 + i] == 0 else 1), 0.0
     elif Ni > 0.0:
-        return False
-    want = kp * (kf[o_sets + i] - wn) + kf[o_integ + i]
-    if sd == 0:
-        return not (want > kf[o_hi + i] or want < kf[o_lo + i])
-    return not ((want <= kf[o_hi + i]) if sd > 0 else (want >= kf[o_lo + i]))
+        return (0 if ki[4 * n + 1 + i] == 0 else 1), 0.0
+    return c, 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -339,16 +335,16 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
                         break  # a singular impulse system: this contact set has no single solve
                     held = True
                     for i in range(n):
-                        if not _holds(kf, ki, i):
+                        if _contact_move(kf, ki, i)[0] != ki[o_code + i]:
                             held = False
                             break
-                    if held:
-                        return 1
                     moved = False
                     for i in range(n):
                         if _move_motor(kf, ki, i):
                             moved = True
                     if not moved:
+                        if held:
+                            return 1
                         break  # the motors hold: the contacts are what fails
                 j = d - 1
                 while j >= 0:
@@ -386,20 +382,20 @@ def resolve(
     scratch, updates the wheel state (ω, the integrators, the saturation sides,
     the modes, the slid flags; ``flags``) and writes P, N and τ there; returns
     (tipped, missing): ``missing`` is the key of a mode combination the table
-    lacks (the wheel state is then left as it was), :data:`HANDOVER` when the
+    lacks (the wheel state is then left as it was), :data:`SINGULAR` when the
     search found no set and the iteration's own modes are singular (the Python
-    loop then meets the same error), or -1. Every array
+    loop raises there), or -1. Every array
     is read and written by index: a slice is a view with two atomic reference
     counts, which cost more than the arithmetic here.
     """
     n = int(kf[C_N])
-    _, _, _, _, _, o_w, o_out, o_integ, o_peak, o_P, o_N, o_tau, o_sets, o_s, o_lo, o_hi, o_wfree, o_jeff, _ = (
+    _, _, _, _, _, _, o_out, o_integ, o_peak, o_P, o_N, o_tau, o_sets, _, o_lo, o_hi, o_wfree, o_jeff, _ = (
         _resolve_offsets(n, int(kf[C_NSUB]))
     )
     o_code, o_side, o_hc = 3 * n + 1, 4 * n + 1, 5 * n + 1
     o_hs = 5 * n + 2 + _MAX_MODE_ITERS
-    dt, r, kp, kidt = kf[C_DT], kf[C_R], kf[C_KP], kf[C_KIDT]
-    mu_k, mu_s, tau_s, inv_w0 = kf[C_MU_K], kf[C_MU_S], kf[C_TAU_S], kf[C_INV_W0]
+    r, kp, kidt = kf[C_R], kf[C_KP], kf[C_KIDT]
+    tau_s, inv_w0 = kf[C_TAU_S], kf[C_INV_W0]
     for i in range(n):
         wi, pk = kf[o_out + i], kf[o_peak + i]
         line = tau_s * (1.0 - abs(wi) * inv_w0)
@@ -424,40 +420,23 @@ def resolve(
         if slot == -1:
             break  # a singular impulse system (special parameters only): the search skips it
         changed = False
-        worst, worst_i = 1.0, -1
+        worst, worst_i, worst_code = 1.0, -1, 0
         for i in range(n):
-            Ni = kf[o_N + i]
-            p = kf[o_P + i]
             c = ki[o_code + i]
+            nxt, ratio = _contact_move(kf, ki, i)
             if c <= 1:
-                # Still sliding from the last substep: kinetic friction must stop it.
-                cap = (mu_k if ki[2 * n + i] != 0 else mu_s) * Ni * dt
-                if abs(p) > cap:
-                    ratio = abs(p) / cap if cap > 0.0 else _INF
-                    if ratio > worst or worst_i < 0:
-                        worst, worst_i = ratio, i
-            elif c <= 3:
-                if Ni < 0.0:
-                    ki[o_code + i] = 4
-                    changed = True
-                else:
-                    slip = (
-                        r * (kf[o_wfree + i] - r * p / kf[o_jeff + i])
-                        - kf[o_s + i]
-                        - _sum(0.0, kf, o_w + n * i, kf, o_P, n)
-                    )
-                    if (slip < 0.0) if c == 2 else (slip > 0.0):
-                        ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
-                        changed = True
-            elif Ni > 0.0:
-                ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
+                if nxt != c and (ratio > worst or worst_i < 0):
+                    worst, worst_i, worst_code = ratio, i, nxt
+            elif nxt != c:
+                ki[o_code + i] = nxt
                 changed = True
             if _move_motor(kf, ki, i):
                 changed = True
             if ki[o_code + i] <= 1:
                 ki[o_code + i] = 0 if ki[o_side + i] == 0 else 1
         if worst_i >= 0:
-            ki[o_code + worst_i] = 4 if kf[o_N + worst_i] <= 0.0 else (2 if kf[o_P + worst_i] > 0 else 3)
+            # Slide the most overloaded wheel, against the slip (the others may then hold).
+            ki[o_code + worst_i] = worst_code
             changed = True
         if not changed:
             settled = True
@@ -478,7 +457,7 @@ def resolve(
             if slot < -1:
                 return False, -2 - slot
             if slot == -1:
-                return False, HANDOVER
+                return False, SINGULAR
     tipped = False
     for i in range(n):
         wn = kf[o_wfree + i] - r * kf[o_P + i] / kf[o_jeff + i]
@@ -520,8 +499,7 @@ def period(
     wheels), else ``_simulate``'s: they differ in how a few sums associate, in a
     division by dt against a product with 1/dt, and in how a NaN falls through
     the fast path's checks. A key returned is a mode combination missing from the
-    table; ``HANDOVER - k`` says that substep k needs the Python loop, for a
-    singular mode solve (running the substeps before it, ``limit`` = k, returns OK).
+    table; :data:`SINGULAR` says a substep had no mode set to end on.
     Arrays are read and written by index, as in :func:`resolve`.
     """
     n = int(kf[C_N])
@@ -628,8 +606,8 @@ def period(
             tip, missing = resolve(kf, ki, keys, tab, flags, gx, gy)
             if missing >= 0:
                 return missing
-            if missing == HANDOVER:
-                return HANDOVER - k
+            if missing == SINGULAR:
+                return SINGULAR
             tipped = tipped or tip
             o_v = o_P
         for i in range(n):

@@ -1,8 +1,9 @@
 """The substep's wheel modes end consistent: settled by the iteration, or found by the search when it cycles.
 
-The iteration's stop conditions and :meth:`SubstepKernels._mode_holds` are two
-writings of one rule; these tests tie them together on the reference loop,
-check that the search starts from the last substep's modes, and check the
+The iteration and the search stop on one rule (:meth:`SubstepKernels._contact_move`
+and ``_move_motor``, which ``_mode_holds`` asks); these tests check on the
+reference loop that every substep ends where that rule holds, that the search
+starts from the last substep's modes, and the
 physics that a cycle's last iterate used to hide: kiwi_tall's grip cannot tip
 it, a taller robot's can.
 """
