@@ -47,11 +47,12 @@ from typing import Any
 from agents.jsonio import check_writable
 from kiwi_model.config import ConfigError
 from kiwi_tools.benchmark.config import BenchmarkConfig
-from kiwi_tools.benchmark.outputs import write_outputs
+from kiwi_tools.benchmark.outputs import PLOT_ALL, write_outputs
 from kiwi_tools.benchmark.results import format_table
 from kiwi_tools.benchmark.runner import STREAM, open_folder, run_benchmark
 from kiwi_tools.executor import WorkerLostError, backend_session, check_backend
 from kiwi_tools.runfolder import add_run_arguments, streamed
+from kiwi_tools.warm_call import WarmCall
 from shields import SHIELD_NAMES
 
 __all__ = ["add_parser"]
@@ -104,17 +105,20 @@ def _main(args: argparse.Namespace) -> int:
     out = check_writable(Path(args.out), "--out", "kiwi benchmark")  # before any episode runs
     t0 = time.perf_counter()
     session = backend_session(args.backend, args.address, args.workers, "kiwi benchmark")
-    outcome = streamed(
-        session,
-        lambda: open_folder(cfg, out, args.resume),
-        lambda folder: run_benchmark(
-            cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
-        ),
-        lambda res: write_outputs(out, cfg, *res, workers=args.workers),  # results, summary and figures
-        "kiwi benchmark",
-        "episode",
-        (WorkerLostError,),
-    )
+    # With workers to spare, matplotlib is imported in a process of its own while the policies load (one
+    # core) and the episodes run; it draws the figures at the end. Forked before the run folder is locked.
+    with WarmCall(*PLOT_ALL, start=args.workers > 1) as figures:
+        outcome = streamed(
+            session,
+            lambda: open_folder(cfg, out, args.resume),
+            lambda folder: run_benchmark(
+                cfg, workers=args.workers, backend=args.backend, address=args.address, folder=folder
+            ),
+            lambda res: write_outputs(out, cfg, *res, workers=args.workers, figures=figures),
+            "kiwi benchmark",
+            "episode",
+            (WorkerLostError,),
+        )
     if isinstance(outcome, int):
         return outcome
     (records, rows), _ = outcome

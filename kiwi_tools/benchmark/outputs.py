@@ -7,15 +7,27 @@ from typing import Any
 
 from kiwi_tools.benchmark.config import BenchmarkConfig
 from kiwi_tools.benchmark.results import traces_of, write_results
+from kiwi_tools.warm_call import WarmCall
 
-__all__ = ["write_outputs"]
+__all__ = ["PLOT_ALL", "write_outputs"]
+
+#: The figures' function, for a :class:`~kiwi_tools.warm_call.WarmCall` that imports matplotlib during the run.
+PLOT_ALL = ("kiwi_tools.benchmark.plots", "plot_all")
 
 
 def write_outputs(
-    out: Path, cfg: BenchmarkConfig, records: list[dict[str, Any]], rows: list[dict[str, Any]], workers: int = 1
+    out: Path,
+    cfg: BenchmarkConfig,
+    records: list[dict[str, Any]],
+    rows: list[dict[str, Any]],
+    workers: int = 1,
+    figures: WarmCall | None = None,
 ) -> None:
-    """results.json, summary.csv and the figures (drawn in up to ``workers`` processes)."""
-    write_results(out, cfg, records, rows)
-    from kiwi_tools.benchmark.plots import plot_all  # matplotlib only when drawing
+    """results.json, summary.csv and the figures (drawn in up to ``workers`` processes).
 
-    plot_all(out, records, traces_of(records), workers=workers)
+    ``figures``: a :class:`~kiwi_tools.warm_call.WarmCall` of :data:`PLOT_ALL` started
+    with the run, which draws them (the same files); without one they are drawn here.
+    """
+    write_results(out, cfg, records, rows)
+    figures = figures or WarmCall(*PLOT_ALL, start=False)  # matplotlib only when drawing
+    figures.call(out, records, traces_of(records), workers=workers)

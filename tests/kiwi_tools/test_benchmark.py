@@ -67,14 +67,21 @@ def test_small_benchmark_outputs(tmp_path):
     from kiwi_tools.benchmark.plots import plot_all
     from kiwi_tools.benchmark.results import traces_of
 
-    serial, forked = tmp_path / "serial", tmp_path / "forked"
-    serial.mkdir(), forked.mkdir()
+    from kiwi_tools.benchmark.outputs import PLOT_ALL
+    from kiwi_tools.warm_call import WarmCall
+
+    serial, forked, warm = tmp_path / "serial", tmp_path / "forked", tmp_path / "warm"
+    serial.mkdir(), forked.mkdir(), warm.mkdir()
     one = plot_all(serial, records, traces_of(records), workers=1)
     two = plot_all(forked, records, traces_of(records), workers=2)
+    # kiwi benchmark --workers 2: drawn by the process that imported matplotlib during the run.
+    with WarmCall(*PLOT_ALL) as figures:
+        assert figures.forked
+        three = figures.call(warm, records, traces_of(records), workers=2)
     names = ["time_to_goal.png", "direction.png", "trajectories.png", "reserves.png"]
-    assert [p.name for p in one] == [p.name for p in two] == names
-    for a, b in zip(one, two, strict=True):
-        assert a.read_bytes() == b.read_bytes(), a.name
+    assert [p.name for p in one] == [p.name for p in two] == [p.name for p in three] == names
+    for a, b, c in zip(one, two, three, strict=True):
+        assert a.read_bytes() == b.read_bytes() == c.read_bytes(), a.name
 
 
 def test_any_robot_yaml_works(tmp_path):
