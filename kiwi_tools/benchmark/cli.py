@@ -62,7 +62,7 @@ def add_parser(sub: Any) -> None:
     """Register ``kiwi benchmark``."""
     p = sub.add_parser(
         "benchmark",
-        help="the time-to-goal benchmark (default suite: 2 robots x 4 shields, open arena + obstacles)",
+        help="the time-to-goal benchmark: robots x shields x agents, in the open arena and among obstacles",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
