@@ -5,6 +5,7 @@ from __future__ import annotations
 import cProfile
 import io
 import pstats
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -22,43 +23,95 @@ SHIELD_ENV_GOAL = 0.9
 
 
 # ---------------------------------------------------------------- envs
-def env_rate(env_id: str, steps: int, repeats: int, seed: int = 0, **make_kw: Any) -> float:
-    """Median env steps/s of ``gym.make(env_id, **make_kw)`` under random actions (resets included)."""
-    env = gym.make(env_id, **make_kw)
-    env.reset(seed=seed)
-    env.step(env.action_space.sample())  # the first step may load compiled kernels: not a step's cost
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(steps)]
-    rates = []
-    for _ in range(repeats):
-        t0 = clock()
-        for a in actions:
+class TimedEnv:
+    """An env made, reset and stepped once, with its random actions drawn: each :meth:`run` times one pass.
+
+    Every env of a comparison is built first and then run in rounds (each env
+    once per round), so that a machine whose speed drifts over the minutes of a
+    run (a shared one does, by up to half between runs of the same code) slows
+    every env of a round alike, and a ratio taken within a round cancels it.
+    """
+
+    def __init__(self, env_id: str, steps: int, seed: int = 0, **make_kw: Any) -> None:
+        self.env = env = gym.make(env_id, **make_kw)
+        env.reset(seed=seed)
+        env.step(env.action_space.sample())  # the first step may load compiled kernels: not a step's cost
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        self.actions = [env.action_space.sample() for _ in range(steps)]
+
+    def run(self) -> float:
+        """Steps/s of one pass over the actions (resets included)."""
+        env, t0 = self.env, clock()
+        for a in self.actions:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
-        rates.append(steps / (clock() - t0))
-    env.close()
-    return median(rates)
+        return len(self.actions) / (clock() - t0)
+
+    def close(self) -> None:
+        """Close the env."""
+        self.env.close()
+
+
+def in_rounds(runs: dict[str, Callable[[], float | None]], rounds: int) -> dict[str, list[float | None]]:
+    """Each of ``runs`` called once per round, in order, for ``rounds`` rounds: the values per name."""
+    values: dict[str, list[float | None]] = {name: [] for name in runs}
+    for _ in range(rounds):
+        for name, run in runs.items():
+            values[name].append(run())
+    return values
+
+
+def round_ratio(num: list[float | None], den: list[float | None]) -> float | None:
+    """The median over rounds of ``num / den`` taken within each round (None if a round lacks either)."""
+    if not num or any(a is None or not b for a, b in zip(num, den, strict=True)):
+        return None
+    return median([a / b for a, b in zip(num, den, strict=True)])  # type: ignore[operator]
+
+
+def env_rate(env_id: str, steps: int, repeats: int, seed: int = 0, **make_kw: Any) -> float:
+    """Median env steps/s of ``gym.make(env_id, **make_kw)`` under random actions (resets included)."""
+    timed = TimedEnv(env_id, steps, seed, **make_kw)
+    try:
+        return median([timed.run() for _ in range(repeats)])
+    finally:
+        timed.close()
 
 
 def env_rows(cfg: PerfConfig) -> list[Row]:
     """Steps/s of KiwiDrive-v0 with each shield (and its ratio to the reserve's), KiwiDriveObstacles-v0, CartPole-v1.
 
-    KiwiDriveObstacles-v0 runs twice: with the reserve shield and with its default, reserve+stop.
+    KiwiDriveObstacles-v0 runs twice: with the reserve shield and with its default,
+    reserve+stop. Every env runs once per round (:class:`TimedEnv`); a rate is the
+    median over the rounds, a ratio the median of the ratios within each round.
     """
-    rows, rates = [], {}
-    for shield in SHIELDS:
-        rates[shield] = rate = env_rate(
-            "KiwiDrive-v0", cfg.env_steps, cfg.repeats, cfg.seed, robot=cfg.robot, shield=shield
+    envs = {
+        f"KiwiDrive-v0.{s}": TimedEnv("KiwiDrive-v0", cfg.env_steps, cfg.seed, robot=cfg.robot, shield=s)
+        for s in SHIELDS
+    }
+    for shield in ("reserve", "reserve+stop"):
+        envs[f"KiwiDriveObstacles-v0.{shield}"] = TimedEnv(
+            "KiwiDriveObstacles-v0", cfg.env_steps, cfg.seed, robot=cfg.robot, shield=shield
         )
-        target, met = (f"≥ {ENV_GOAL:,.0f}", at_least(rate, ENV_GOAL)) if shield == "reserve" else ("", None)
+    envs["CartPole-v1"] = TimedEnv("CartPole-v1", cfg.env_steps, cfg.seed)
+    try:
+        rates = in_rounds({name: timed.run for name, timed in envs.items()}, cfg.repeats)
+    finally:
+        for timed in envs.values():
+            timed.close()
+    rate = {name: median([v for v in values if v is not None]) for name, values in rates.items()}
+    rows = []
+    for shield in SHIELDS:
+        r = rate[f"KiwiDrive-v0.{shield}"]
+        target, met = (f"≥ {ENV_GOAL:,.0f}", at_least(r, ENV_GOAL)) if shield == "reserve" else ("", None)
         rows.append(
-            Row(f"env.KiwiDrive-v0.{shield}", "env", f"KiwiDrive-v0, shield {shield}", rate, "steps/s", target, met)
+            Row(f"env.KiwiDrive-v0.{shield}", "env", f"KiwiDrive-v0, shield {shield}", r, "steps/s", target, met)
         )
     for shield in SHIELDS[1:]:
-        ratio = rates[shield] / rates["reserve"]
+        ratio = round_ratio(rates[f"KiwiDrive-v0.{shield}"], rates["KiwiDrive-v0.reserve"])
         goal = shield != QP_PEER
+        note = "" if goal else "the QP peer: an OSQP solve every step"
         rows.append(
             Row(
                 f"ratio.KiwiDrive-v0.{shield}_vs_reserve",
@@ -68,15 +121,15 @@ def env_rows(cfg: PerfConfig) -> list[Row]:
                 "×",
                 f"≥ {SHIELD_ENV_GOAL}" if goal else "",
                 at_least(ratio, SHIELD_ENV_GOAL) if goal else None,
-                "" if goal else "the QP peer: an OSQP solve every step",
+                f"{note}; " * bool(note) + "median of the rounds' ratios",
             )
         )
     for shield, note in (("reserve", ""), ("reserve+stop", "the env's default shield: the stop guard in front")):
-        rate = env_rate("KiwiDriveObstacles-v0", cfg.env_steps, cfg.repeats, cfg.seed, robot=cfg.robot, shield=shield)
-        key, what = f"env.KiwiDriveObstacles-v0.{shield}", f"KiwiDriveObstacles-v0, shield {shield}"
-        rows.append(Row(key, "env", what, rate, "steps/s", note=note))
-    rate = env_rate("CartPole-v1", cfg.env_steps, cfg.repeats, cfg.seed)
-    rows.append(Row("env.CartPole-v1", "floor", "CartPole-v1 (Gymnasium, no physics engine)", rate, "steps/s"))
+        key, what = f"KiwiDriveObstacles-v0.{shield}", f"KiwiDriveObstacles-v0, shield {shield}"
+        rows.append(Row(f"env.{key}", "env", what, rate[key], "steps/s", note=note))
+    rows.append(
+        Row("env.CartPole-v1", "floor", "CartPole-v1 (Gymnasium, no physics engine)", rate["CartPole-v1"], "steps/s")
+    )
     return rows
 
 

@@ -2,52 +2,132 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import queue
 import subprocess
+import tempfile
 import textwrap
+import threading
 from pathlib import Path
+from typing import IO
 
 from .config import PEER_ENV, PEER_MISSING, PerfConfig, Row
-from .timing import at_least
+from .envs import TimedEnv, in_rounds, round_ratio
+from .timing import at_least, median
 
 _PEER_SCRIPT = textwrap.dedent(
     """
-    import json, sys, time, statistics, importlib.metadata as md
+    import json, sys, time, importlib.metadata as md
     import gymnasium as gym, gym_pusht  # noqa: F401
-    env_id, steps, repeats, seed = sys.argv[1], *(int(v) for v in sys.argv[2:5])
+    env_id, steps, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     env = gym.make(env_id, obs_type="state")
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
-    rates = []
-    for _ in range(repeats):
+    versions = {k: md.version(k) for k in ("gym-pusht", "pymunk", "gymnasium")}
+    print(json.dumps({"versions": versions, "python": sys.version.split()[0]}), flush=True)
+    for line in sys.stdin:  # one timed pass per line: the caller's rounds
         t0 = time.process_time()
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
-        rates.append(steps / (time.process_time() - t0))
-    versions = {k: md.version(k) for k in ("gym-pusht", "pymunk", "gymnasium")}
-    print(json.dumps({"rate": statistics.median(rates), "versions": versions, "python": sys.version.split()[0]}))
+        print(json.dumps({"rate": steps / (time.process_time() - t0)}), flush=True)
     """
 )
+#: How long the peer may take to start or to answer one pass [s].
+_PEER_TIMEOUT = 600.0
+
+
+class Peer:
+    """PushT-v0 in ``peer_python``, started once: each :meth:`run` times one pass over its actions there.
+
+    Raises:
+        PeerError: the interpreter is missing, or the peer failed, exited or timed out.
+    """
+
+    def __init__(self, peer_python: str | Path | None, steps: int, seed: int = 0) -> None:
+        if peer_python is None or not Path(peer_python).is_file():
+            raise PeerError(PEER_MISSING)
+        cmd = [str(peer_python), "-c", _PEER_SCRIPT, PEER_ENV, str(steps), str(seed)]
+        # Read when it fails (a pipe left unread could fill); it lives as long as the peer, closed by close().
+        self._stderr = tempfile.TemporaryFile("w+")  # noqa: SIM115
+        try:
+            self._proc = subprocess.Popen(
+                cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, text=True, bufsize=1
+            )
+        except OSError as exc:
+            self._stderr.close()
+            raise PeerError(f"{PEER_MISSING}: {exc}") from None
+        stdin, stdout = self._proc.stdin, self._proc.stdout
+        if stdin is None or stdout is None:  # not with stdin=PIPE, stdout=PIPE; for the type checker
+            raise PeerError(f"{PEER_MISSING}: no pipes to the peer")
+        self._stdin: IO[str] = stdin
+        self._lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._read, args=(stdout,), daemon=True).start()
+        doc = self._answer()
+        versions = ", ".join(f"{k} {v}" for k, v in doc["versions"].items())
+        self.note = f"{versions}, Python {doc['python']}"
+
+    def _read(self, stdout: IO[str]) -> None:
+        for line in stdout:
+            if line.startswith("{"):  # the script's answers (pygame greets on stdout when imported)
+                self._lines.put(line)
+        self._lines.put("")  # the peer's output ended
+
+    def _answer(self) -> dict:
+        try:
+            line = self._lines.get(timeout=_PEER_TIMEOUT)
+        except queue.Empty:
+            self.close()
+            raise PeerError(f"{PEER_MISSING}: no answer in {_PEER_TIMEOUT:g} s") from None
+        if not line:
+            self._proc.wait()
+            self._stderr.seek(0)
+            last = (self._stderr.read().strip().splitlines() or ["no output"])[-1]
+            self.close()
+            raise PeerError(f"{PEER_MISSING}: {last}")
+        return json.loads(line)
+
+    def run(self) -> float:
+        """PushT-v0 steps/s of one pass (CPU time of the peer's process)."""
+        try:
+            self._stdin.write("run\n")
+            self._stdin.flush()
+        except OSError:  # it has exited: its answer says why
+            pass
+        return float(self._answer()["rate"])
+
+    def close(self) -> None:
+        """End the peer's process (idempotent)."""
+        if self._proc.poll() is None:
+            with contextlib.suppress(OSError):
+                self._stdin.close()
+            try:
+                self._proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        self._stderr.close()
+
+
+class PeerError(RuntimeError):
+    """The peer env cannot be measured; the message is the table's note."""
 
 
 def peer_rate(peer_python: str | Path | None, steps: int, repeats: int, seed: int = 0) -> tuple[float | None, str]:
-    """PushT-v0 steps/s measured by ``peer_python`` in a subprocess; (None, why) when it cannot run."""
-    if peer_python is None or not Path(peer_python).is_file():
-        return None, PEER_MISSING
-    cmd = [str(peer_python), "-c", _PEER_SCRIPT, PEER_ENV, str(steps), str(repeats), str(seed)]
+    """PushT-v0 steps/s (median of ``repeats`` passes) measured by ``peer_python``; (None, why) when it cannot run."""
     try:
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return None, f"{PEER_MISSING}: {exc}"
-    if out.returncode != 0:
-        last = (out.stderr.strip().splitlines() or ["no output"])[-1]
-        return None, f"{PEER_MISSING}: {last}"
-    doc = json.loads(out.stdout.strip().splitlines()[-1])
-    versions = ", ".join(f"{k} {v}" for k, v in doc["versions"].items())
-    return float(doc["rate"]), f"{versions}, Python {doc['python']}"
+        peer = Peer(peer_python, steps, seed)
+    except PeerError as exc:
+        return None, str(exc)
+    try:
+        return median([peer.run() for _ in range(repeats)]), peer.note
+    except PeerError as exc:
+        return None, str(exc)
+    finally:
+        peer.close()
 
 
 #: KiwiDrive-v0 (reserve) and KiwiDriveObstacles-v0 (reserve, reserve+stop) against PushT-v0, steps/s ratios.
@@ -57,25 +137,62 @@ PEER_GOAL, OBSTACLES_PEER_GOAL = 6.0, 4.0
 def peer_rows(
     cfg: PerfConfig,
     peer_python: str | Path | None,
-    ours: float | None,
+    ours: float | None = None,
     obstacles: float | None = None,
     obstacles_default: float | None = None,
 ) -> list[Row]:
     """The peer's steps/s and the ratios of our envs to it (open arena with reserve; obstacles with reserve and
-    with the env's default reserve+stop)."""
-    rate, note = peer_rate(peer_python, cfg.env_steps, cfg.repeats, cfg.seed)
+    with the env's default reserve+stop).
+
+    Without ``ours``, the three envs and the peer run in rounds (:class:`~kiwi_tools.perf.envs.TimedEnv`,
+    each once per round, the peer last) and a ratio is the median of the rounds' ratios; with it, the
+    given steps/s are divided by the peer's median.
+    """
+    mine = {
+        "ratio.env_vs_peer": ("KiwiDrive-v0", "reserve"),
+        "ratio.obstacles_vs_peer": ("KiwiDriveObstacles-v0", "reserve"),
+        "ratio.obstacles_default_vs_peer": ("KiwiDriveObstacles-v0", "reserve+stop"),
+    }
+    try:
+        peer = Peer(peer_python, cfg.env_steps, cfg.seed)
+    except PeerError as exc:
+        rate, note, ratios = None, str(exc), dict.fromkeys(mine)
+    else:
+        try:
+            rate, note, ratios = _measured(cfg, peer, mine, (ours, obstacles, obstacles_default))
+        except PeerError as exc:
+            rate, note, ratios = None, str(exc), dict.fromkeys(mine)
+        finally:
+            peer.close()
     rows = [Row("peer.PushT-v0", "peer", "PushT-v0 (gym-pusht, pymunk, state obs)", rate, "steps/s", note=note)]
-    for key, what, value, goal in (
-        ("ratio.env_vs_peer", "KiwiDrive-v0 (reserve) / PushT-v0", ours, PEER_GOAL),
-        ("ratio.obstacles_vs_peer", "KiwiDriveObstacles-v0 (reserve) / PushT-v0", obstacles, OBSTACLES_PEER_GOAL),
+    for key, what, goal in (
+        ("ratio.env_vs_peer", "KiwiDrive-v0 (reserve) / PushT-v0", PEER_GOAL),
+        ("ratio.obstacles_vs_peer", "KiwiDriveObstacles-v0 (reserve) / PushT-v0", OBSTACLES_PEER_GOAL),
         (
             "ratio.obstacles_default_vs_peer",
             "KiwiDriveObstacles-v0 (reserve+stop, its default) / PushT-v0",
-            obstacles_default,
             OBSTACLES_PEER_GOAL,
         ),
     ):
-        ratio = value / rate if (rate and value is not None) else None
-        note = "" if ratio is not None else (PEER_MISSING if not rate else "the env was not measured")
-        rows.append(Row(key, "ratio", what, ratio, "×", f"≥ {goal:g}", at_least(ratio, goal), note))
+        ratio = ratios[key]
+        why = "median of the rounds' ratios" if ours is None else ""
+        why = why if ratio is not None else (PEER_MISSING if not rate else "the env was not measured")
+        rows.append(Row(key, "ratio", what, ratio, "×", f"≥ {goal:g}", at_least(ratio, goal), why))
     return rows
+
+
+def _measured(
+    cfg: PerfConfig, peer: Peer, mine: dict[str, tuple[str, str]], given: tuple[float | None, ...]
+) -> tuple[float, str, dict[str, float | None]]:
+    """The peer's median rate, its note and the ratios: given rates over the peer's median, or rounds."""
+    if given[0] is not None:
+        rate = median([peer.run() for _ in range(cfg.repeats)])
+        return rate, peer.note, {k: (v / rate if v is not None else None) for k, v in zip(mine, given, strict=True)}
+    envs = {k: TimedEnv(env_id, cfg.env_steps, cfg.seed, robot=cfg.robot, shield=s) for k, (env_id, s) in mine.items()}
+    try:
+        values = in_rounds({**{k: e.run for k, e in envs.items()}, "peer": peer.run}, cfg.repeats)
+    finally:
+        for e in envs.values():
+            e.close()
+    rate = median([v for v in values["peer"] if v is not None])
+    return rate, peer.note, {k: round_ratio(values[k], values["peer"]) for k in mine}

@@ -162,3 +162,47 @@ def test_one_section_alone_gives_the_same_rows_as_the_full_run(tiny_result):
     assert list(alone.meta["seconds"]) == ["shields"]
     with pytest.raises(ValueError, match=r"unknown perf section.*'shield'.*choose from: envs"):
         measure(TINY, sections=("shield",))
+
+
+def test_envs_run_in_rounds_and_a_ratio_is_taken_within_each_round():
+    calls = []
+    runs = {name: (lambda name=name: calls.append(name) or 1.0) for name in ("a", "b", "peer")}
+    values = perf.envs.in_rounds(runs, 3)
+    assert calls == ["a", "b", "peer"] * 3 and values == {"a": [1.0] * 3, "b": [1.0] * 3, "peer": [1.0] * 3}
+    # A machine slowing down over the run slows both alike within a round: the ratio stays 2.
+    assert perf.envs.round_ratio([10.0, 6.0, 2.0], [5.0, 3.0, 1.0]) == 2.0
+    assert perf.envs.round_ratio([10.0, None], [5.0, 2.0]) is None
+    assert perf.envs.round_ratio([10.0], [0.0]) is None
+
+
+def _fake_peer(tmp_path, body):
+    """An executable standing in for the peer interpreter (it ignores ``-c SCRIPT``)."""
+    path = tmp_path / "python"
+    path.write_text("#!/bin/sh\n" + body)
+    path.chmod(0o755)
+    return path
+
+
+HEADER = """echo 'pygame 2.6.1 (SDL 2.28.4, Python 3.11.7)'
+echo 'Hello from the pygame community.'
+echo '{"versions": {"gym-pusht": "0.1.8", "pymunk": "6.11.1", "gymnasium": "1.4.0"}, "python": "3.11.7"}'
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="a shell script stands in for the peer")
+def test_the_peer_runs_in_rounds_with_our_envs_and_its_greeting_is_skipped(tmp_path):
+    peer = _fake_peer(tmp_path, HEADER + "while read line; do echo '{\"rate\": 1000.0}'; done\n")
+    rows = {r.key: r for r in perf.peer_rows(TINY, peer)}
+    assert rows["peer.PushT-v0"].value == 1000.0 and "gym-pusht 0.1.8" in rows["peer.PushT-v0"].note
+    for key in ("ratio.env_vs_peer", "ratio.obstacles_vs_peer", "ratio.obstacles_default_vs_peer"):
+        assert math.isfinite(rows[key].value) and rows[key].value > 0, key
+        assert rows[key].note == "median of the rounds' ratios"
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="a shell script stands in for the peer")
+def test_a_peer_that_dies_mid_run_is_said_with_its_last_error_line(tmp_path):
+    peer = _fake_peer(tmp_path, HEADER + "read line\necho 'ImportError: no gym_pusht' >&2\nexit 3\n")
+    rate, note = perf.peer_rate(peer, 10, 2)
+    assert rate is None and note == f"{PEER_MISSING}: ImportError: no gym_pusht"
+    rows = {r.key: r for r in perf.peer_rows(TINY, peer)}
+    assert rows["peer.PushT-v0"].value is None and rows["ratio.env_vs_peer"].note == PEER_MISSING
