@@ -44,16 +44,10 @@ SECTIONS: tuple[str, ...] = ("envs", "peer", "shields", "qp", "simulator", "step
 
 
 def _sections(cfg: PerfConfig, peer_python: str | Path | None, res: PerfResult) -> dict[str, Callable[[], list[Row]]]:
-    """Each section's measurement; the ratios read what earlier sections put in ``res`` (None if not run)."""
+    """Each section's measurement; the QP ratio reads what an earlier section put in ``res`` (None if not run)."""
     return {
         "envs": lambda: env_rows(cfg),
-        "peer": lambda: peer_rows(
-            cfg,
-            peer_python,
-            _value(res, "env.KiwiDrive-v0.reserve"),
-            _value(res, "env.KiwiDriveObstacles-v0.reserve"),
-            _value(res, "env.KiwiDriveObstacles-v0.reserve+stop"),
-        ),
+        "peer": lambda: peer_rows(cfg, peer_python),  # our three envs and the peer, in rounds
         "shields": lambda: shield_rows(cfg),
         "qp": lambda: qp_rows(cfg, _value(res, "shield.reserve.1")),
         "simulator": lambda: sim_rows(cfg),
