@@ -64,10 +64,9 @@ def test_small_benchmark_outputs(tmp_path):
     text = format_table(rows)
     assert "reserve" in text and "constant-safe" in text
     # Drawn side by side in two processes, the figures are the same files, and the paths come in the same order.
+    from kiwi_tools.benchmark.outputs import PLOT_ALL
     from kiwi_tools.benchmark.plots import plot_all
     from kiwi_tools.benchmark.results import traces_of
-
-    from kiwi_tools.benchmark.outputs import PLOT_ALL
     from kiwi_tools.warm_call import WarmCall
 
     serial, forked, warm = tmp_path / "serial", tmp_path / "forked", tmp_path / "warm"
