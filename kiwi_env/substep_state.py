@@ -58,6 +58,7 @@ class SubstepState:
     _k_in: int
     _k_out: int
     _k_end: int
+    _k_want: int  # where in _ki the search asks for the mode solves it passed over
     _k_keys: np.ndarray
     _k_tab: np.ndarray
     # Everything else the kernels read is precomputed by Simulator._prepare and reset (see there).

@@ -167,8 +167,14 @@ class SubstepKernels(FreeFlight):
                 the Python loop raises it too.
         """
         kern = self._kernels.period  # type: ignore[union-attr]
+        o_want = self._k_want
         while (key := kern(self._kf, self._ki, self._k_keys, self._k_tab, limit, self._unrolled, rep, flags)) >= 0:
-            self._add_solve(int(key))
+            # A search asks for every solve it passed over (the key it returns is the first of them).
+            wanted = [int(key), *self._ki[o_want + 1 : o_want + 1 + self._ki[o_want]].tolist()]
+            self._ki[o_want] = 0
+            for k in dict.fromkeys(wanted):
+                if k not in self._k_keys:
+                    self._add_solve(k)
         if key == _SINGULAR:
             raise np.linalg.LinAlgError("Singular matrix (no wheel-mode set holds, and the iteration's is singular)")
 
@@ -227,6 +233,7 @@ class SubstepKernels(FreeFlight):
         kern.pack_constants(self, self._kf)
         offsets = kern.offsets.py_func(n, nsub)
         self._k_in, self._k_out, self._k_vel = offsets[6], offsets[7], offsets[8]
+        self._k_want = kern.wanted_offset.py_func(n)  # the search's missing solves: a count, then their keys
         self._k_end = offsets[8] + 3 * nsub  # the outputs end after the substeps' velocities
         from kiwi_env.flight_numba import flight  # numba is there: the kernels are
 

@@ -35,7 +35,9 @@ Besides them: ``keys`` and ``tab``, the mode solves the caller has so far
 (``keys[j]`` = Σ code_i 5^i, ``tab[j]`` its inverse from
 ``SubstepState._solver``, -1 after the last; a kernel that meets a combination
 not in the table returns its key, and the caller adds it and runs the period
-again), ``rep`` (the report buffer of ``Simulator.step``, written from index
+again; a mode search passes over such combinations and lists them all in
+``ki`` at :func:`wanted_offset`, so that one run asks for every solve it
+met), ``rep`` (the report buffer of ``Simulator.step``, written from index
 9: ω, loads, forces, torques and smallest loads, the odometry pose and twist)
 and ``flags`` (bool (2, n): slid, saturated in any substep).
 """
@@ -61,6 +63,8 @@ SINGULAR = _SINGULAR
 _INF = float("inf")
 # Scratch per wheel: the period kernel's (14 rows of n) and then resolve's (5 rows).
 _WORK_PERIOD, _WORK_ROWS = 14, 19
+#: How many missing mode solves one search asks for at once (``ki``'s last entries: a count, then the keys).
+WANTED = 64
 
 
 @njit(cache=True, nogil=True)
@@ -79,9 +83,15 @@ def offsets(n: int, nsub: int) -> tuple[int, int, int, int, int, int, int, int, 
     return o_a, o_l, o_nc, o_odo, o_w, o_g, o_in, o_out, o_vel, o_work
 
 
+@njit(cache=True, nogil=True)
+def wanted_offset(n: int) -> int:
+    """Where in ``ki`` the search's missing solves are: their count, then up to :data:`WANTED` keys."""
+    return 11 * n + 3 + 2 * _MAX_MODE_ITERS
+
+
 def sizes(n: int, nsub: int) -> tuple[int, int]:
     """Lengths of ``kf`` and ``ki`` for ``n`` wheels and ``nsub`` substeps."""
-    return offsets.py_func(n, nsub)[-1] + _WORK_ROWS * n, 11 * n + 3 + 2 * _MAX_MODE_ITERS
+    return offsets.py_func(n, nsub)[-1] + _WORK_ROWS * n, wanted_offset.py_func(n) + 1 + WANTED
 
 
 def pack_constants(sim: Any, kf: np.ndarray) -> None:
@@ -302,11 +312,21 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
     its solve in ``kf``'s), 0 when none is, or -2 - key for a solve the table
     lacks. Its own scratch in ``ki`` (after the iteration's history): the last
     substep's contacts, the candidate's contacts, the chosen wheels, their digits.
+
+    A candidate whose solve the table lacks is passed over and its key kept at
+    :func:`wanted_offset` (up to :data:`WANTED` of them), and the search goes on,
+    so that one run of the kernel asks for every solve the search meets: the
+    caller adds them all and runs the period again. Whenever a solve was
+    missing, the search returns -2 - the first such key, even if a later set
+    held: the answer is the first set in order that holds, which the run with
+    every solve in the table finds.
     """
     n = int(kf[C_N])
     o_code, o_side = 3 * n + 1, 4 * n + 1
     o_start = 5 * n + 3 + 2 * _MAX_MODE_ITERS  # after the iteration's mode history
     o_cont, o_comb, o_dig = o_start + n, o_start + 2 * n, o_start + 3 * n
+    o_want = wanted_offset(n)
+    first = -1  # the first missing solve's key
     for i in range(n):
         c = ki[n + i]
         ki[o_start + i] = 0 if c <= 1 else c - 1
@@ -330,7 +350,11 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
                         ki[o_code + i] = (0 if ki[o_side + i] == 0 else 1) if m == 0 else m + 1
                     slot = _solve_modes(kf, ki, keys, tab, gx, gy)
                     if slot < -1:
-                        return slot
+                        if first < 0:
+                            first = -2 - slot
+                        if not _want(ki, o_want, -2 - slot):
+                            return -2 - first  # as many as one run asks for: these first
+                        break  # passed over: whether it holds is known once the table has its solve
                     if slot == -1:
                         break  # a singular impulse system: this contact set has no single solve
                     held = True
@@ -344,7 +368,7 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
                             moved = True
                     if not moved:
                         if held:
-                            return 1
+                            return 1 if first < 0 else -2 - first
                         break  # the motors hold: the contacts are what fails
                 j = d - 1
                 while j >= 0:
@@ -363,7 +387,21 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
             ki[o_comb + j] += 1
             for k in range(j + 1, d):
                 ki[o_comb + k] = ki[o_comb + k - 1] + 1
-    return 0
+    return 0 if first < 0 else -2 - first
+
+
+@njit(cache=True, nogil=True)
+def _want(ki: np.ndarray, o_want: int, key: int) -> bool:
+    """Keep ``key`` among the search's missing solves (once); False when :data:`WANTED` are kept already."""
+    count = ki[o_want]
+    for j in range(count):
+        if ki[o_want + 1 + j] == key:
+            return True
+    if count >= WANTED:
+        return False
+    ki[o_want + 1 + count] = key
+    ki[o_want] = count + 1
+    return True
 
 
 @njit(cache=True, nogil=True)

@@ -238,6 +238,49 @@ def test_singular_mode_solves_are_skipped_alike(monkeypatch):
     assert ref_met and met  # both met singular systems (the reference each time, the kernel's table once each)
 
 
+class _CountedKernels:
+    """The compiled kernels with ``period`` counted: how many runs returned a missing solve's key."""
+
+    def __init__(self, kernels, asked: list[bool]) -> None:
+        self._kernels, self.asked = kernels, asked
+
+    def __getattr__(self, name: str):
+        return getattr(self._kernels, name)
+
+    def period(self, *args):
+        key = self._kernels.period(*args)
+        self.asked.append(key >= 0)
+        return key
+
+
+@pytest.mark.parametrize("k", [5, 6])
+def test_a_search_asks_for_every_solve_it_passes_over_in_one_run(k, monkeypatch):
+    """Searches on a fresh table meet many mode solves it lacks: one kernel run asks for all it meets.
+
+    Asked one at a time, each missing solve cost a run of the period from its
+    start (one step took 0.66 s on a generated 6-wheel robot without a shield).
+    The searches still take the first set in order that holds: the reports are
+    the reference's, bit for bit.
+    """
+    spec = random_robots(11, 8)[k]  # 6 and 5 wheels
+    runs, found, asked = [], [], []
+    for kernels in ("reference", "numba"):
+        sim = _sim(spec, kernels, monkeypatch)
+        sim._solves = {}  # a fresh table, not the shared cache's
+        if kernels == "reference":
+            found = _counted_searches(sim)
+        else:
+            sim._setup_kernels()
+            sim._kernels = _CountedKernels(sim._kernels, asked)
+        runs.append(_drive(sim, 600, 4)[0])
+    expected, got = runs
+    _assert_same_reports(got, expected)
+    added = int((sim._k_keys >= 0).sum()) - 1  # the all-rolling solve was there from the start
+    assert len(found) > 5 and all(found)
+    # Asked one at a time, every solve added would be one more run; the searches' come several a run.
+    assert sum(asked) < 0.95 * added, (sum(asked), added)
+
+
 # ------------------------------------------------------------------ the envs, bit for bit
 @pytest.mark.parametrize(
     ("env_id", "shield"),
