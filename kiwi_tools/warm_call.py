@@ -42,7 +42,9 @@ class WarmCall:
         self.module, self.function = module, function
         self._conn: Connection | None = None
         self._proc: Any = None
-        self._started = start and "fork" in mp.get_all_start_methods()
+        # Where processes fork and nothing asked for another start method (as the figures' own pool decides).
+        forks = "fork" in mp.get_all_start_methods() and mp.get_start_method(allow_none=True) in (None, "fork")
+        self._started = start and forks
 
     def __enter__(self) -> WarmCall:
         if self._started:
