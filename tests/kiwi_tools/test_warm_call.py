@@ -69,3 +69,12 @@ def test_an_answer_that_does_not_pickle_is_an_error_naming_the_function():
     # A lock cannot be pickled: the process says so instead of leaving the caller waiting.
     with WarmCall("threading", "Lock") as warm, pytest.raises(RuntimeError, match=r"threading\.Lock"):
         warm.call()
+
+
+def test_where_another_start_method_is_chosen_the_call_runs_here(monkeypatch):
+    import multiprocessing as mp
+
+    monkeypatch.setattr(mp, "get_start_method", lambda allow_none=False: "spawn")
+    with WarmCall("os", "getpid") as warm:
+        assert not warm.forked
+        assert warm.call() == os.getpid()
