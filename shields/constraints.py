@@ -49,12 +49,18 @@ class Margins:
             shield plans with [N s/m] (>= 0): the slip and torque rows carry the
             traction that balances it (:func:`kiwi_model.mechanics.roller_drag_share`). 0 is MODEL.md's
             freely rolling rollers.
+        load_floor: what k_n's floor is a fraction of: ``"static"``, each wheel's own
+            static load; ``"mean"``, for the wheels lighter than the mean m g / n,
+            MODEL.md's (1 − k_n) m g / n, kept at most max(1 − k_n, 1/2) of the wheel's
+            static load (so rest stays feasible); the other wheels as ``"static"``.
+            The two are the same for a robot whose wheels carry equal loads.
     """
 
     k_mu: float = 1.0
     k_n: float = 1.0
     k_tau: float = 1.0
     roller_damping: float = 0.0  # [N s/m]
+    load_floor: str = "static"
 
     def __post_init__(self) -> None:
         require(0 < self.k_mu <= 1, "k_mu", f"must be in (0, 1], got {self.k_mu}")
@@ -65,6 +71,17 @@ class Margins:
             "roller_damping",
             f"must be a finite number >= 0 N s/m, got {self.roller_damping}",
         )
+        require(
+            self.load_floor in LOAD_FLOORS,
+            "load_floor",
+            f"must be one of {', '.join(LOAD_FLOORS)}, got {self.load_floor!r}",
+        )
+
+
+#: What k_n's load floor is a fraction of (:attr:`Margins.load_floor`).
+LOAD_FLOORS: tuple[str, ...] = ("static", "mean")
+#: With ``load_floor="mean"``, the most of a light wheel's static load its floor takes (when 1 − k_n is less).
+LIGHT_WHEEL_CAP = 0.5
 
 
 _NOMINAL = Margins()
@@ -73,7 +90,7 @@ _NOMINAL = Margins()
 GRIP_RECOVERY = 0.98
 #: The most of μ_s ever planned with, however close μ_k is to μ_s (see :func:`shield_margins`).
 GRIP_CAP = 0.8
-#: The planned floor on each wheel's normal load, as a fraction of its static load.
+#: The planned floor on each wheel's normal load, as a fraction of its static load (of the mean, for light wheels).
 LOAD_FLOOR = 0.3
 #: Torque headroom left to the speed controllers' tracking error.
 TORQUE_HEADROOM = 0.05
@@ -92,8 +109,13 @@ def shield_margins(spec: RobotSpec) -> Margins:
       still keeps 20 % below μ_s: commands that jump every period drive the
       contact forces past the plan in the first substeps (measured with
       ``kiwi stress``; the figures are in docs/model.md).
-    * k_n = 1 − 0.3: every planned normal load stays above 30 % of its static
-      load, so the drives' transients and load-transfer lag never lift a wheel.
+    * k_n = 1 − 0.3 with ``load_floor="mean"``: every planned normal load stays
+      above 30 % of its static load, and a wheel lighter than the mean above
+      30 % of the mean m g / n (MODEL.md's floor), at most half its own static
+      load. The drives' transients and the load-transfer lag move the loads
+      by newtons that do not shrink with a wheel's share of the weight, so a
+      floor that is a fraction of each wheel's own load left light wheels
+      little (a generated robot slid on 0.8 % of its steps; docs/model.md).
     * k_tau = 0.95: 5 % of the motor envelope is left to the speed controller,
       which needs torque beyond the plan to correct its tracking error.
     * roller_damping = 0.5 N s/m (:data:`ROLLER_DAMPING`): the rollers'
@@ -110,6 +132,7 @@ def shield_margins(spec: RobotSpec) -> Margins:
         k_n=1.0 - LOAD_FLOOR,
         k_tau=1.0 - TORQUE_HEADROOM,
         roller_damping=ROLLER_DAMPING,
+        load_floor="mean",
     )
 
 
@@ -145,6 +168,12 @@ def _table(spec: RobotSpec, margins: Margins) -> _Table:
     n = spec.n_wheels
     mu = spec.ground.mu_static * margins.k_mu
     n_min = (1.0 - margins.k_n) * mp.load_const  # a fraction of each wheel's static load
+    if margins.load_floor == "mean":
+        # Wheels lighter than the mean (by more than rounding) get the mean's floor, below their own load.
+        mean = spec.weight / n
+        light = mp.load_const < mean * (1.0 - 1e-9)
+        cap = max(1.0 - margins.k_n, LIGHT_WHEEL_CAP) * mp.load_const
+        n_min = np.where(light, np.minimum((1.0 - margins.k_n) * mean, cap), n_min)
     g0_a0 = np.vstack(
         [
             -mp.load_a0,  # N_min − N <= 0 (first: a lifting wheel also ties with its slip rows)
