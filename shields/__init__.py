@@ -73,27 +73,39 @@ __all__ = [
 ]
 
 
-def _reserve(spec: RobotSpec, **params: Any) -> Shield:
+_MARGIN_FIELDS = tuple(f.name for f in dataclasses.fields(Margins))
+
+
+def _margins(spec: RobotSpec, params: dict[str, Any], source: str) -> Margins | None:
+    """The margins ``params`` give (popped from it): ``margins`` (a Margins or a mapping) or its fields.
+
+    Fields not given keep :func:`shield_margins` of the spec; None when nothing is given (the shield's
+    default). A mapping is checked as the dataclass is (a one-line error naming the field).
+    """
     margins = params.pop("margins", None)
-    # Ablation switches of the shield step (both on by default); the rest are margins.
-    steps: dict[str, Any] = {k: params.pop(k) for k in ("end_hold", "recovery", "saturation") if k in params}
-    if margins is None and not params:
-        return _reserve_shield(spec, None, steps)  # the shield's default margins
+    fields = {k: params.pop(k) for k in _MARGIN_FIELDS if k in params}
+    if margins is None and not fields:
+        return None
     if margins is None or isinstance(margins, dict):
         base = dataclasses.asdict(shield_margins(spec))
-        margins = build(Margins, {**base, **(margins or {}), **params}, "make_shield('reserve')")
-    elif not isinstance(margins, Margins):  # it would fail only at the first step, as an AttributeError
+        return build(Margins, {**base, **(margins or {}), **fields}, source)
+    if not isinstance(margins, Margins):  # it would fail only at the first step, as an AttributeError
         raise ConfigError(
-            "make_shield('reserve')",
-            "margins",
-            f"expected a mapping of k_mu, k_n, k_tau, roller_damping or a Margins, got {margins!r}",
+            source, "margins", f"expected a mapping of {', '.join(_MARGIN_FIELDS)} or a Margins, got {margins!r}"
         )
-    elif params:
-        raise ConfigError(
-            "make_shield('reserve')",
-            next(iter(params)),
-            "give margins either as Margins or as k_mu/k_n/k_tau/roller_damping",
-        )
+    if fields:
+        given = next(iter(fields))
+        raise ConfigError(source, given, f"give margins either as Margins or as {'/'.join(_MARGIN_FIELDS)}")
+    return margins
+
+
+def _reserve(spec: RobotSpec, **params: Any) -> Shield:
+    margins = _margins(spec, params, "make_shield('reserve')")
+    # Ablation switches of the shield step (all on by default); anything else is unknown.
+    steps: dict[str, Any] = {k: params.pop(k) for k in ("end_hold", "recovery", "saturation") if k in params}
+    if params:
+        valid = ", ".join(("margins", *_MARGIN_FIELDS, "end_hold", "recovery", "saturation"))
+        raise ConfigError("make_shield('reserve')", next(iter(params)), f"unknown parameter; valid: {valid}")
     return _reserve_shield(spec, margins, steps)
 
 
@@ -142,11 +154,13 @@ def _qp(spec: RobotSpec, **params: Any) -> Shield:
 
     from shields.qp import QPShield  # optional solver dependency, imported on demand
 
-    valid = [name for name in inspect.signature(QPShield).parameters if name != "spec"]
+    margins = _margins(spec, params, "make_shield('qp')")  # the reserve shield's forms, its defaults
+    valid = [name for name in inspect.signature(QPShield).parameters if name not in ("spec", "margins")]
     unknown = sorted(set(params) - set(valid))
     if unknown:
-        raise ConfigError("make_shield('qp')", unknown[0], f"unknown parameter; valid: {', '.join(valid)}")
-    return QPShield(spec, **params)
+        valid_all = ", ".join(("margins", *_MARGIN_FIELDS, *valid))
+        raise ConfigError("make_shield('qp')", unknown[0], f"unknown parameter; valid: {valid_all}")
+    return QPShield(spec, margins, **params)
 
 
 _FACTORIES: dict[str, Callable[..., Shield]] = {

@@ -241,7 +241,8 @@ ENV_ROWS = [
     pytest.param({"shield": 3}, "shield: expected a shield name or an object with .filter", id="env-shield-wrong-type"),
     pytest.param(
         {"shield_params": {"k_muu": 0.9}},
-        "k_muu: unknown key; valid keys are: k_mu, k_n, k_tau",
+        "k_muu: unknown parameter; valid: margins, k_mu, k_n, k_tau, roller_damping, load_floor, end_hold, recovery, "
+        "saturation",
         id="env-shield-param-unknown",
     ),
     pytest.param({"shield_params": {"k_mu": 1.5}}, "k_mu: must be in (0, 1]", id="env-shield-margin-out-of-range"),

@@ -49,7 +49,7 @@ ENV_SETTING_ROWS = [
     ),
     pytest.param(
         {"shield_params": {"margins": 3}},
-        "margins: expected a mapping of k_mu, k_n, k_tau, roller_damping or a Margins, got 3",
+        "margins: expected a mapping of k_mu, k_n, k_tau, roller_damping, load_floor or a Margins, got 3",
         id="env-shield-margins-not-mapping",
     ),
     pytest.param(
@@ -63,8 +63,8 @@ ENV_SETTING_ROWS = [
         id="env-shield-flag-int",
     ),
     pytest.param(
-        {"shield": "qp", "shield_params": {"k_mu": 0.9}},
-        "make_shield('qp'): k_mu: unknown parameter; valid: margins",
+        {"shield": "qp", "shield_params": {"k_muu": 0.9}},
+        "make_shield('qp'): k_muu: unknown parameter; valid: margins, k_mu, k_n, k_tau, roller_damping, load_floor, dt",
         id="env-shield-qp-unknown-param",
     ),
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -10,7 +11,9 @@ import pytest
 
 import kiwi_env  # noqa: F401  (registers the envs)
 from kiwi_model import mechanics
+from kiwi_model.config import ConfigError
 from kiwi_model.generate import random_robots
+from kiwi_model.spec import load_robot
 from kiwi_tools.stress import RolloutTask, run_rollout
 from shields import (
     BINDING_NAMES,
@@ -220,3 +223,16 @@ def test_closed_loop_never_tips_or_slides_where_reserve_does_not(robot, request)
     }
     assert rows["qp"].tipovers == 0
     assert rows["qp"].sliding_free_steps <= 2 * rows["reserve"].sliding_free_steps
+
+
+def test_qp_takes_margins_in_the_reserve_shields_forms():
+    """A mapping, the fields themselves, or a Margins; the fields not given keep the spec's defaults."""
+    from shields import Margins
+
+    spec = load_robot("kiwi")
+    default = shield_margins(spec)
+    for params in ({"margins": {"k_mu": 0.7}}, {"k_mu": 0.7}):
+        assert make_shield("qp", spec, **params).margins == dataclasses.replace(default, k_mu=0.7)
+    assert make_shield("qp", spec, margins=Margins()).margins == Margins()
+    with pytest.raises(ConfigError, match=r"k_mu: give margins either as Margins or as"):
+        make_shield("qp", spec, margins=Margins(), k_mu=0.7)
