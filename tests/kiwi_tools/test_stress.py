@@ -240,3 +240,23 @@ def test_rand_0_0_keeps_the_promise_through_the_roller_drag_in_the_rows(sensing)
     assert planned == run_rollout(task).sliding_free_steps  # the helper drives the rollout kiwi stress drives
     ignored = _free_sliding_steps(spec, position, 15, sensing, PROMISE.steps, {"roller_damping": 0.0})
     assert planned <= 0.005 * PROMISE.steps < ignored  # the shield that plans without the drag misses
+
+
+def test_a_light_wheel_keeps_its_grip_through_the_mean_load_floor():
+    """rand-123-10 (3 wheels, one carrying 22 % of the weight): actions switched every step, clean encoders.
+
+    With the floor at 30 % of each wheel's own static load, its light wheel slid on
+    0.8 % of the steps (the drives' transient past the plan); with the light wheels'
+    floor at 30 % of the mean load, 0.2 % (docs/reliability.md, "Robots no test has seen").
+    """
+    spec = random_robots(123, 11)[10]
+    steps, gain = 1500, drive_gain_scale(spec)
+    rows = {
+        floor: run_rollout(
+            RolloutTask(0, 10, spec, "reserve", 1, "clean", steps, 123, {"load_floor": floor}, gain)
+        ).sliding_free_steps
+        for floor in ("mean", "static")
+    }
+    assert rows["mean"] <= 0.005 * steps < rows["static"], rows
+    default = run_rollout(RolloutTask(0, 10, spec, "reserve", 1, "clean", steps, 123, {}, gain))
+    assert default.sliding_free_steps == rows["mean"]  # the default is the mean floor
