@@ -792,23 +792,4 @@ class SubstepKernels(FreeFlight):
             return (0 if side[i] == 0 else 1), 0.0  # back on the ground
         return c, 0.0
 
-    def _mode_holds(
-        self,
-        i: int,
-        code: list[int],
-        side: list[int],
-        sets: list[float],
-        s: list[float],
-        bounds: tuple,
-        out: tuple[list[float], ...],
-    ) -> bool:
-        """Wheel ``i`` meets, in the solve ``out`` of mode set (``code``, ``side``), what :meth:`_resolve` stops on.
-
-        Neither its contact (:meth:`_contact_move`) nor its motor (:meth:`_move_motor`)
-        would move.
-        """
-        if self._contact_move(i, code, side, s, bounds, out)[0] != code[i]:
-            return False
-        return not self._move_motor(i, list(side), sets, bounds, out)
-
     # ------------------------------------------------------------ sensing

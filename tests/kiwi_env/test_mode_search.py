@@ -1,7 +1,7 @@
 """The substep's wheel modes end consistent: settled by the iteration, or found by the search when it cycles.
 
 The iteration and the search stop on one rule (:meth:`SubstepKernels._contact_move`
-and ``_move_motor``, which ``_mode_holds`` asks); these tests check on the
+and ``_move_motor``; :func:`_holds` asks both); these tests check on the
 reference loop that every substep ends where that rule holds, that the search
 starts from the last substep's modes, and the
 physics that a cycle's last iterate used to hide: kiwi_tall's grip cannot tip
@@ -36,6 +36,13 @@ def _drive(sim: Simulator, steps: int, seed: int) -> int:
             tipped += 1
             sim.reset()
     return tipped
+
+
+def _holds(sim: Simulator, i: int, code, side, sets, s, bounds, out) -> bool:
+    """Wheel ``i`` meets, in the solve ``out`` of (``code``, ``side``), what the iteration stops on: nothing moves."""
+    if sim._contact_move(i, code, side, s, bounds, out)[0] != code[i]:
+        return False
+    return not sim._move_motor(i, list(side), sets, bounds, out)
 
 
 def _state(sim: Simulator) -> list[list]:
@@ -84,7 +91,7 @@ def test_every_resolution_ends_on_a_consistent_mode_set(spec, monkeypatch):
         bounds = sim._mode_bounds()
         solved = ([0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n)
         sim._mode_solve(code, side, sets, s, gx, gy, bounds, solved)
-        held = [sim._mode_holds(i, code, side, sets, s, bounds, solved) for i in range(n)]
+        held = [_holds(sim, i, code, side, sets, s, bounds, solved) for i in range(n)]
         _restore(sim, end)
         assert all(held), f"resolution {counts['resolutions']}: modes {code}, sides {side}, wheels held {held}"
         assert solved[0] == out[0] and solved[1] == out[1]  # the substep took this solve's impulses and loads
