@@ -447,7 +447,6 @@ def resolve(
         c = ki[n + i]
         ki[o_code + i] = c if c >= 2 else (0 if ki[o_side + i] == 0 else 1)
     ki[o_hs] = _mode_key(ki, o_side, n, 3)
-    ki[o_hc] = _mode_key(ki, o_code, n, 5)
     t = 0
     settled = False
     while t < _MAX_MODE_ITERS:
@@ -457,6 +456,8 @@ def resolve(
             return False, -2 - slot
         if slot == -1:
             break  # a singular impulse system (special parameters only): the search skips it
+        if t == 1:
+            ki[o_hc] = keys[slot]  # the start modes' key, which the solve just looked up
         changed = False
         worst, worst_i, worst_code = 1.0, -1, 0
         for i in range(n):
