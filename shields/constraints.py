@@ -29,6 +29,7 @@ __all__ = [
     "Margins",
     "constraint_labels",
     "constraint_values",
+    "load_floor",
     "shield_margins",
     "tight_scales",
 ]
@@ -42,8 +43,8 @@ class Margins:
 
     Attributes:
         k_mu: use μ_s · k_mu as the grip (0 < k_mu <= 1).
-        k_n: require N_i >= (1 − k_n) N_i,static instead of N_i >= 0 (0 <= k_n <= 1): a floor
-            at a fraction of each wheel's static load (m g / n each for a centred CoG).
+        k_n: require N_i >= a floor instead of N_i >= 0 (0 <= k_n <= 1): (1 − k_n) of each
+            wheel's static load, or of the mean for light wheels (``load_floor``; :func:`load_floor`).
         k_tau: scale the motor envelope by k_tau (0 < k_tau <= 1).
         roller_damping: the viscous resistance c across each wheel's roller axis the
             shield plans with [N s/m] (>= 0): the slip and torque rows carry the
@@ -159,6 +160,23 @@ class _Table:
     tie_break: np.ndarray  # (5n,) ordering of near-equal rows
 
 
+def load_floor(spec: RobotSpec, margins: Margins) -> np.ndarray:
+    """N_min [N] of each wheel, (n,): the load the plan keeps under ``margins`` (:attr:`Margins.load_floor`).
+
+    (1 − k_n) of each wheel's static load; with ``"mean"``, for a wheel lighter than
+    the mean m g / n (by more than rounding), (1 − k_n) of the mean, at most
+    max(1 − k_n, :data:`LIGHT_WHEEL_CAP`) of its own static load.
+    """
+    static = mechanics.linear_maps(spec).load_const
+    n_min = (1.0 - margins.k_n) * static
+    if margins.load_floor == "mean":
+        mean = spec.weight / spec.n_wheels
+        light = static < mean * (1.0 - 1e-9)
+        cap = max(1.0 - margins.k_n, LIGHT_WHEEL_CAP) * static
+        n_min = np.where(light, np.minimum((1.0 - margins.k_n) * mean, cap), n_min)
+    return n_min
+
+
 def _table(spec: RobotSpec, margins: Margins) -> _Table:
     cache = spec.__dict__.setdefault("_reserve_tables", {})
     table = cache.get(margins)
@@ -167,13 +185,7 @@ def _table(spec: RobotSpec, margins: Margins) -> _Table:
     mp = mechanics.linear_maps(spec)
     n = spec.n_wheels
     mu = spec.ground.mu_static * margins.k_mu
-    n_min = (1.0 - margins.k_n) * mp.load_const  # a fraction of each wheel's static load
-    if margins.load_floor == "mean":
-        # Wheels lighter than the mean (by more than rounding) get the mean's floor, below their own load.
-        mean = spec.weight / n
-        light = mp.load_const < mean * (1.0 - 1e-9)
-        cap = max(1.0 - margins.k_n, LIGHT_WHEEL_CAP) * mp.load_const
-        n_min = np.where(light, np.minimum((1.0 - margins.k_n) * mean, cap), n_min)
+    n_min = load_floor(spec, margins)
     g0_a0 = np.vstack(
         [
             -mp.load_a0,  # N_min − N <= 0 (first: a lifting wheel also ties with its slip rows)

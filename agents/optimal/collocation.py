@@ -19,6 +19,7 @@ from agents.optimal.straight_line import straight_line_optimal
 from agents.optimal.trajectory import DEFAULT_INTERVALS, GoalXY, Trajectory, goal_direction
 from kiwi_model import mechanics
 from kiwi_model.spec import RobotSpec
+from shields.constraints import load_floor
 from shields.reserve import Margins
 
 __all__ = ["time_optimal"]
@@ -70,7 +71,7 @@ def _limit_rows(spec: RobotSpec, Q: Any, Xi: Any, margins: Margins) -> list[Any]
     omega = ca.DM(spec.jacobian) @ Q / spec.wheel_radius
     mot = spec.motor
     mu = spec.ground.mu_static * margins.k_mu
-    n_min = (1.0 - margins.k_n) * spec.weight / spec.n_wheels
+    n_min = ca.repmat(ca.DM(load_floor(spec, margins)), 1, Q.shape[1])  # the shield's floor, wheel by wheel
     tau_p, tau_s = mot.peak_torque * margins.k_tau, mot.stall_torque * margins.k_tau
     return [
         force - mu * load,  # no slip, both signs
