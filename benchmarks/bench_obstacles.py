@@ -31,32 +31,11 @@ import numpy as np
 import kiwi_env  # noqa: F401  (registers the envs)
 from kiwi_env.rays import FALLBACK, query_ranges
 from kiwi_env.sim import _RAYS_C
+from kiwi_tools.perf.envs import env_rate
 
 
 def _median(f: Callable[[], float], repeats: int = 3) -> float:
     return statistics.median(f() for _ in range(repeats))
-
-
-def env_rate(env_id: str, shield: str, robot: str, steps: int, seed: int = 0) -> float:
-    """Median steps/s of random actions (resets included)."""
-    env = gym.make(env_id, robot=robot, shield=shield)
-    env.reset(seed=seed)
-    env.step(env.action_space.sample())  # the first step may load compiled kernels
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(steps)]
-
-    def run() -> float:
-        t0 = time.process_time()
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:
-                env.reset()
-        return steps / (time.process_time() - t0)
-
-    rate = _median(run)
-    env.close()
-    return rate
 
 
 def ray_costs(robot: str, poses: int, seed: int = 0) -> tuple[float, float, float]:
@@ -121,7 +100,7 @@ def main() -> None:
         ("KiwiDriveObstacles-v0", "reserve"),
         ("KiwiDriveObstacles-v0", "reserve+stop"),
     ):
-        rate = env_rate(env_id, shield, args.robot, args.steps)
+        rate = env_rate(env_id, args.steps, 3, robot=args.robot, shield=shield)
         print(f"{env_id:24s} {shield:14s} {rate:10,.0f} steps/s")
     fast, slow, share = ray_costs(args.robot, 2000)
     print(f"24 rays, compiled query   {fast:8.2f} µs ({share:.2%} of the rays left to pymunk)")
