@@ -134,65 +134,57 @@ def peer_rate(peer_python: str | Path | None, steps: int, repeats: int, seed: in
 PEER_GOAL, OBSTACLES_PEER_GOAL = 6.0, 4.0
 
 
-def peer_rows(
-    cfg: PerfConfig,
-    peer_python: str | Path | None,
-    ours: float | None = None,
-    obstacles: float | None = None,
-    obstacles_default: float | None = None,
-) -> list[Row]:
+#: Our envs measured against the peer: (row key, what, env id, shield, goal).
+_VERSUS = (
+    ("ratio.env_vs_peer", "KiwiDrive-v0 (reserve) / PushT-v0", "KiwiDrive-v0", "reserve", PEER_GOAL),
+    (
+        "ratio.obstacles_vs_peer",
+        "KiwiDriveObstacles-v0 (reserve) / PushT-v0",
+        "KiwiDriveObstacles-v0",
+        "reserve",
+        OBSTACLES_PEER_GOAL,
+    ),
+    (
+        "ratio.obstacles_default_vs_peer",
+        "KiwiDriveObstacles-v0 (reserve+stop, its default) / PushT-v0",
+        "KiwiDriveObstacles-v0",
+        "reserve+stop",
+        OBSTACLES_PEER_GOAL,
+    ),
+)
+
+
+def peer_rows(cfg: PerfConfig, peer_python: str | Path | None) -> list[Row]:
     """The peer's steps/s and the ratios of our envs to it (open arena with reserve; obstacles with reserve and
     with the env's default reserve+stop).
 
-    Without ``ours``, the three envs and the peer run in rounds (:class:`~kiwi_tools.perf.envs.TimedEnv`,
-    each once per round, the peer last) and a ratio is the median of the rounds' ratios; with it, the
-    given steps/s are divided by the peer's median.
+    The three envs and the peer run in rounds (:class:`~kiwi_tools.perf.envs.TimedEnv`, each once per
+    round, the peer last); a ratio is the median of the rounds' ratios.
     """
-    mine = {
-        "ratio.env_vs_peer": ("KiwiDrive-v0", "reserve"),
-        "ratio.obstacles_vs_peer": ("KiwiDriveObstacles-v0", "reserve"),
-        "ratio.obstacles_default_vs_peer": ("KiwiDriveObstacles-v0", "reserve+stop"),
-    }
+    rate: float | None = None
+    ratios: dict[str, float | None] = {key: None for key, *_ in _VERSUS}
     try:
         peer = Peer(peer_python, cfg.env_steps, cfg.seed)
     except PeerError as exc:
-        rate, note, ratios = None, str(exc), dict.fromkeys(mine)
+        note = str(exc)
     else:
+        note, envs = peer.note, {}
         try:
-            rate, note, ratios = _measured(cfg, peer, mine, (ours, obstacles, obstacles_default))
+            for key, _, env_id, shield, _ in _VERSUS:
+                envs[key] = TimedEnv(env_id, cfg.env_steps, cfg.seed, robot=cfg.robot, shield=shield)
+            values = in_rounds({**{k: e.run for k, e in envs.items()}, "peer": peer.run}, cfg.repeats)
         except PeerError as exc:
-            rate, note, ratios = None, str(exc), dict.fromkeys(mine)
+            note = str(exc)
+        else:
+            rate = median([v for v in values["peer"] if v is not None])
+            ratios = {k: round_ratio(values[k], values["peer"]) for k in envs}
         finally:
             peer.close()
+            for e in envs.values():
+                e.close()
     rows = [Row("peer.PushT-v0", "peer", "PushT-v0 (gym-pusht, pymunk, state obs)", rate, "steps/s", note=note)]
-    for key, what, goal in (
-        ("ratio.env_vs_peer", "KiwiDrive-v0 (reserve) / PushT-v0", PEER_GOAL),
-        ("ratio.obstacles_vs_peer", "KiwiDriveObstacles-v0 (reserve) / PushT-v0", OBSTACLES_PEER_GOAL),
-        (
-            "ratio.obstacles_default_vs_peer",
-            "KiwiDriveObstacles-v0 (reserve+stop, its default) / PushT-v0",
-            OBSTACLES_PEER_GOAL,
-        ),
-    ):
+    for key, what, _, _, goal in _VERSUS:
         ratio = ratios[key]
-        why = "median of the rounds' ratios" if ours is None else ""
-        why = why if ratio is not None else (PEER_MISSING if not rate else "the env was not measured")
+        why = "median of the rounds' ratios" if ratio is not None else PEER_MISSING
         rows.append(Row(key, "ratio", what, ratio, "×", f"≥ {goal:g}", at_least(ratio, goal), why))
     return rows
-
-
-def _measured(
-    cfg: PerfConfig, peer: Peer, mine: dict[str, tuple[str, str]], given: tuple[float | None, ...]
-) -> tuple[float, str, dict[str, float | None]]:
-    """The peer's median rate, its note and the ratios: given rates over the peer's median, or rounds."""
-    if given[0] is not None:
-        rate = median([peer.run() for _ in range(cfg.repeats)])
-        return rate, peer.note, {k: (v / rate if v is not None else None) for k, v in zip(mine, given, strict=True)}
-    envs = {k: TimedEnv(env_id, cfg.env_steps, cfg.seed, robot=cfg.robot, shield=s) for k, (env_id, s) in mine.items()}
-    try:
-        values = in_rounds({**{k: e.run for k, e in envs.items()}, "peer": peer.run}, cfg.repeats)
-    finally:
-        for e in envs.values():
-            e.close()
-    rate = median([v for v in values["peer"] if v is not None])
-    return rate, peer.note, {k: round_ratio(values[k], values["peer"]) for k in mine}

@@ -130,7 +130,7 @@ def test_measured_on_one_core(tiny_result):
 
 @pytest.mark.skipif(not PEER.is_file(), reason="no peer venv (make peer-venv)")
 def test_peer_runs_in_its_own_interpreter():
-    rows = perf.peer_rows(TINY, PEER, ours=1000.0)
+    rows = perf.peer_rows(TINY, PEER)
     assert rows[0].value is not None and rows[0].value > 0, rows[0].note
     assert "gym-pusht 0.1.8" in rows[0].note
     assert math.isfinite(rows[1].value)
