@@ -60,6 +60,7 @@ class SubstepState:
     _k_end: int
     _k_want: int  # where in _ki the search asks for the mode solves it passed over
     _k_keys: np.ndarray
+    _k_index: np.ndarray  # the hash that finds a key's slot in _k_keys (substeps_numba.index_insert)
     _k_tab: np.ndarray
     # Everything else the kernels read is precomputed by Simulator._prepare and reset (see there).
     _A: Any

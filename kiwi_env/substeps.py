@@ -168,7 +168,8 @@ class SubstepKernels(FreeFlight):
         """
         kern = self._kernels.period  # type: ignore[union-attr]
         o_want = self._k_want
-        while (key := kern(self._kf, self._ki, self._k_keys, self._k_tab, limit, self._unrolled, rep, flags)) >= 0:
+        args = (limit, self._unrolled, rep, flags)
+        while (key := kern(self._kf, self._ki, self._k_keys, self._k_index, self._k_tab, *args)) >= 0:
             # A search asks for every solve it passed over (the key it returns is the first of them).
             wanted = [int(key), *self._ki[o_want + 1 : o_want + 1 + self._ki[o_want]].tolist()]
             self._ki[o_want] = 0
@@ -195,6 +196,7 @@ class SubstepKernels(FreeFlight):
         slot = int(free[0])
         self._k_tab[slot] = inv
         self._k_keys[slot] = key
+        self._k_index = self._kernels.index_insert(self._k_keys, self._k_index, slot)  # type: ignore[union-attr]
 
     def _replay(self, vel: list[float]) -> int:
         """Set each substep's chassis velocity and step pymunk; returns the substeps done (fewer after a contact)."""
@@ -243,6 +245,7 @@ class SubstepKernels(FreeFlight):
         self._k_tab = np.zeros((8, n, n))
         self._k_keys[0] = 0  # all rolling: the fast path's solve, first in the table
         self._k_tab[0] = self._inv_roll
+        self._k_index = kern.index_insert(self._k_keys, np.full(16, -1, dtype=np.int64), 0)
         mus = self._mus_nominal[0]
         for codes, m in list(self._solves):  # what simulators of this robot solved before
             if m == mus and any(codes):

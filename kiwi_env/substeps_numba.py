@@ -19,6 +19,13 @@ short): they work in two arrays the caller keeps, laid out by :func:`offsets`,
 and read and write them by index, never through slices (a slice is a view
 with two atomic reference counts, several times the cost of a substep's
 arithmetic; the mode iteration ran at a third of its speed through them).
+For the same reason they are compiled without numba's reference counting
+(``_nrt=False``, as numba's own allocation-free helpers are): with it, every
+array handed to a helper took an atomic count and a release, and those were
+about a third of the period kernel's time on a robot whose wheels slide
+(``perf record`` of the kernel alone). The small helpers are inlined into
+their callers in numba's IR, where LLVM cannot (each function is a module of
+its own): the calls were another tenth.
 
 * ``kf`` (float64): the constants of the robot and the drives (the ``C_*``
   scalars, then the rows of Aᵀ (3, n) and Lᵀ (2, n), ``Nc`` (n), the
@@ -31,9 +38,10 @@ arithmetic; the mode iteration ran at a third of its speed through them).
 * ``ki`` (int64): the outputs (saturation sides, wheel modes, slid flags,
   tipped), then scratch.
 
-Besides them: ``keys`` and ``tab``, the mode solves the caller has so far
+Besides them: ``keys``, ``index`` and ``tab``, the mode solves the caller has so far
 (``keys[j]`` = Σ code_i 5^i, ``tab[j]`` its inverse from
-``SubstepState._solver``, -1 after the last; a kernel that meets a combination
+``SubstepState._solver``, -1 after the last; ``index`` the hash of the keys that
+finds their slots, :func:`index_insert`; a kernel that meets a combination
 not in the table returns its key, and the caller adds it and runs the period
 again; a mode search passes over such combinations and lists them all in
 ``ki`` at :func:`wanted_offset`, so that one run asks for every solve it
@@ -52,6 +60,11 @@ from numba import njit
 
 from kiwi_env.substeps import _MAX_MODE_ITERS, _OK, _SINGULAR
 
+#: The compile options of the kernels called from Python and of the larger helpers (module docstring).
+_kernel = njit(cache=True, nogil=True, _nrt=False)
+#: The small helpers': the same, inlined into the caller.
+_helper = njit(cache=True, nogil=True, _nrt=False, inline="always")
+
 # Scalars at the head of kf (see pack_constants).
 C_N, C_NSUB, C_DT, C_INV_M, C_INV_I, C_R, C_JW, C_J_UNSAT = 0, 1, 2, 3, 4, 5, 6, 7
 C_KP, C_KIDT, C_MU_S, C_MU_K, C_TAU_S, C_INV_W0, C_INV_JU, C_R_JU = 8, 9, 10, 11, 12, 13, 14, 15
@@ -67,7 +80,7 @@ _WORK_PERIOD, _WORK_ROWS = 14, 19
 WANTED = 64
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def offsets(n: int, nsub: int) -> tuple[int, int, int, int, int, int, int, int, int, int]:
     """Where each part of ``kf`` starts: Aᵀ, Lᵀ, Nc, odometry rows, W, G, inputs, outputs, velocities, scratch."""
     o_a = N_SCALARS
@@ -83,7 +96,7 @@ def offsets(n: int, nsub: int) -> tuple[int, int, int, int, int, int, int, int, 
     return o_a, o_l, o_nc, o_odo, o_w, o_g, o_in, o_out, o_vel, o_work
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def wanted_offset(n: int) -> int:
     """Where in ``ki`` the search's missing solves are: their count, then up to :data:`WANTED` keys."""
     return 11 * n + 3 + 2 * _MAX_MODE_ITERS
@@ -120,7 +133,37 @@ def pack_constants(sim: Any, kf: np.ndarray) -> None:
     kf[: len(flat)] = flat
 
 
-@njit(cache=True, nogil=True)
+def index_insert(keys: np.ndarray, index: np.ndarray, slot: int) -> np.ndarray:
+    """``index`` with ``keys[slot]`` put in; a new one twice the size when it would be over half full.
+
+    ``index`` is an open-addressing hash of the table's keys (its size a power of
+    two, a key's first place ``key & (size - 1)``, then the next places in turn;
+    -1 is free): :func:`_slot` finds a solve in a probe or two where a scan of
+    the keys took one comparison per solve before it (a 3-wheel table fills all
+    125 combinations, and a wheel that slides asks for several a substep).
+    """
+    used = int(np.count_nonzero(index >= 0)) + 1
+    if 2 * used > index.shape[0]:
+        size = index.shape[0]
+        while 2 * used > size:
+            size *= 2
+        index = np.full(size, -1, dtype=np.int64)
+        for j in np.flatnonzero(keys >= 0).tolist():
+            if j != slot:
+                _put(keys, index, j)
+    _put(keys, index, slot)
+    return index
+
+
+def _put(keys: np.ndarray, index: np.ndarray, slot: int) -> None:
+    mask = index.shape[0] - 1
+    h = int(keys[slot]) & mask
+    while index[h] >= 0:
+        h = (h + 1) & mask
+    index[h] = slot
+
+
+@_helper
 def _terms(c: np.ndarray, oc: int, x: np.ndarray, ox: int, n: int) -> float:
     """Σ c_i x_i over ``c[oc:oc + n]``, ``x[ox:ox + n]`` written out, ``c0 x0 + c1 x1 + ...`` (the unrolled sums)."""
     acc = c[oc] * x[ox]
@@ -129,7 +172,7 @@ def _terms(c: np.ndarray, oc: int, x: np.ndarray, ox: int, n: int) -> float:
     return acc
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _sum(init: float, c: np.ndarray, oc: int, x: np.ndarray, ox: int, n: int) -> float:
     """``init`` + Σ c_i x_i, left to right (``sum(map(mul, c, x))`` is ``init`` = 0.0)."""
     acc = init
@@ -138,7 +181,7 @@ def _sum(init: float, c: np.ndarray, oc: int, x: np.ndarray, ox: int, n: int) ->
     return acc
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _row_terms(tab: np.ndarray, slot: int, i: int, x: np.ndarray, ox: int, n: int) -> float:
     """:func:`_terms` of row ``i`` of the mode solve ``tab[slot]``."""
     acc = tab[slot, i, 0] * x[ox]
@@ -147,7 +190,7 @@ def _row_terms(tab: np.ndarray, slot: int, i: int, x: np.ndarray, ox: int, n: in
     return acc
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _row_sum(tab: np.ndarray, slot: int, i: int, x: np.ndarray, ox: int, n: int) -> float:
     """:func:`_sum` from 0.0 of row ``i`` of the mode solve ``tab[slot]``."""
     acc = 0.0
@@ -156,7 +199,7 @@ def _row_sum(tab: np.ndarray, slot: int, i: int, x: np.ndarray, ox: int, n: int)
     return acc
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _mode_key(ki: np.ndarray, o: int, n: int, base: int) -> int:
     """``ki[o:o + n]`` as one number in ``base``: Σ code_i 5^i for the modes, Σ (side_i + 1) 3^i for the sides."""
     key = 0
@@ -168,7 +211,7 @@ def _mode_key(ki: np.ndarray, o: int, n: int, base: int) -> int:
     return key
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _repeats(ki: np.ndarray, n: int, t: int) -> bool:
     """After the ``t``-th mode iteration: whether its modes were met before (else they are recorded).
 
@@ -186,7 +229,7 @@ def _repeats(ki: np.ndarray, n: int, t: int) -> bool:
     return False
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _resolve_offsets(n: int, nsub: int) -> tuple[int, ...]:
     """Where :func:`resolve` and its helpers find things in ``kf``.
 
@@ -203,8 +246,22 @@ def _resolve_offsets(n: int, nsub: int) -> tuple[int, ...]:
     )  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
-def _solve_modes(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, gx: float, gy: float) -> int:
+@_helper
+def _slot(keys: np.ndarray, index: np.ndarray, key: int) -> int:
+    """The table slot of the mode combination ``key``, or -1: ``index`` is :func:`index_insert`'s hash of ``keys``."""
+    mask = index.shape[0] - 1
+    h = key & mask
+    while True:
+        j = index[h]
+        if j < 0 or keys[j] == key:
+            return j
+        h = (h + 1) & mask
+
+
+@_kernel
+def _solve_modes(
+    kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, index: np.ndarray, tab: np.ndarray, gx: float, gy: float
+) -> int:
     """``SubstepKernels._mode_solve`` for the modes in ``ki``'s scratch: ω_free, J_eff, the right sides, P and N.
 
     Returns the table slot of the modes' solve; -1 if that solve is singular (a
@@ -237,13 +294,7 @@ def _solve_modes(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarr
             kf[o_rhs + i] = 0.0
         key += c * mult
         mult *= 5
-    slot = -1
-    for j in range(keys.shape[0]):
-        if keys[j] == key:
-            slot = j
-            break
-        if keys[j] < 0:
-            break
+    slot = _slot(keys, index, key)
     if slot < 0:
         return -2 - key
     if tab[slot, 0, 0] != tab[slot, 0, 0]:
@@ -260,7 +311,7 @@ def _solve_modes(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarr
     return slot
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _contact_move(kf: np.ndarray, ki: np.ndarray, i: int) -> tuple[int, float]:
     """``SubstepKernels._contact_move``: wheel ``i``'s contact code next, and how overloaded, from the last solve."""
     n = int(kf[C_N])
@@ -284,7 +335,7 @@ def _contact_move(kf: np.ndarray, ki: np.ndarray, i: int) -> tuple[int, float]:
     return c, 0.0
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _move_motor(kf: np.ndarray, ki: np.ndarray, i: int) -> bool:
     """``SubstepKernels._move_motor``: motor ``i`` onto or off its envelope by its PI torque in the last solve."""
     n = int(kf[C_N])
@@ -304,8 +355,10 @@ def _move_motor(kf: np.ndarray, ki: np.ndarray, i: int) -> bool:
     return False
 
 
-@njit(cache=True, nogil=True)
-def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, gx: float, gy: float) -> int:
+@_kernel
+def _search(
+    kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, index: np.ndarray, tab: np.ndarray, gx: float, gy: float
+) -> int:
     """``SubstepKernels._search_modes``, the same sets in the same order.
 
     Returns 1 when a consistent set is found (its modes in ``ki``'s scratch,
@@ -348,7 +401,7 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
                     for i in range(n):
                         m = ki[o_cont + i]
                         ki[o_code + i] = (0 if ki[o_side + i] == 0 else 1) if m == 0 else m + 1
-                    slot = _solve_modes(kf, ki, keys, tab, gx, gy)
+                    slot = _solve_modes(kf, ki, keys, index, tab, gx, gy)
                     if slot < -1:
                         if first < 0:
                             first = -2 - slot
@@ -390,7 +443,7 @@ def _search(kf: np.ndarray, ki: np.ndarray, keys: np.ndarray, tab: np.ndarray, g
     return 0 if first < 0 else -2 - first
 
 
-@njit(cache=True, nogil=True)
+@_helper
 def _want(ki: np.ndarray, o_want: int, key: int) -> bool:
     """Keep ``key`` among the search's missing solves (once); False when :data:`WANTED` are kept already."""
     count = ki[o_want]
@@ -404,11 +457,12 @@ def _want(ki: np.ndarray, o_want: int, key: int) -> bool:
     return True
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def resolve(
     kf: np.ndarray,
     ki: np.ndarray,
     keys: np.ndarray,
+    index: np.ndarray,
     tab: np.ndarray,
     flags: np.ndarray,
     gx: float,
@@ -451,7 +505,7 @@ def resolve(
     settled = False
     while t < _MAX_MODE_ITERS:
         t += 1
-        slot = _solve_modes(kf, ki, keys, tab, gx, gy)
+        slot = _solve_modes(kf, ki, keys, index, tab, gx, gy)
         if slot < -1:
             return False, -2 - slot
         if slot == -1:
@@ -486,13 +540,13 @@ def resolve(
         o_keep = 9 * n + 3 + 2 * _MAX_MODE_ITERS  # after the search's scratch
         for i in range(n):  # the modes the iteration reached, for when the search finds nothing
             ki[o_keep + i], ki[o_keep + n + i] = ki[o_code + i], ki[o_side + i]
-        found = _search(kf, ki, keys, tab, gx, gy)
+        found = _search(kf, ki, keys, index, tab, gx, gy)
         if found < 0:
             return False, -2 - found
         if found == 0:
             for i in range(n):
                 ki[o_code + i], ki[o_side + i] = ki[o_keep + i], ki[o_keep + n + i]
-            slot = _solve_modes(kf, ki, keys, tab, gx, gy)
+            slot = _solve_modes(kf, ki, keys, index, tab, gx, gy)
             if slot < -1:
                 return False, -2 - slot
             if slot == -1:
@@ -521,11 +575,12 @@ def resolve(
     return tipped, -1
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def period(
     kf: np.ndarray,
     ki: np.ndarray,
     keys: np.ndarray,
+    index: np.ndarray,
     tab: np.ndarray,
     limit: int,
     unrolled: bool,
@@ -642,7 +697,7 @@ def period(
                 kf[o_w + i] = kf[o_wn + i]
             o_v = o_Pf
         else:
-            tip, missing = resolve(kf, ki, keys, tab, flags, gx, gy)
+            tip, missing = resolve(kf, ki, keys, index, tab, flags, gx, gy)
             if missing >= 0:
                 return missing
             if missing == SINGULAR:

@@ -331,3 +331,26 @@ def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.pop("KIWI_KERNELS", None)
     return env
+
+
+# ------------------------------------------------------------------ the mode-solve table's hash
+def test_the_hash_finds_every_key_of_a_growing_table_and_no_other():
+    """``index_insert`` and ``_slot`` against a scan of the keys, through many resizes and clashing keys."""
+    from kiwi_env import substeps_numba as kern
+
+    rng = np.random.default_rng(3)
+    keys = np.full(4096, -1, dtype=np.int64)
+    index = np.full(16, -1, dtype=np.int64)
+    # Keys that share their low bits clash in a small hash: the probes must walk past them.
+    drawn = np.unique(np.concatenate([rng.integers(0, 5**6, 900), np.arange(0, 1024 * 64, 1024)]))
+    rng.shuffle(drawn)
+    assert len(drawn) > 900
+    for slot, key in enumerate(drawn.tolist()):
+        keys[slot] = key
+        index = kern.index_insert(keys, index, slot)
+        assert np.count_nonzero(index >= 0) == slot + 1 and 2 * (slot + 1) <= index.shape[0]
+    for slot, key in enumerate(drawn.tolist()):
+        assert kern._slot(keys, index, key) == slot
+        assert kern._slot.py_func(keys, index, key) == slot
+    for key in rng.integers(5**6, 5**7, 200).tolist():  # never put in
+        assert kern._slot(keys, index, key) == -1
