@@ -12,10 +12,16 @@ import math
 import numpy as np
 from numba import njit
 
+from shields.numba_dispatch import uncounted
+
 __all__ = ["flight"]
 
 
-@njit(cache=True, nogil=True)
+#: Cached, no GIL, and no reference counting: nothing here allocates (:func:`shields.numba_dispatch.uncounted`).
+_kernel = njit(**uncounted(cache=True, nogil=True))
+
+
+@_kernel
 def flight(
     kf: np.ndarray, o_vel: int, nsub: int, dt: float, x: float, y: float, a: float
 ) -> tuple[float, float, float, float, float, float, float]:

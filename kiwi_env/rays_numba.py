@@ -38,13 +38,18 @@ import numpy as np
 from numba import njit
 
 from kiwi_env.rays import CIRCLE, FALLBACK, MISS, POLY_FACE, SEGMENT_END, SEGMENT_FACE
+from shields.numba_dispatch import uncounted
 
 _TIE = 1e-6  # [alpha]
 _INSIDE = 1e-6  # [m]
 _NEAR_PARALLEL = 10e-6  # Munk2D's bound on |a·n − b·n| in cpPolyShapeSegmentQuery
 
 
-@njit(cache=True, nogil=True)
+#: Cached, no GIL, and no reference counting: nothing here allocates (:func:`shields.numba_dispatch.uncounted`).
+_kernel = njit(**uncounted(cache=True, nogil=True))
+
+
+@_kernel
 def _circle(cx: float, cy: float, r1: float, ax: float, ay: float, bx: float, by: float) -> float:
     """CircleSegmentQuery with r2 = 0: the hit's alpha, or 1.0 (Chipmunk's blank) for a miss."""
     dax, day = ax - cx, ay - cy
@@ -62,7 +67,7 @@ def _circle(cx: float, cy: float, r1: float, ax: float, ay: float, bx: float, by
     return 1.0
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _segment(segs: np.ndarray, i: int, ax: float, ay: float, bx: float, by: float) -> tuple[float, int]:
     """cpSegmentShapeSegmentQuery with r2 = 0 on row i = (ta, tb, tn, r): alpha (1.0 for a miss) and the part hit."""
     tax, tay, tbx, tby = segs[i, 0], segs[i, 1], segs[i, 2], segs[i, 3]
@@ -88,7 +93,7 @@ def _segment(segs: np.ndarray, i: int, ax: float, ay: float, bx: float, by: floa
     return 1.0, MISS
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _poly(planes: np.ndarray, lo: int, hi: int, ax: float, ay: float, bx: float, by: float) -> float:
     """cpPolyShapeSegmentQuery with r = r2 = 0 on planes[lo:hi] = (v0, n): alpha (1.0 for a miss), or -1.0 to fall back.
 
@@ -116,7 +121,7 @@ def _poly(planes: np.ndarray, lo: int, hi: int, ax: float, ay: float, bx: float,
     return alpha
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _inside(segs: np.ndarray, circles: np.ndarray, planes: np.ndarray, starts: np.ndarray, x: float, y: float) -> bool:
     """Whether (x, y) lies within ``_INSIDE`` of a shape or inside one (a margin, not Chipmunk's arithmetic)."""
     for s in segs:
@@ -139,7 +144,7 @@ def _inside(segs: np.ndarray, circles: np.ndarray, planes: np.ndarray, starts: n
     return False
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _beyond(b: np.ndarray, j: int, ox: float, oy: float, c: float, s: float, max_range: float, best: float) -> bool:
     """Whether the ray from (ox, oy) along (c, s) misses bounding circle j, or meets it only past ``best + _TIE``.
 
@@ -151,7 +156,7 @@ def _beyond(b: np.ndarray, j: int, ox: float, oy: float, c: float, s: float, max
     return abs(ux * s - uy * c) > rb or along < -rb or (along - rb) / max_range > best + _TIE
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def cast(
     ox: float,
     oy: float,

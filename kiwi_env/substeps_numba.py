@@ -20,7 +20,7 @@ and read and write them by index, never through slices (a slice is a view
 with two atomic reference counts, several times the cost of a substep's
 arithmetic; the mode iteration ran at a third of its speed through them).
 For the same reason they are compiled without numba's reference counting
-(``_nrt=False``, as numba's own allocation-free helpers are): with it, every
+(:func:`shields.numba_dispatch.uncounted`, as the shields' helpers are): with it, every
 array handed to a helper took an atomic count and a release, and those were
 about a third of the period kernel's time on a robot whose wheels slide
 (``perf record`` of the kernel alone). The small helpers are inlined into
@@ -59,11 +59,12 @@ import numpy as np
 from numba import njit
 
 from kiwi_env.substeps import _MAX_MODE_ITERS, _OK, _SINGULAR
+from shields.numba_dispatch import uncounted
 
 #: The compile options of the kernels called from Python and of the larger helpers (module docstring).
-_kernel = njit(cache=True, nogil=True, _nrt=False)
+_kernel = njit(**uncounted(cache=True, nogil=True))
 #: The small helpers': the same, inlined into the caller.
-_helper = njit(cache=True, nogil=True, _nrt=False, inline="always")
+_helper = njit(**uncounted(cache=True, nogil=True, inline="always"))
 
 # Scalars at the head of kf (see pack_constants).
 C_N, C_NSUB, C_DT, C_INV_M, C_INV_I, C_R, C_JW, C_J_UNSAT = 0, 1, 2, 3, 4, 5, 6, 7

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import os
 import warnings
+from typing import Any
 
-__all__ = ["KERNELS_ENV", "KERNEL_CHOICES", "compiled_kernels", "kernel_choice"]
+__all__ = ["KERNELS_ENV", "KERNEL_CHOICES", "compiled_kernels", "kernel_choice", "uncounted"]
 
 #: The environment variable that picks the kernels (shared with the simulator's compiled kernels).
 KERNELS_ENV = "KIWI_KERNELS"
@@ -73,3 +74,20 @@ def compiled_kernels() -> bool:
     if not _numba and choice == "numba":
         raise ImportError(f"{KERNELS_ENV}=numba needs numba: pip install 'kiwi-reserve[fast]'")
     return _numba
+
+
+def uncounted(**options: Any) -> dict[str, Any]:
+    """numba's compile ``options`` for code that allocates no array, without numba's reference counting.
+
+    With its reference counting (the NRT) numba counts every array handed to a
+    function in and out with an atomic operation, which costs more than a small
+    kernel's arithmetic. Code that allocates nothing needs no counting: ``_nrt``
+    turns it off, the option numba's own allocation-free helpers and tests use.
+    It is private, so a numba that no longer knows it gets ``options`` as given:
+    slower, the same floats. Call it only where numba is importable.
+    """
+    import numba.core.cpu
+
+    if hasattr(numba.core.cpu.CPUTargetOptions, "_nrt"):
+        return {**options, "_nrt": False}
+    return dict(options)

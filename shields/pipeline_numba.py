@@ -29,9 +29,9 @@ __all__ = ["box_step", "none_step", "reserve_step"]
 
 #: SHA-256 of the files whose kernels this module's cached code contains.
 ESTIMATOR_NUMBA_SHA256 = "d0acaca2b0c26eeff423a7541b0ca22b282f1420445012cc6e91ff92d6302336"
-RESERVE_NUMBA_SHA256 = "8feb4cee0ef01ffca4b98a64bbf48d24b67372a086c9b9eb1c899679dceb5072"
-SIGMA_NUMBA_SHA256 = "770b2cc51ad4570c9404b3273260a2b43d6dd9d9f5d902461c4d02412ae17652"
-CONSTANT_NUMBA_SHA256 = "9b582b61a3294511910af93f8264455c6d8dfd5f5d4267548c85dba00279d806"
+RESERVE_NUMBA_SHA256 = "fcbc6b048500dbdee2871f9fadf5232330c5e2e86a45902703debe3dfbbb9aaf"
+SIGMA_NUMBA_SHA256 = "020c3655bedd5cae713bd0a0491765034c20a16cda93a21158eed51d2a62c51a"
+CONSTANT_NUMBA_SHA256 = "25f4febde1c540330ed34bfab8964dd257902f5e00035df36fa9251161e53e33"
 for _path, _recorded, _constant in (
     ("shields/estimator_numba.py", ESTIMATOR_NUMBA_SHA256, "ESTIMATOR_NUMBA_SHA256"),
     ("shields/reserve_numba.py", RESERVE_NUMBA_SHA256, "RESERVE_NUMBA_SHA256"),

@@ -88,7 +88,7 @@ from shields.sigma_numba import (
 __all__ = ["reserve_batch", "reserve_one"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "770b2cc51ad4570c9404b3273260a2b43d6dd9d9f5d902461c4d02412ae17652"
+SIGMA_NUMBA_SHA256 = "020c3655bedd5cae713bd0a0491765034c20a16cda93a21158eed51d2a62c51a"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/reserve_numba.py")
 
 _WHEEL_SPEED = BINDING_NAMES.index("wheel_speed")

@@ -38,6 +38,7 @@ from kiwi_model.spec import RobotSpec
 from shields.base import ShieldReport, ShieldResult
 from shields.constraints import _NOMINAL, Margins, _overflow_size, _table
 from shields.kernel_files import check_recorded, file_sha256
+from shields.numba_dispatch import uncounted
 
 __all__ = [
     "HELPER_OPTIONS",
@@ -60,13 +61,8 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 #: (its NRT; ``_nrt`` is the option numba's own tests use): that would count every array argument in and
 #: out with an atomic operation, half the time of a batch. Only the kernels that allocate need it.
 #: A numba that no longer knows the (private) option compiles the helpers with reference counting:
-#: slower, the same floats.
-HELPER_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"} | (
-    {"_nrt": False}
-    if hasattr(getattr(numba.core, "cpu", None), "CPUTargetOptions")
-    and hasattr(numba.core.cpu.CPUTargetOptions, "_nrt")
-    else {}
-)
+#: slower, the same floats (:func:`shields.numba_dispatch.uncounted`).
+HELPER_OPTIONS: dict[str, Any] = uncounted(cache=True, nogil=True, error_model="numpy")
 helper = numba.njit(**HELPER_OPTIONS)
 #: The settings of a helper's inlined twin, for the calls made once a robot: a call passes every array
 #: as a handful of words through the stack, and reading them back costs more than a small helper's

@@ -52,9 +52,9 @@ from shields.stopping_numba import _profile_row, check_profile_helpers
 __all__ = ["PARAMS", "free_distance_kernel", "guard_kernel", "py_hypot", "sanitized"]
 
 #: SHA-256 of shields/sigma_numba.py, whose helpers this module's cached kernels contain (see check_helpers).
-SIGMA_NUMBA_SHA256 = "770b2cc51ad4570c9404b3273260a2b43d6dd9d9f5d902461c4d02412ae17652"
+SIGMA_NUMBA_SHA256 = "020c3655bedd5cae713bd0a0491765034c20a16cda93a21158eed51d2a62c51a"
 #: SHA-256 of shields/stopping_numba.py, whose braking profile this module's cached kernels contain.
-STOPPING_NUMBA_SHA256 = "ba3e4fea8cfc00f00df9c377c12a899d08124273dbc13349fc5b56d091a469b7"
+STOPPING_NUMBA_SHA256 = "40109fe2c919ce253d72ec03434480a54b5b616790551ee28cfce3580df3a4f0"
 check_helpers(SIGMA_NUMBA_SHA256, "shields/stop_guard_numba.py")
 check_profile_helpers(STOPPING_NUMBA_SHA256, "shields/stop_guard_numba.py")
 #: SHA-256 of shields/hypot2.py, whose function this module compiles into its cached kernels.
