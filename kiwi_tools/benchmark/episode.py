@@ -12,7 +12,7 @@ import numpy as np
 from kiwi_tools.benchmark.tasks import Task, ppo_path
 from shields import shield_label
 
-__all__ = ["run_episode"]
+__all__ = ["load_agent", "run_episode"]
 
 _ENVS: dict[tuple, Any] = {}
 _AGENTS: dict[str, Any] = {}
@@ -74,10 +74,20 @@ def _agent(task: Task, env: Any) -> Any:
             planner = PathPlanner.from_env(env) if task.suite == "obstacles" else GotoPlanner.from_env(env)
             _PLANNERS[id(env)] = planner
         return planner
-    path = str(ppo_path(task.agent))
-    if path not in _AGENTS:
-        _AGENTS[path] = _PPOAgent(path)
-    return _AGENTS[path]
+    return load_agent(str(ppo_path(task.agent)))
+
+
+def load_agent(path: str) -> Any:
+    """The PPO agent of the policy at ``path``, loaded once per process (the loading raises its ConfigError).
+
+    The benchmark loads every policy in the parent before its workers start, so
+    that workers forked from it find them loaded (the policy's own torch
+    threads set to one first: nothing multi-threaded is forked).
+    """
+    agent = _AGENTS.get(path)
+    if agent is None:
+        agent = _AGENTS[path] = _PPOAgent(path)
+    return agent
 
 
 def run_episode(task: Task) -> dict[str, Any]:

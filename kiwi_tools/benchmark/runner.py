@@ -16,11 +16,10 @@ from typing import Any
 
 from tqdm import tqdm
 
-from agents.policy_io import load_policy
 from kiwi_model.config import ConfigError
 from kiwi_model.spec import load_robot
 from kiwi_tools.benchmark.config import BenchmarkConfig
-from kiwi_tools.benchmark.episode import run_episode
+from kiwi_tools.benchmark.episode import load_agent, run_episode
 from kiwi_tools.benchmark.results import record_from_stream, summarize
 from kiwi_tools.benchmark.tasks import Task, policy_exists, ppo_path, tasks_for
 from kiwi_tools.executor import run_tasks
@@ -45,8 +44,9 @@ def check_benchmark(cfg: BenchmarkConfig) -> list[Task]:
         if agent.startswith("ppo:") and not policy_exists(ppo_path(agent)):
             raise ConfigError(_SOURCE, "agents", f"{agent}: no such file; give a model.zip written by kiwi train")
         if agent.startswith("ppo:"):
-            # Refuse a pickled zip or tampered weights before any episode runs (no code is run to check).
-            load_policy(ppo_path(agent), _SOURCE, "agents", flag=None)
+            # Refuse a pickled zip or tampered weights before any episode runs (no code is run to check),
+            # loaded for the episodes too: workers forked from here inherit it.
+            load_agent(str(ppo_path(agent)))
     return tasks_for(cfg)
 
 
