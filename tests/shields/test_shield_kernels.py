@@ -395,6 +395,24 @@ def test_without_numba_the_reference_runs_with_one_warning(monkeypatch):
         numba_dispatch.compiled_kernels()
 
 
+def test_the_allocation_free_kernels_compile_without_reference_counting(monkeypatch):
+    """``uncounted`` adds ``_nrt=False`` where numba knows it, and gives the options as they are where it does not."""
+    import numba.core.cpu
+
+    from kiwi_env import flight_numba, rays_numba, substeps_numba
+
+    assert numba_dispatch.uncounted(cache=True, nogil=True) == {"cache": True, "nogil": True, "_nrt": False}
+    for kernel in (substeps_numba.period, substeps_numba._contact_move, flight_numba.flight, rays_numba.cast):
+        assert kernel.targetoptions["_nrt"] is False, kernel
+    assert sigma_numba.HELPER_OPTIONS["_nrt"] is False
+
+    class WithoutIt:  # a numba whose target options no longer have the private flag
+        pass
+
+    monkeypatch.setattr(numba.core.cpu, "CPUTargetOptions", WithoutIt)
+    assert numba_dispatch.uncounted(cache=True, inline="always") == {"cache": True, "inline": "always"}
+
+
 def test_import_shields_does_not_import_numba():
     code = "import sys, shields; s = shields.make_shield('reserve', 'kiwi_tall'); print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
