@@ -143,15 +143,14 @@ def index_insert(keys: np.ndarray, index: np.ndarray, slot: int) -> np.ndarray:
     the keys took one comparison per solve before it (a 3-wheel table fills all
     125 combinations, and a wheel that slides asks for several a substep).
     """
-    used = int(np.count_nonzero(index >= 0)) + 1
-    if 2 * used > index.shape[0]:
+    held = index[index >= 0].tolist()  # the slots put in so far (keys may hold more, not yet put in)
+    if 2 * (len(held) + 1) > index.shape[0]:
         size = index.shape[0]
-        while 2 * used > size:
+        while 2 * (len(held) + 1) > size:
             size *= 2
         index = np.full(size, -1, dtype=np.int64)
-        for j in np.flatnonzero(keys >= 0).tolist():
-            if j != slot:
-                _put(keys, index, j)
+        for j in held:
+            _put(keys, index, j)
     _put(keys, index, slot)
     return index
 

@@ -354,3 +354,10 @@ def test_the_hash_finds_every_key_of_a_growing_table_and_no_other():
         assert kern._slot.py_func(keys, index, key) == slot
     for key in rng.integers(5**6, 5**7, 200).tolist():  # never put in
         assert kern._slot(keys, index, key) == -1
+    # A table whose keys are all there before they are put in, one by one: each found once it is in.
+    index = np.full(16, -1, dtype=np.int64)
+    for slot, key in enumerate(drawn.tolist()):
+        index = kern.index_insert(keys, index, slot)
+        assert kern._slot(keys, index, key) == slot and np.count_nonzero(index >= 0) == slot + 1
+        if slot + 1 < len(drawn):
+            assert kern._slot(keys, index, int(drawn[slot + 1])) == -1
