@@ -14,7 +14,7 @@ import numpy as np
 import kiwi_env  # noqa: F401  (registers the envs)
 
 from .config import QP_PEER, SHIELDS, PerfConfig, Row
-from .timing import Stopwatch, at_least, at_most, clock, median
+from .timing import Stopwatch, at_least, at_most, clock, median, stopwatch_cost
 
 #: KiwiDrive-v0 with the reserve shield, steps/s: 6× PushT-v0 where that runs ~4,000.
 ENV_GOAL = 25_000.0
@@ -171,7 +171,11 @@ def _record_states(cfg: PerfConfig, count: int) -> tuple[np.ndarray, np.ndarray,
 
 
 def step_breakdown(cfg: PerfConfig, shield: str = "reserve") -> dict[str, float]:
-    """Seconds per env step spent in the shield, the simulator and the rest (random actions)."""
+    """Seconds per env step spent in the shield, the simulator and the rest (random actions).
+
+    The stopwatches' own cost is taken out (:func:`~kiwi_tools.perf.timing.stopwatch_cost`,
+    ``"watch"`` in the result: what each adds to its total): the figures are an unwatched step's.
+    """
     env = gym.make("KiwiDrive-v0", robot=cfg.robot, shield=shield)
     env.reset(seed=cfg.seed)
     env.step(env.action_space.sample())  # the first step may load compiled kernels: not a step's cost
@@ -189,7 +193,13 @@ def step_breakdown(cfg: PerfConfig, shield: str = "reserve") -> dict[str, float]
     total = clock() - t0
     env.close()
     n = cfg.share_steps
-    return {"step": total / n, "shield": shield_sw.total / n, "sim": sim_sw.total / n}
+    added, inside = stopwatch_cost()
+    return {
+        "step": total / n - 2 * added,
+        "shield": shield_sw.total / n - inside,
+        "sim": sim_sw.total / n - inside,
+        "watch": inside,
+    }
 
 
 def share_rows(cfg: PerfConfig) -> list[Row]:
@@ -197,7 +207,7 @@ def share_rows(cfg: PerfConfig) -> list[Row]:
     b = step_breakdown(cfg)
     step = b["step"]
     rest = step - b["shield"] - b["sim"]
-    note = f"env step {step * 1e6:.0f} µs"
+    note = f"env step {step * 1e6:.0f} µs; the stopwatches' {b['watch'] * 1e6:.2f} µs a call taken out"
     return [
         Row(
             "share.shield",

@@ -124,3 +124,27 @@ class Stopwatch:
             return self.fn(*args, **kwargs)
         finally:
             self.total += clock() - t0
+
+
+def stopwatch_cost(calls: int = 20_000) -> tuple[float, float]:
+    """What a :class:`Stopwatch` adds to one call it wraps [s]: (to the caller's time, to its own total).
+
+    Measured on a no-op called the same way, wrapped and not: the wrapper's
+    frame and its two clock reads (``process_time`` is a system call, a few
+    hundred ns) cost the caller; the part of them between the reads lands in
+    the total. A breakdown takes both out, so that it reports the unwatched step.
+    """
+
+    def noop(*args: Any) -> None:
+        return None
+
+    watch = Stopwatch(noop)
+    t0 = clock()
+    for _ in range(calls):
+        noop(0, 1, 2, 3)
+    plain = (clock() - t0) / calls
+    t0 = clock()
+    for _ in range(calls):
+        watch(0, 1, 2, 3)
+    wrapped = (clock() - t0) / calls
+    return max(wrapped - plain, 0.0), max(watch.total / calls - plain, 0.0)

@@ -206,3 +206,14 @@ def test_a_peer_that_dies_mid_run_is_said_with_its_last_error_line(tmp_path):
     assert rate is None and note == f"{PEER_MISSING}: ImportError: no gym_pusht"
     rows = {r.key: r for r in perf.peer_rows(TINY, peer)}
     assert rows["peer.PushT-v0"].value is None and rows["ratio.env_vs_peer"].note == PEER_MISSING
+
+
+def test_a_stopwatch_costs_what_its_breakdown_takes_out():
+    """stopwatch_cost: both parts finite, not negative, far below a step; a watch passes its call's value through."""
+    from kiwi_tools.perf.timing import Stopwatch, stopwatch_cost
+
+    added, inside = stopwatch_cost(5_000)
+    assert inside >= 0.0 and added >= 0.0
+    assert math.isfinite(added + inside) and added + inside < 50e-6
+    watch = Stopwatch(lambda x: 2 * x)
+    assert watch(7) == 14 and watch.total >= 0.0
