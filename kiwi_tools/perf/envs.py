@@ -173,33 +173,38 @@ def _record_states(cfg: PerfConfig, count: int) -> tuple[np.ndarray, np.ndarray,
 def step_breakdown(cfg: PerfConfig, shield: str = "reserve") -> dict[str, float]:
     """Seconds per env step spent in the shield, the simulator and the rest (random actions).
 
-    The stopwatches' own cost is taken out (:func:`~kiwi_tools.perf.timing.stopwatch_cost`,
-    ``"watch"`` in the result: what each adds to its total): the figures are an unwatched step's.
+    ``cfg.repeats`` passes of ``cfg.share_steps`` steps over the same actions;
+    each part is the median over the passes, and ``"share"`` the median of the
+    passes' shield shares [%]. The stopwatches' own cost is taken out
+    (:func:`~kiwi_tools.perf.timing.stopwatch_cost`, ``"watch"`` in the result:
+    what each adds to its total): the figures are an unwatched step's.
     """
     env = gym.make("KiwiDrive-v0", robot=cfg.robot, shield=shield)
     env.reset(seed=cfg.seed)
     env.step(env.action_space.sample())  # the first step may load compiled kernels: not a step's cost
-    env.reset(seed=cfg.seed)
     env.action_space.seed(cfg.seed)
     core: Any = env.unwrapped
     shield_sw, sim_sw = Stopwatch(core.shield.filter), Stopwatch(core.sim.step)
     core.shield.filter, core.sim.step = shield_sw, sim_sw  # instance attributes shadow the methods
     actions = [env.action_space.sample() for _ in range(cfg.share_steps)]
-    t0 = clock()
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-    total = clock() - t0
-    env.close()
     n = cfg.share_steps
     added, inside = stopwatch_cost()
-    return {
-        "step": total / n - 2 * added,
-        "shield": shield_sw.total / n - inside,
-        "sim": sim_sw.total / n - inside,
-        "watch": inside,
-    }
+    passes: list[dict[str, float]] = []
+    for _ in range(max(cfg.repeats, 1)):
+        env.reset(seed=cfg.seed)
+        shield_sw.total = sim_sw.total = 0.0
+        t0 = clock()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        total = clock() - t0
+        step, sh = total / n - 2 * added, shield_sw.total / n - inside
+        passes.append({"step": step, "shield": sh, "sim": sim_sw.total / n - inside, "share": 100 * sh / step})
+    env.close()
+    out = {key: median([p[key] for p in passes]) for key in passes[0]}
+    out["watch"] = inside
+    return out
 
 
 def share_rows(cfg: PerfConfig) -> list[Row]:
@@ -207,16 +212,19 @@ def share_rows(cfg: PerfConfig) -> list[Row]:
     b = step_breakdown(cfg)
     step = b["step"]
     rest = step - b["shield"] - b["sim"]
-    note = f"env step {step * 1e6:.0f} µs; the stopwatches' {b['watch'] * 1e6:.2f} µs a call taken out"
+    note = (
+        f"env step {step * 1e6:.0f} µs; median of {max(cfg.repeats, 1)} passes; "
+        f"the stopwatches' {b['watch'] * 1e6:.2f} µs a call taken out"
+    )
     return [
         Row(
             "share.shield",
             "share",
             "shield share of the env step",
-            100 * b["shield"] / step,
+            b["share"],
             "%",
             "≤ 15",
-            at_most(100 * b["shield"] / step, 15.0),
+            at_most(b["share"], 15.0),
             f"{b['shield'] * 1e6:.1f} µs of {note}",
         ),
         Row(
