@@ -10,6 +10,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from kiwi_tools import cli, perf
@@ -217,3 +218,38 @@ def test_a_stopwatch_costs_what_its_breakdown_takes_out():
     assert math.isfinite(added + inside) and added + inside < 50e-6
     watch = Stopwatch(lambda x: 2 * x)
     assert watch(7) == 14 and watch.total >= 0.0
+
+
+def _benchmark_script(name: str):
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_shield_envs_script_prints_every_shield_against_the_reserve_env(capsys):
+    script = _benchmark_script("shield_envs")
+    assert script.main(["--rounds", "2", "--steps", "40", "--shields", "none,constant-safe"]) == 0
+    out = capsys.readouterr().out
+    assert "2 rounds of 40 steps" in out
+    for shield in ("reserve", "none", "constant-safe"):
+        assert f"| {shield} |" in out
+    with pytest.raises(SystemExit):
+        script.main(["--rounds", "0"])
+
+
+def test_the_substep_kernel_script_times_recorded_periods(capsys):
+    pytest.importorskip("numba")
+    script = _benchmark_script("substep_kernel")
+    sim, periods = script.record("kiwi_tall", "none", 25)
+    assert len(periods) == 25 and all(kf.shape == sim._kf.shape for kf, _ in periods)
+    # The kernel never writes its inputs: a recorded period runs again to the same floats.
+    run = script._runner(script.substeps_numba, sim)
+    kf, ki = periods[3]
+    first, again = (kf.copy(), ki.copy()), (kf.copy(), ki.copy())
+    assert run(*first) == run(*again) and np.array_equal(first[0], again[0], equal_nan=True)
+    assert script.main(["--periods", "20", "--rounds", "1"]) == 0
+    assert "µs a period" in capsys.readouterr().out
