@@ -43,6 +43,9 @@ def record(robot: str, shield: str, periods: int, seed: int = 0) -> tuple[Any, l
     env.reset(seed=seed)
     env.action_space.seed(seed)
     sim = env.unwrapped.sim
+    if sim._kernels is None:
+        env.close()
+        raise SystemExit("this times the compiled kernel; KIWI_KERNELS=reference (or no numba) runs the Python loops")
     kept: list[tuple[np.ndarray, np.ndarray]] = []
     run = substeps.SubstepKernels._run_kernel
 

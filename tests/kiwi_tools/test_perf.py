@@ -241,9 +241,14 @@ def test_the_shield_envs_script_prints_every_shield_against_the_reserve_env(caps
         script.main(["--rounds", "0"])
 
 
-def test_the_substep_kernel_script_times_recorded_periods(capsys):
+def test_the_substep_kernel_script_times_recorded_periods(capsys, monkeypatch):
     pytest.importorskip("numba")
     script = _benchmark_script("substep_kernel")
+    with monkeypatch.context() as m:  # the Python loops never run the kernel: refused, not recorded for ever
+        m.setenv("KIWI_KERNELS", "reference")
+        with pytest.raises(SystemExit, match="times the compiled kernel"):
+            script.record("kiwi_tall", "none", 5)
+    monkeypatch.setenv("KIWI_KERNELS", "numba")
     sim, periods = script.record("kiwi_tall", "none", 25)
     assert len(periods) == 25 and all(kf.shape == sim._kf.shape for kf, _ in periods)
     # The kernel never writes its inputs: a recorded period runs again to the same floats.
