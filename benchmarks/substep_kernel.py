@@ -106,9 +106,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, run in kernels.items():  # compiles or loads it, and keeps what it computes
         copies = [(kf.copy(), ki.copy()) for kf, ki in periods]
         codes = [run(kf, ki) for kf, ki in copies]
-        outputs[name] = (codes, np.concatenate([kf for kf, _ in copies]), np.concatenate([ki for _, ki in copies]))
-    same = all(
-        a[0] == outputs["this"][0] and np.array_equal(a[1], outputs["this"][1], equal_nan=True)
+        # The integers' outputs: saturation sides, wheel modes, slid flags, tipped (the rest is scratch).
+        ki_out = np.concatenate([ki[: 3 * sim._n + 1] for _, ki in copies])
+        outputs[name] = (codes, np.concatenate([kf for kf, _ in copies]), ki_out)
+    ours = outputs["this"]
+    same = all(  # the return codes, the float workspace (state, velocities), the modes and flags
+        a[0] == ours[0] and np.array_equal(a[1], ours[1], equal_nan=True) and np.array_equal(a[2], ours[2])
         for a in outputs.values()
     )
     best = dict.fromkeys(kernels, float("inf"))
